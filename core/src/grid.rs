@@ -1,0 +1,124 @@
+//! `VoxelGrid`: a bit-packed occupancy grid, shared by every stage of the core.
+//!
+//! Voxel `(i, j, k)` is bit `i + nx * (j + ny * k)` (x fastest). Indices outside the
+//! grid read as empty, so stages can look at neighbours without bounds checks.
+
+/// A bit-packed boolean grid of shape `(nx, ny, nz)`, x fastest.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct VoxelGrid {
+    pub shape: [usize; 3],
+    words: Vec<u64>,
+}
+
+impl VoxelGrid {
+    /// An empty grid of the given shape.
+    pub fn new(shape: [usize; 3]) -> Self {
+        let n = shape[0] * shape[1] * shape[2];
+        VoxelGrid {
+            shape,
+            words: vec![0; n.div_ceil(64)],
+        }
+    }
+
+    /// A grid from booleans laid out x fastest (`values.len() == nx * ny * nz`).
+    pub fn from_bools(shape: [usize; 3], values: &[bool]) -> Self {
+        assert_eq!(values.len(), shape[0] * shape[1] * shape[2]);
+        let mut grid = VoxelGrid::new(shape);
+        for (n, &v) in values.iter().enumerate() {
+            if v {
+                grid.words[n / 64] |= 1u64 << (n % 64);
+            }
+        }
+        grid
+    }
+
+    /// The occupancy as booleans, x fastest.
+    pub fn to_bools(&self) -> Vec<bool> {
+        let n = self.len();
+        (0..n)
+            .map(|m| self.words[m / 64] >> (m % 64) & 1 == 1)
+            .collect()
+    }
+
+    /// Number of voxels (set or not).
+    pub fn len(&self) -> usize {
+        self.shape[0] * self.shape[1] * self.shape[2]
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn linear(&self, i: i64, j: i64, k: i64) -> Option<usize> {
+        let [nx, ny, nz] = self.shape;
+        if i < 0 || j < 0 || k < 0 || i as usize >= nx || j as usize >= ny || k as usize >= nz {
+            return None;
+        }
+        Some(i as usize + nx * (j as usize + ny * k as usize))
+    }
+
+    /// Whether voxel `(i, j, k)` is set; `false` outside the grid.
+    #[inline]
+    pub fn get(&self, i: i64, j: i64, k: i64) -> bool {
+        match self.linear(i, j, k) {
+            Some(n) => self.words[n / 64] >> (n % 64) & 1 == 1,
+            None => false,
+        }
+    }
+
+    /// Set or clear voxel `(i, j, k)`; panics outside the grid.
+    #[inline]
+    pub fn set(&mut self, i: i64, j: i64, k: i64, value: bool) {
+        let n = self
+            .linear(i, j, k)
+            .expect("VoxelGrid::set outside the grid");
+        if value {
+            self.words[n / 64] |= 1u64 << (n % 64);
+        } else {
+            self.words[n / 64] &= !(1u64 << (n % 64));
+        }
+    }
+
+    /// Number of set voxels.
+    pub fn count(&self) -> u64 {
+        self.words.iter().map(|w| w.count_ones() as u64).sum()
+    }
+
+    /// The raw words, bit `n` of the grid being bit `n % 64` of word `n / 64`.
+    pub fn words(&self) -> &[u64] {
+        &self.words
+    }
+
+    /// Mutable access to the raw words, for stages that fill whole runs at once.
+    pub fn words_mut(&mut self) -> &mut [u64] {
+        &mut self.words
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bools_round_trip_and_count() {
+        let shape = [3, 4, 5];
+        let values: Vec<bool> = (0..60).map(|n| n % 7 == 0 || n % 5 == 1).collect();
+        let grid = VoxelGrid::from_bools(shape, &values);
+        assert_eq!(grid.to_bools(), values);
+        assert_eq!(grid.count(), values.iter().filter(|&&v| v).count() as u64);
+        // x fastest: voxel (1, 0, 0) is bit 1, voxel (0, 1, 0) is bit 3.
+        assert_eq!(grid.get(1, 0, 0), values[1]);
+        assert_eq!(grid.get(0, 1, 0), values[3]);
+        assert_eq!(grid.get(0, 0, 1), values[12]);
+    }
+
+    #[test]
+    fn outside_reads_empty_and_set_clears() {
+        let mut grid = VoxelGrid::new([2, 2, 2]);
+        grid.set(1, 1, 1, true);
+        assert!(grid.get(1, 1, 1));
+        assert!(!grid.get(-1, 0, 0) && !grid.get(2, 0, 0) && !grid.get(0, 0, 5));
+        grid.set(1, 1, 1, false);
+        assert_eq!(grid.count(), 0);
+    }
+}

@@ -1,0 +1,14 @@
+//! facetize core: exact voxelisation, digital surfaces, digital-plane segmentation and
+//! planar facets. Each stage lives in its own module and is pure Rust; this file only
+//! declares the modules and, behind the `python` feature, the PyO3 bindings.
+
+pub mod error;
+pub mod facet;
+pub mod grid;
+pub mod plane;
+pub mod segment;
+pub mod surface;
+pub mod voxel;
+
+#[cfg(feature = "python")]
+mod bindings;
