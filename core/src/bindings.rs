@@ -12,7 +12,7 @@ use crate::surface::Surfels;
 
 pyo3::import_exception!(facetize.errors, InputError);
 pyo3::import_exception!(facetize.errors, ResourceError);
-pyo3::import_exception!(facetize.errors, CoreFailure);
+pyo3::import_exception!(facetize.errors, InternalError);
 
 impl From<CoreError> for PyErr {
     fn from(err: CoreError) -> PyErr {
@@ -22,7 +22,7 @@ impl From<CoreError> for PyErr {
             CoreError::TooManyPlanes { .. } | CoreError::Overflow(_) => {
                 ResourceError::new_err(message)
             }
-            CoreError::Internal(_) => CoreFailure::new_err(message),
+            CoreError::Internal(_) => InternalError::new_err(message),
         }
     }
 }

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from .errors import CoreFailure, FacetizeError, InputError, OutputError, ResourceError
+from .errors import InternalError, FacetizeError, InputError, OutputError, ResourceError
 from .types import FacetModel, Mesh, Segmentation, Surfels, VoxelGrid
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "CoreFailure",
+    "InternalError",
     "FacetModel",
     "FacetizeError",
     "InputError",

@@ -23,7 +23,7 @@ class OutputError(FacetizeError, OSError):
     """The output cannot be written where it was asked to go."""
 
 
-class CoreFailure(FacetizeError, RuntimeError):
+class InternalError(FacetizeError, RuntimeError):
     """A stage of the core failed its own consistency check (a bug: please report it)."""
 
 

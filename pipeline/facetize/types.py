@@ -7,7 +7,6 @@ its arrays once, in ``__post_init__``, so a stage can trust what it is given.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Tuple
 
 import numpy as np
 
@@ -18,7 +17,7 @@ DIRECTIONS = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
 )
 
-Thickness = Tuple[int, int]
+Thickness = tuple[int, int]
 
 
 def _array(value: object, dtype: type, ndim: int, columns: int | None, what: str) -> np.ndarray:
@@ -54,7 +53,8 @@ class Mesh:
             bad = int(np.flatnonzero(~np.isfinite(vertices).all(axis=1))[0])
             raise InputError(f"vertex {bad} has a NaN or infinite coordinate")
         if triangles.min() < 0 or triangles.max() >= len(vertices):
-            bad = int(np.flatnonzero((triangles < 0).any(1) | (triangles >= len(vertices)).any(1))[0])
+            wrong = (triangles < 0).any(axis=1) | (triangles >= len(vertices)).any(axis=1)
+            bad = int(np.flatnonzero(wrong)[0])
             raise InputError(f"triangle {bad} names a vertex that does not exist")
         object.__setattr__(self, "vertices", vertices)
         object.__setattr__(self, "triangles", triangles)
@@ -289,7 +289,7 @@ class FacetModel:
         for face in self.faces:
             for loop in face:
                 p = self.vertices[loop]
-                total += float(np.einsum("ij,ij->i", p[0][None, :], np.cross(p[1:-1], p[2:])).sum())
+                total += float((np.cross(p[1:-1], p[2:]) @ p[0]).sum())
         return total / 6.0
 
     def max_plane_distance(self) -> float:
@@ -297,5 +297,6 @@ class FacetModel:
         worst = 0.0
         for face, plane in zip(self.faces, self.planes):
             for loop in face:
-                worst = max(worst, float(np.abs(self.vertices[loop] @ plane[:3] + plane[3]).max()))
+                gaps = np.abs(self.vertices[loop] @ plane[:3] + plane[3])
+                worst = max(worst, float(gaps.max()))
         return worst

@@ -1,0 +1,270 @@
+"""The command line: ``facetize simplify | demo | info``."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import re
+import sys
+from collections.abc import Sequence
+from contextlib import ExitStack
+from pathlib import Path
+from typing import NoReturn
+
+from . import __version__
+from .errors import FacetizeError, InputError
+
+log = logging.getLogger("facetize")
+
+_SIZE_UNITS = {
+    "": 1,
+    "b": 1,
+    "k": 1e3,
+    "kb": 1e3,
+    "kib": 2**10,
+    "m": 1e6,
+    "mb": 1e6,
+    "mib": 2**20,
+    "g": 1e9,
+    "gb": 1e9,
+    "gib": 2**30,
+    "t": 1e12,
+    "tb": 1e12,
+    "tib": 2**40,
+}
+
+
+def parse_size(text: str) -> int:
+    """Return a memory size in bytes from text like ``2GiB``, ``512M``, ``1e9``."""
+    match = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:e[0-9]+)?)\s*([a-z]*)\s*", text.lower())
+    if not match or match.group(2) not in _SIZE_UNITS:
+        raise InputError(f"--max-memory: cannot read {text!r} as a size (e.g. 2GiB, 512MB)")
+    size = int(float(match.group(1)) * _SIZE_UNITS[match.group(2)])
+    if size <= 0:
+        raise InputError(f"--max-memory: {text!r} is not a positive size")
+    return size
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one `facetize: error:` line and exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"facetize: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="facetize",
+        description="Turn solids, meshes and voxel scans into light, exact, planar CAD parts.",
+    )
+    parser.add_argument("--version", action="version", version=f"facetize {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    simplify = commands.add_parser(
+        "simplify",
+        help="replace a part by a planar solid",
+        description="Voxelise IN, segment its surface into exact digital planes and write "
+        "one planar face per plane to OUT.",
+    )
+    simplify.add_argument(
+        "input",
+        metavar="IN",
+        help="part: .step .stp .iges .igs .brep .stl .obj .ply .off, or voxels: .npy .vol",
+    )
+    simplify.add_argument(
+        "-o", "--output", metavar="OUT", required=True, help="result: .step .stp .brep .stl .obj"
+    )
+    simplify.add_argument(
+        "--pitch",
+        metavar="P",
+        help="voxel edge length, in model units (exclusive with --resolution)",
+    )
+    simplify.add_argument(
+        "--resolution", metavar="N", help="voxels along the largest extent (default 128)"
+    )
+    simplify.add_argument(
+        "--thickness",
+        default="1",
+        metavar="P/Q",
+        help="plane thickness as a multiple of the naive one: 1, 2, 3/2 "
+        "(thicker for noisy input; default 1)",
+    )
+    simplify.add_argument(
+        "--threshold",
+        type=float,
+        metavar="T",
+        help="voxel volumes: a voxel is set where its value exceeds T (default 0)",
+    )
+    simplify.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
+    simplify.add_argument(
+        "--picture", metavar="FILE.png", help="render input and result side by side"
+    )
+    simplify.add_argument(
+        "--max-memory",
+        default="2GiB",
+        metavar="SIZE",
+        help="memory allowed for the voxel grid (default 2GiB)",
+    )
+    simplify.add_argument(
+        "-q", "--quiet", action="store_true", help="no progress bar and no summary"
+    )
+
+    demo = commands.add_parser(
+        "demo",
+        help="simplify a built-in sample bracket",
+        description="Build a rotated bracket with a pocket and a chamfer, simplify it and "
+        "write demo-input.step, demo-facets.step, demo-report.json and demo.png.",
+    )
+    demo.add_argument(
+        "-o",
+        "--output",
+        default="facetize-demo",
+        metavar="DIR",
+        help="directory for the files (default ./facetize-demo)",
+    )
+    demo.add_argument(
+        "--resolution",
+        default="128",
+        metavar="N",
+        help="voxels along the largest extent (default 128)",
+    )
+    demo.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+
+    info = commands.add_parser(
+        "info",
+        help="describe a part or voxel file",
+        description="Print what IN is: kind, bounding box, faces or "
+        "triangles, volume, closed or not.",
+    )
+    info.add_argument("input", metavar="IN")
+    return parser
+
+
+def _resolution(text: str | None) -> int | None:
+    if text is None:
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise InputError(f"resolution must be an integer >= 4, got {text!r}") from None
+
+
+def _pitch(text: str | None) -> float | None:
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"pitch must be a positive finite number, got {text!r}") from None
+
+
+def summary_table(report: dict) -> str:
+    """Return a short, human-readable table of a run's report."""
+    rows = [
+        ("input", str(report["input"])),
+        ("faces in", "-" if report.get("faces_in") is None else str(report["faces_in"])),
+        ("faces out", str(report["faces"])),
+        ("segments", str(report["segments"])),
+        ("grid", " x ".join(map(str, report["grid_shape"])) + f" (pitch {report['pitch']:.4g})"),
+        ("volume error", f"{100 * report['volume_error']:.3f} %"),
+        ("distance bound", f"{report['distance_bound']:.4g} model units"),
+        ("valid, closed", f"{report['valid']}, {report['closed']}"),
+        ("time", f"{report['total_seconds']:.2f} s"),
+    ]
+    width = max(len(name) for name, _ in rows)
+    return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
+
+
+def _write_outputs(
+    result: object, output: Path, report_path: Path | None, picture_path: Path | None
+) -> None:
+    """Write every requested file; all of them appear, or none."""
+    from .backends import ocp
+    from .export import staged
+    from .picture import render_comparison
+
+    with ExitStack() as stack:
+        temporary = stack.enter_context(staged(output))
+        ocp.write_shape(result.shape, temporary)  # type: ignore[attr-defined]
+        if report_path is not None:
+            import json
+
+            stack.enter_context(staged(report_path)).write_text(
+                json.dumps(result.report, indent=2) + "\n"  # type: ignore[attr-defined]
+            )
+        if picture_path is not None:
+            if result.mesh is None:  # type: ignore[attr-defined]
+                raise InputError(f"{picture_path}: pictures need a mesh or B-rep input")
+            render_comparison(
+                result.mesh,
+                result.facets,  # type: ignore[attr-defined]
+                stack.enter_context(staged(picture_path)),
+            )
+
+
+def _simplify(args: argparse.Namespace) -> int:
+    from .export import check_output_path
+    from .simplify import simplify
+
+    output = check_output_path(args.output)
+    report_path = check_output_path(args.report, (".json",)) if args.report else None
+    picture_path = check_output_path(args.picture, (".png",)) if args.picture else None
+    try:
+        if args.pitch is not None and args.resolution is not None:
+            raise InputError("give either --pitch or --resolution, not both")
+        pitch = _pitch(args.pitch)
+        resolution = _resolution(args.resolution)
+        max_memory = parse_size(args.max_memory)
+    except InputError as err:
+        raise InputError(f"{args.input}: {err}") from None
+    result = simplify(
+        args.input,
+        pitch=pitch,
+        resolution=resolution,
+        thickness=args.thickness,
+        max_memory=max_memory,
+        threshold=args.threshold,
+        progress=not args.quiet,
+    )
+    _write_outputs(result, output, report_path, picture_path)
+    if not args.quiet:
+        print(summary_table(result.report))
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    report = run_demo(
+        Path(args.output), resolution=_resolution(args.resolution), progress=not args.quiet
+    )
+    print(summary_table(report))
+    print(f"wrote {args.output}/demo-input.step, demo-facets.step, demo-report.json, demo.png")
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    from .io import describe
+
+    for key, value in describe(args.input).items():
+        print(f"{key:<10} {value}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit status (0 ok, 2 bad input)."""
+    logging.basicConfig(level=logging.WARNING, format="facetize: %(levelname)s: %(message)s")
+    args = _parser().parse_args(argv)
+    handlers = {"simplify": _simplify, "demo": _demo, "info": _info}
+    try:
+        return handlers[args.command](args)
+    except FacetizeError as err:
+        print(f"facetize: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("facetize: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,271 @@
+"""The whole pipeline in one call: a source (file, shape, mesh, grid) -> planar solid."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Union
+
+import numpy as np
+
+from . import __version__
+from .errors import FacetizeError, InputError, named
+from .facet import build_facets
+from .progress import StageProgress
+from .segment import ThicknessLike, parse_thickness, segment_planes
+from .surface import surfels
+from .types import FacetModel, Mesh, Segmentation, VoxelGrid
+from .voxel import choose_pitch, voxelise
+
+Source = Union[str, Path, Mesh, VoxelGrid, Any]
+
+#: Tessellation deflection as a fraction of the pitch, so it never dominates voxel error.
+DEFLECTION_PER_PITCH = 0.1
+
+
+@dataclass
+class Result:
+    """What `simplify` returns.
+
+    Attributes
+    ----------
+    facets : FacetModel
+        The planar model, in model units.
+    shape : OCP.TopoDS.TopoDS_Shape
+        The same model as an OpenCascade solid.
+    report : dict
+        Figures of the run (see the README for every key).
+    mesh : Mesh or None
+        The tessellated input (None for voxel input).
+    segmentation : Segmentation
+        The digital-plane segments behind the facets.
+    """
+
+    facets: FacetModel
+    shape: Any
+    report: dict
+    mesh: Mesh | None = None
+    segmentation: Segmentation | None = field(default=None, repr=False)
+
+    def export(self, path: str | Path) -> Path:
+        """Write the solid to `path` (.step .stp .brep .stl .obj), atomically."""
+        from .export import export
+
+        return export(self.shape, path)
+
+
+class _Timer:
+    """Seconds per stage, in the order the stages ran."""
+
+    def __init__(self, progress: StageProgress) -> None:
+        self.seconds: dict[str, float] = {}
+        self.progress = progress
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        self.progress.start(name)
+        start = time.perf_counter()
+        yield
+        self.seconds[name] = round(time.perf_counter() - start, 4)
+        self.progress.done(name)
+
+
+def _is_path(source: object) -> bool:
+    return isinstance(source, (str, Path))
+
+
+def _read_source(source: Source, threshold: float | None) -> tuple[str, Any]:
+    """Return ``(kind, value)``: ('mesh', Mesh), ('grid', VoxelGrid) or ('shape', shape)."""
+    if isinstance(source, Mesh):
+        return "mesh", source
+    if isinstance(source, VoxelGrid):
+        return "grid", source
+    if _is_path(source):
+        from . import io
+
+        path = io.check_input_path(source)
+        suffix = path.suffix.lower()
+        if suffix in io.BREP_SUFFIXES:
+            from .backends import ocp
+
+            return "shape", ocp.read_shape(path)
+        if suffix in io.VOLUME_SUFFIXES:
+            return "grid", io.read_volume(path, threshold=threshold)
+        return "mesh", io.read_mesh(path)
+    return "shape", source
+
+
+def _name_of(source: Source) -> str:
+    if _is_path(source):
+        return str(source)
+    if isinstance(source, (Mesh, VoxelGrid)):
+        return type(source).__name__
+    return type(source).__name__
+
+
+def simplify(
+    source: Source,
+    *,
+    pitch: float | None = None,
+    resolution: int | None = None,
+    thickness: ThicknessLike = (1, 1),
+    max_memory: int | None = None,
+    threshold: float | None = None,
+    progress: bool = True,
+) -> Result:
+    """Turn a solid into a planar solid: voxelise, segment into digital planes, rebuild.
+
+    Parameters
+    ----------
+    source : str or Path or Mesh or VoxelGrid or shape
+        A file (.step .stp .iges .igs .brep .stl .obj .ply .off .npy .vol), a cadquery
+        Workplane or Shape, a build123d shape, an OCP ``TopoDS_Shape``, a `Mesh` or a
+        `VoxelGrid`.
+    pitch : float, optional
+        Voxel edge length in model units. Exclusive with `resolution`. For voxel input it
+        sets the voxel size.
+    resolution : int, optional
+        Voxels along the largest extent (default 128). Ignored for voxel input.
+    thickness : (int, int) or int or str, default (1, 1)
+        Digital plane thickness as a multiple of the naive one (thicker for noisy input).
+    max_memory : int, optional
+        Memory allowed for the voxel grid, in bytes (default 2 GiB).
+    threshold : float, optional
+        For non-binary voxel volumes: a voxel is set where its value exceeds it (default 0).
+    progress : bool, default True
+        Show a progress bar on stderr (only when stderr is a terminal).
+
+    Returns
+    -------
+    Result
+        ``.facets``, ``.shape``, ``.report`` and ``.export(path)``.
+
+    Raises
+    ------
+    InputError
+        A bad source or option; the message names the source.
+    ResourceError
+        The grid would exceed `max_memory`, or too many planes for the facet stage.
+    """
+    name = _name_of(source)
+    try:
+        return _simplify(
+            source, name, pitch, resolution, thickness, max_memory, threshold, progress
+        )
+    except FacetizeError as err:
+        raise named(name, err) from err
+
+
+def _simplify(
+    source: Source,
+    name: str,
+    pitch: float | None,
+    resolution: int | None,
+    thickness: ThicknessLike,
+    max_memory: int | None,
+    threshold: float | None,
+    progress: bool,
+) -> Result:
+    from .backends import ocp
+
+    thickness = parse_thickness(thickness)
+    timer = _Timer(StageProgress(enabled=progress))
+    mesh: Mesh | None = None
+    faces_in: int | None = None
+    with timer.progress:
+        with timer.stage("load"):
+            kind, value = _read_source(source, threshold)
+        if kind == "grid":
+            grid = value if pitch is None else VoxelGrid(value.origin, pitch, value.occupancy)
+            if resolution is not None:
+                raise InputError("resolution does not apply to voxel input; use pitch")
+            volume_in = grid.volume()
+        else:
+            if kind == "shape":
+                info = ocp.shape_report(ocp.as_topods(value))
+                faces_in, volume_in = info["faces"], info["volume"]
+                bounds = np.asarray(info["bbox"], dtype=np.float64)
+                step = choose_pitch(float((bounds[1] - bounds[0]).max()), pitch, resolution)
+                with timer.stage("tessellate"):
+                    mesh = ocp.mesh_of(value, deflection=step * DEFLECTION_PER_PITCH)
+            else:
+                mesh = value
+                volume_in = mesh.volume()
+            with timer.stage("voxelise"):
+                grid = voxelise(mesh, pitch=pitch, resolution=resolution, max_memory=max_memory)
+        with timer.stage("surfels"):
+            surface = surfels(grid)
+        if len(surface) == 0:
+            raise InputError("no voxel is set: the part is smaller than one voxel or empty")
+        with timer.stage("segment"):
+            segmentation = segment_planes(surface, thickness=thickness)
+        with timer.stage("facets"):
+            facets = build_facets(segmentation)
+        with timer.stage("brep"):
+            shape = ocp.to_shape(facets)
+            info_out = ocp.shape_report(shape)
+    report = _report(
+        name, grid, segmentation, facets, info_out, volume_in, faces_in, timer.seconds
+    )
+    return Result(facets, shape, report, mesh, segmentation)
+
+
+def distance_bound(segmentation: Segmentation, facets: FacetModel) -> tuple[float, float]:
+    """Return ``(bound, checked)``: the guaranteed distance and the measured vertex distance.
+
+    Each surfel centre lies within ``t + 1/2`` voxels of its segment's plane (``t`` the
+    plane thickness) and the input surface within half a voxel of every surfel centre,
+    so each face's plane stays within ``(t + 1) * pitch`` of the input around its segment.
+    ``checked`` bounds the distance of every output vertex from the input surface (the
+    distance to the nearest surfel centre plus half a voxel); the bound is raised to it
+    where a vertex strays further.
+    """
+    from scipy.spatial import cKDTree
+
+    pitch = segmentation.surfels.grid.pitch
+    p, q = segmentation.thickness
+    bound = (p / q + 1.0) * pitch
+    tree = cKDTree(segmentation.surfels.centres())
+    gaps, _ = tree.query(facets.vertices)
+    checked = float(gaps.max()) + pitch / 2.0 if len(gaps) else 0.0
+    return max(bound, checked), checked
+
+
+def _report(
+    name: str,
+    grid: VoxelGrid,
+    segmentation: Segmentation,
+    facets: FacetModel,
+    info_out: dict,
+    volume_in: float,
+    faces_in: int | None,
+    timings: dict[str, float],
+) -> dict:
+    bound, checked = distance_bound(segmentation, facets)
+    volume_out = float(info_out["volume"])
+    return {
+        "input": name,
+        "units": "model units (lengths), model units^3 (volumes), seconds (timings)",
+        "pitch": grid.pitch,
+        "grid_shape": list(grid.shape),
+        "voxels": grid.count(),
+        "surfels": len(segmentation.surfels),
+        "segments": len(segmentation),
+        "faces_in": faces_in,
+        "faces": len(facets),
+        "volume_in": float(volume_in),
+        "volume_out": volume_out,
+        "volume_error": abs(volume_out - volume_in) / volume_in if volume_in else math.inf,
+        "distance_bound": bound,
+        "distance_checked": checked,
+        "thickness": f"{segmentation.thickness[0]}/{segmentation.thickness[1]}",
+        "valid": bool(info_out["valid"]),
+        "closed": bool(info_out["closed"]),
+        "timings": timings,
+        "total_seconds": round(sum(timings.values()), 4),
+        "version": __version__,
+    }
