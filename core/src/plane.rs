@@ -1,2 +1,1262 @@
 //! Exact incremental naive-plane recognition (first version; issue 3 brings COBA).
-//! STUB: being written.
+//!
+//! A *point* is an integer voxel `p` given with a surfel direction `d` (the unit step
+//! from the inner voxel to the empty outer voxel, an index into
+//! [`crate::surface::DIRECTIONS`]). A set of points is a *digital plane of thickness
+//! `t = num / den`* iff there is a real normal `n` with a dominant axis and sign — for the
+//! dominant axis `z` and sign `s = ±1`, `n = (alpha, beta, s)` with `|alpha|, |beta| <= 1`,
+//! and likewise for `x` and `y` (six *orientations*) — such that
+//!
+//! 1. thickness: `max f - min f < t` over the voxels, `f(p) = alpha x + beta y + s z`;
+//! 2. orientation: `n . d > 0` for every surfel direction `d` (the normal points out).
+//!
+//! [`PlaneRecognizer`] keeps, for every orientation still feasible, the exact *preimage*:
+//! the convex polygon of the feasible `(alpha, beta)`. It starts as the closed square
+//! `[-1, 1]^2`; every constraint (1) is a strict strip `den |alpha dx + beta dy + s dz| <
+//! num` for a pair of voxels, every constraint (2) a strict half-plane through the origin
+//! or a constant. The polygon stored is the *closure* of the preimage, a cyclic list of
+//! integer lines `u alpha + v beta <= w`; every vertex is the intersection of two of them
+//! and is stored as exact rationals `(A / D, B / D)` obtained by Cramer's rule from the two
+//! lines, so the integer sizes never grow with the number of points.
+//!
+//! Two facts make this exact and cheap:
+//!
+//! * With all data constraints strict and the square closed, the preimage is non-empty iff
+//!   its closure has a non-empty interior — *except* for pairs of voxels in the same
+//!   column of the dominant axis (`dx = dy = 0`), whose constraint is the constant
+//!   `den |dz| < num`; those are checked apart (a column map per axis).
+//! * `W(alpha, beta) = max f - min f` is convex and piecewise linear, so a new voxel cannot
+//!   shrink the closed polygon if `W <= t` still holds at every polygon vertex. Every
+//!   vertex caches the exact min and max of `f` (scaled by its `D`) and the voxels
+//!   attaining them: adding a voxel updates the caches in O(#vertices); only when a vertex
+//!   is violated is the polygon clipped by the strip of the offending pair, and only the new
+//!   vertices are evaluated against all stored voxels (O(n) each, rare).
+//!
+//! The contract is the one of DGtal's plane recognisers: [`PlaneRecognizer::extend`] adds a
+//! point iff the set stays a digital plane and otherwise leaves the recogniser *exactly*
+//! unchanged; [`PlaneRecognizer::is_extendable`] answers the same question without
+//! mutating. Recognition is exact: the answer does not depend on the insertion order.
+//!
+//! Complexity: `extend` is O(#vertices) amortised (the polygon has a handful of vertices in
+//! practice) plus O(n) per polygon clip; the voxel list is stored for those recomputations.
+//!
+//! Range: all arithmetic is checked `i128` (lines in `i64`). With `R` the largest absolute
+//! voxel coordinate, no overflow can occur while `den * R + num <= 2^40`; beyond, the
+//! operations return [`CoreError::Overflow`] instead of a wrong answer.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use crate::error::{CoreError, CoreResult};
+
+/// Largest denominator (dominant normal component) tried by
+/// [`PlaneRecognizer::simplest_normal`] before it falls back to an interior rational point.
+pub const SIMPLEST_NORMAL_MAX_DENOMINATOR: i64 = 1 << 20;
+
+/// Unit steps of the six surfel directions (same order as `surface::DIRECTIONS`).
+const DIRS: [[i64; 3]; 6] = [
+    [1, 0, 0],
+    [-1, 0, 0],
+    [0, 1, 0],
+    [0, -1, 0],
+    [0, 0, 1],
+    [0, 0, -1],
+];
+
+fn overflow() -> CoreError {
+    CoreError::Overflow("digital plane recognition")
+}
+
+#[inline]
+fn mul(a: i128, b: i128) -> CoreResult<i128> {
+    a.checked_mul(b).ok_or_else(overflow)
+}
+
+#[inline]
+fn add(a: i128, b: i128) -> CoreResult<i128> {
+    a.checked_add(b).ok_or_else(overflow)
+}
+
+#[inline]
+fn sub(a: i128, b: i128) -> CoreResult<i128> {
+    a.checked_sub(b).ok_or_else(overflow)
+}
+
+fn to_i64(a: i128) -> CoreResult<i64> {
+    i64::try_from(a).map_err(|_| overflow())
+}
+
+fn gcd(mut a: i128, mut b: i128) -> i128 {
+    a = a.abs();
+    b = b.abs();
+    while b != 0 {
+        (a, b) = (b, a % b);
+    }
+    a
+}
+
+/// An orientation: dominant axis `k` with sign `s`; `(alpha, beta)` are the normal
+/// components on the other axes `i < j`.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    i: usize,
+    j: usize,
+    k: usize,
+    s: i64,
+}
+
+impl Frame {
+    fn of(o: usize) -> Frame {
+        let k = o / 2;
+        let [i, j] = [[1, 2], [0, 2], [0, 1]][k];
+        Frame {
+            i,
+            j,
+            k,
+            s: if o % 2 == 0 { 1 } else { -1 },
+        }
+    }
+
+    /// The integer normal with `alpha = m / q`, `beta = n / q`, gcd-reduced.
+    fn normal(&self, m: i64, n: i64, q: i64) -> [i64; 3] {
+        let g = gcd(gcd(m as i128, n as i128), q as i128).max(1) as i64;
+        let mut out = [0; 3];
+        out[self.i] = m / g;
+        out[self.j] = n / g;
+        out[self.k] = self.s * q / g;
+        out
+    }
+}
+
+/// The closed half-plane `u alpha + v beta <= w`. `strict` marks data constraints (the
+/// preimage is open there); the four lines of the square are closed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Line {
+    u: i64,
+    v: i64,
+    w: i64,
+    strict: bool,
+}
+
+/// A polygon vertex `(a / d, b / d)`, `d > 0`, with, when `cached`, the min and max of
+/// `d f` over the stored voxels and the indices of voxels attaining them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Vertex {
+    a: i128,
+    b: i128,
+    d: i128,
+    lo: i128,
+    hi: i128,
+    arg_lo: usize,
+    arg_hi: usize,
+    cached: bool,
+}
+
+impl Vertex {
+    /// Intersection of two non-parallel lines, by Cramer's rule (cannot overflow: the
+    /// lines are `i64`). `None` when they are parallel.
+    fn meet(l1: &Line, l2: &Line) -> Option<Vertex> {
+        let (u1, v1, w1) = (l1.u as i128, l1.v as i128, l1.w as i128);
+        let (u2, v2, w2) = (l2.u as i128, l2.v as i128, l2.w as i128);
+        let mut d = u1 * v2 - u2 * v1;
+        let mut a = w1 * v2 - w2 * v1;
+        let mut b = u1 * w2 - u2 * w1;
+        if d == 0 {
+            return None;
+        }
+        if d < 0 {
+            (d, a, b) = (-d, -a, -b);
+        }
+        Some(Vertex {
+            a,
+            b,
+            d,
+            lo: 0,
+            hi: 0,
+            arg_lo: 0,
+            arg_hi: 0,
+            cached: false,
+        })
+    }
+
+    /// `d * f(p)` for the orientation `fr`.
+    #[inline]
+    fn value(&self, fr: &Frame, p: &[i64; 3]) -> CoreResult<i128> {
+        let x = mul(self.a, p[fr.i] as i128)?;
+        let y = mul(self.b, p[fr.j] as i128)?;
+        let z = mul(self.d * fr.s as i128, p[fr.k] as i128)?;
+        add(add(x, y)?, z)
+    }
+
+    /// Sign of `u alpha + v beta - w` at the vertex.
+    fn side(&self, l: &Line) -> CoreResult<std::cmp::Ordering> {
+        let s = add(mul(l.u as i128, self.a)?, mul(l.v as i128, self.b)?)?;
+        Ok(s.cmp(&mul(l.w as i128, self.d)?))
+    }
+
+    fn include(&mut self, value: i128, index: usize) {
+        if !self.cached {
+            (self.lo, self.hi, self.arg_lo, self.arg_hi) = (value, value, index, index);
+            self.cached = true;
+        } else if value < self.lo {
+            (self.lo, self.arg_lo) = (value, index);
+        } else if value > self.hi {
+            (self.hi, self.arg_hi) = (value, index);
+        }
+    }
+}
+
+/// The closed preimage of one orientation: `verts[i] = lines[i] ∩ lines[i + 1]`, CCW.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Preimage {
+    lines: Vec<Line>,
+    verts: Vec<Vertex>,
+    /// Directions whose orientation constraint has been applied (bit mask).
+    dirs: u8,
+}
+
+impl Preimage {
+    fn square() -> Preimage {
+        let sq = |u, v| Line {
+            u,
+            v,
+            w: 1,
+            strict: false,
+        };
+        let lines = vec![sq(1, 0), sq(0, 1), sq(-1, 0), sq(0, -1)];
+        let verts = (0..4)
+            .map(|n| Vertex::meet(&lines[n], &lines[(n + 1) % 4]).expect("square corners"))
+            .collect();
+        Preimage {
+            lines,
+            verts,
+            dirs: 0,
+        }
+    }
+
+    /// Intersect with the closed half-plane `line`. Returns `false` if the result has an
+    /// empty interior (the polygon is then left unspecified and must be dropped).
+    fn clip(&mut self, line: Line) -> CoreResult<bool> {
+        use std::cmp::Ordering::*;
+        let m = self.verts.len();
+        let sides = self
+            .verts
+            .iter()
+            .map(|v| v.side(&line))
+            .collect::<CoreResult<Vec<_>>>()?;
+        if !sides.contains(&Greater) {
+            return Ok(true);
+        }
+        if !sides.contains(&Less) {
+            return Ok(false);
+        }
+        // The vertices with side >= 0 form one cyclic run a..=b (convexity).
+        let a = (0..m)
+            .find(|&n| sides[n] != Less && sides[(n + m - 1) % m] == Less)
+            .expect("a run start exists");
+        let mut b = a;
+        while sides[(b + 1) % m] != Less {
+            b = (b + 1) % m;
+        }
+        // Keep lines b+1 ..= a (cyclic), then the new line.
+        let mut lines = Vec::with_capacity(m + 2);
+        let mut verts = Vec::with_capacity(m + 2);
+        let mut n = (b + 1) % m;
+        loop {
+            lines.push(self.lines[n]);
+            if n == a {
+                break;
+            }
+            verts.push(self.verts[n]);
+            n = (n + 1) % m;
+        }
+        let first = lines[0];
+        let last = *lines.last().expect("non-empty");
+        lines.push(line);
+        let internal = || CoreError::Internal("degenerate preimage clip".into());
+        verts.push(Vertex::meet(&last, &line).ok_or_else(internal)?);
+        verts.push(Vertex::meet(&line, &first).ok_or_else(internal)?);
+        self.lines = lines;
+        self.verts = verts;
+        Ok(true)
+    }
+}
+
+#[derive(Default, Clone, Copy)]
+struct ColumnHasher(u64);
+
+impl Hasher for ColumnHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+    fn write_i64(&mut self, x: i64) {
+        self.write_u64(x as u64);
+    }
+}
+
+/// Per dominant axis: (coordinate on the other two axes) -> (min, max) on the axis.
+type ColumnMap = HashMap<(i64, i64), (i64, i64), BuildHasherDefault<ColumnHasher>>;
+
+/// Stored voxels plus the candidates being tried, indexed as one list.
+struct Points<'a> {
+    base: &'a [[i64; 3]],
+    extra: &'a [[i64; 3]],
+}
+
+impl Points<'_> {
+    fn get(&self, n: usize) -> &[i64; 3] {
+        if n < self.base.len() {
+            &self.base[n]
+        } else {
+            &self.extra[n - self.base.len()]
+        }
+    }
+}
+
+/// Exact incremental recogniser of digital planes of thickness `num / den` on voxels with
+/// surfel directions (see the module documentation for the definition and the contract).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PlaneRecognizer {
+    num: u32,
+    den: u32,
+    voxels: Vec<[i64; 3]>,
+    /// Union of the surfel directions seen (bit mask).
+    dirs: u8,
+    /// The closed preimage of each orientation, `None` once infeasible.
+    pre: [Option<Preimage>; 6],
+    /// Column extents per dominant axis, `None` once both orientations of the axis died.
+    columns: [Option<ColumnMap>; 3],
+}
+
+impl PlaneRecognizer {
+    /// An empty recogniser of thickness `num / den` (`1 / 1` is the naive plane).
+    ///
+    /// # Panics
+    /// If `num` or `den` is zero.
+    pub fn new(num: u32, den: u32) -> Self {
+        assert!(num > 0 && den > 0, "plane thickness num/den must be positive");
+        PlaneRecognizer {
+            num,
+            den,
+            voxels: Vec::new(),
+            dirs: 0,
+            pre: std::array::from_fn(|_| Some(Preimage::square())),
+            columns: std::array::from_fn(|_| Some(ColumnMap::default())),
+        }
+    }
+
+    /// Number of voxels stored (duplicates included).
+    pub fn len(&self) -> usize {
+        self.voxels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.voxels.is_empty()
+    }
+
+    /// The stored voxels, in insertion order.
+    pub fn voxels(&self) -> &[[i64; 3]] {
+        &self.voxels
+    }
+
+    /// Add `(voxel, dir)` if the set stays a digital plane; returns whether it was added.
+    /// On `false` (and on error) the recogniser is left exactly unchanged.
+    ///
+    /// O(#vertices) amortised, plus O(n) per preimage clip.
+    pub fn extend(&mut self, voxel: [i64; 3], dir: u8) -> CoreResult<bool> {
+        self.extend_many(&[(voxel, dir)])
+    }
+
+    /// Whether `extend(voxel, dir)` would succeed; never mutates.
+    pub fn is_extendable(&self, voxel: [i64; 3], dir: u8) -> CoreResult<bool> {
+        Ok(self.attempt(&[voxel], dir_mask(&[(voxel, dir)])?)?.is_some())
+    }
+
+    /// Add all `points` if the union stays a digital plane, else nothing (all or nothing).
+    pub fn extend_many(&mut self, points: &[([i64; 3], u8)]) -> CoreResult<bool> {
+        if points.is_empty() {
+            return Ok(true);
+        }
+        let mask = dir_mask(points)?;
+        let extra: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
+        match self.attempt(&extra, mask)? {
+            None => Ok(false),
+            Some(pre) => {
+                self.commit(pre, &extra, mask);
+                Ok(true)
+            }
+        }
+    }
+
+    /// The preimages after adding `extra`, or `None` if no orientation survives.
+    fn attempt(&self, extra: &[[i64; 3]], mask: u8) -> CoreResult<Option<[Option<Preimage>; 6]>> {
+        let col_dead = self.column_dead(extra)?;
+        let pts = Points {
+            base: &self.voxels,
+            extra,
+        };
+        let mut out = self.pre.clone();
+        let mut any = false;
+        for (o, slot) in out.iter_mut().enumerate() {
+            let Some(pre) = slot.as_mut() else { continue };
+            let fr = Frame::of(o);
+            if !col_dead[fr.k] && self.advance(pre, &fr, &pts, mask)? {
+                any = true;
+            } else {
+                *slot = None;
+            }
+        }
+        Ok(any.then_some(out))
+    }
+
+    /// Whether adding `extra` puts two voxels of one column of axis `k` at distance
+    /// `>= t` (the constant constraints, not seen by the polygons).
+    fn column_dead(&self, extra: &[[i64; 3]]) -> CoreResult<[bool; 3]> {
+        let mut dead = [false; 3];
+        for (k, slot) in self.columns.iter().enumerate() {
+            let Some(map) = slot else { continue };
+            let fr = Frame::of(2 * k);
+            if let [p] = extra {
+                let (lo, hi) = map.get(&(p[fr.i], p[fr.j])).copied().unwrap_or((p[k], p[k]));
+                let spread = hi.max(p[k]) as i128 - lo.min(p[k]) as i128;
+                dead[k] = mul(spread, self.den as i128)? >= self.num as i128;
+                continue;
+            }
+            let mut local = ColumnMap::default();
+            for p in extra {
+                let key = (p[fr.i], p[fr.j]);
+                let e = local
+                    .entry(key)
+                    .or_insert_with(|| map.get(&key).copied().unwrap_or((p[k], p[k])));
+                e.0 = e.0.min(p[k]);
+                e.1 = e.1.max(p[k]);
+                let spread = mul(e.1 as i128 - e.0 as i128, self.den as i128)?;
+                if spread >= self.num as i128 {
+                    dead[k] = true;
+                    break;
+                }
+            }
+        }
+        Ok(dead)
+    }
+
+    /// Update one orientation's preimage with the points `pts.extra`; `false` if it dies.
+    fn advance(&self, pre: &mut Preimage, fr: &Frame, pts: &Points, mask: u8) -> CoreResult<bool> {
+        // Orientation constraints of new directions: n . d > 0.
+        let new = mask & !pre.dirs;
+        for d in (0..6).filter(|d| new >> d & 1 == 1) {
+            let (axis, sd) = (d / 2, if d % 2 == 0 { 1 } else { -1 });
+            if axis == fr.k {
+                if sd != fr.s {
+                    return Ok(false);
+                }
+                continue;
+            }
+            let (u, v) = if axis == fr.i { (-sd, 0) } else { (0, -sd) };
+            let line = Line {
+                u,
+                v,
+                w: 0,
+                strict: true,
+            };
+            if !pre.clip(line)? {
+                return Ok(false);
+            }
+        }
+        pre.dirs |= mask;
+        // Cached vertices see the new voxels.
+        let nb = pts.base.len();
+        for v in pre.verts.iter_mut().filter(|v| v.cached) {
+            for (e, p) in pts.extra.iter().enumerate() {
+                let val = v.value(fr, p)?;
+                v.include(val, nb + e);
+            }
+        }
+        let (num, den) = (self.num as i128, self.den as i128);
+        loop {
+            for v in pre.verts.iter_mut().filter(|v| !v.cached) {
+                for (n, p) in pts.base.iter().chain(pts.extra).enumerate() {
+                    let val = v.value(fr, p)?;
+                    v.include(val, n);
+                }
+            }
+            let mut cuts = Vec::new();
+            for v in &pre.verts {
+                if mul(den, sub(v.hi, v.lo)?)? > mul(num, v.d)? {
+                    cuts.push(self.pair_line(fr, pts.get(v.arg_hi), pts.get(v.arg_lo))?);
+                }
+            }
+            if cuts.is_empty() {
+                return Ok(true);
+            }
+            for c in cuts {
+                if !pre.clip(c)? {
+                    return Ok(false);
+                }
+            }
+        }
+    }
+
+    /// The closed constraint `f(p) - f(q) <= t`:
+    /// `den dx alpha + den dy beta <= num - den s dz`, `d = p - q`.
+    fn pair_line(&self, fr: &Frame, p: &[i64; 3], q: &[i64; 3]) -> CoreResult<Line> {
+        let den = self.den as i128;
+        let d = |a: usize| p[a] as i128 - q[a] as i128;
+        let u = to_i64(mul(den, d(fr.i))?)?;
+        let v = to_i64(mul(den, d(fr.j))?)?;
+        let w = to_i64(sub(self.num as i128, mul(den * fr.s as i128, d(fr.k))?)?)?;
+        Ok(Line {
+            u,
+            v,
+            w,
+            strict: true,
+        })
+    }
+
+    fn commit(&mut self, pre: [Option<Preimage>; 6], extra: &[[i64; 3]], mask: u8) {
+        self.pre = pre;
+        self.dirs |= mask;
+        self.voxels.extend_from_slice(extra);
+        for k in 0..3 {
+            if self.pre[2 * k].is_none() && self.pre[2 * k + 1].is_none() {
+                self.columns[k] = None;
+                continue;
+            }
+            let Some(map) = self.columns[k].as_mut() else { continue };
+            let fr = Frame::of(2 * k);
+            for p in extra {
+                let e = map.entry((p[fr.i], p[fr.j])).or_insert((p[k], p[k]));
+                e.0 = e.0.min(p[k]);
+                e.1 = e.1.max(p[k]);
+            }
+        }
+    }
+
+    /// Number of orientations (dominant axis and sign) still feasible.
+    pub fn orientations(&self) -> usize {
+        self.pre.iter().flatten().count()
+    }
+
+    /// An integer outward normal `(a, b, c)`, gcd-reduced, strictly inside the (open)
+    /// preimage of some feasible orientation, with the smallest possible dominant component
+    /// (common denominator of `alpha, beta`): for `q = 1, 2, ...` the lattice points
+    /// `(m / q, n / q)` of every preimage are enumerated exactly and tested against all the
+    /// stored points; among those of the first `q` that has one, the nearest to its
+    /// polygon's vertex centroid wins. If none exists up to
+    /// [`SIMPLEST_NORMAL_MAX_DENOMINATOR`], the centroid of three vertices of a preimage
+    /// (an interior point) is returned when it fits `i64`. `None` for an empty recogniser
+    /// (or on arithmetic overflow).
+    ///
+    /// Cost: O(q* (#vertices + candidates) + n) per candidate verified, q* the answer.
+    pub fn simplest_normal(&self) -> Option<[i64; 3]> {
+        self.simplest().ok().flatten()
+    }
+
+    fn simplest(&self) -> CoreResult<Option<[i64; 3]>> {
+        if self.voxels.is_empty() {
+            return Ok(None);
+        }
+        struct Live<'a> {
+            o: usize,
+            pre: &'a Preimage,
+            centre: [f64; 2],
+            swap: bool,
+            range: [f64; 2],
+        }
+        let live: Vec<Live> = self
+            .pre
+            .iter()
+            .enumerate()
+            .filter_map(|(o, p)| p.as_ref().map(|p| (o, p)))
+            .map(|(o, pre)| {
+                let coords: Vec<[f64; 2]> = pre
+                    .verts
+                    .iter()
+                    .map(|v| [v.a as f64 / v.d as f64, v.b as f64 / v.d as f64])
+                    .collect();
+                let n = coords.len() as f64;
+                let centre = [
+                    coords.iter().map(|c| c[0]).sum::<f64>() / n,
+                    coords.iter().map(|c| c[1]).sum::<f64>() / n,
+                ];
+                let ext = |a: usize| {
+                    let lo = coords.iter().map(|c| c[a]).fold(f64::INFINITY, f64::min);
+                    let hi = coords.iter().map(|c| c[a]).fold(f64::NEG_INFINITY, f64::max);
+                    [lo, hi]
+                };
+                let (ea, eb) = (ext(0), ext(1));
+                let swap = eb[1] - eb[0] < ea[1] - ea[0];
+                Live {
+                    o,
+                    pre,
+                    centre,
+                    swap,
+                    range: if swap { eb } else { ea },
+                }
+            })
+            .collect();
+        for q in 1..=SIMPLEST_NORMAL_MAX_DENOMINATOR {
+            let mut best: Option<(f64, usize, i64, i64)> = None;
+            for l in &live {
+                // Cheap float pre-filter: no multiple of 1/q in the outer range.
+                let qf = q as f64;
+                if (qf * l.range[1] + 1e-6).floor() < (qf * l.range[0] - 1e-6).ceil() {
+                    continue;
+                }
+                let mut cands = lattice_points(l.pre, q, l.swap)?;
+                let dist = |&(m, n): &(i64, i64)| {
+                    let (x, y) = (m as f64 / qf - l.centre[0], n as f64 / qf - l.centre[1]);
+                    x * x + y * y
+                };
+                cands.sort_by(|a, b| dist(a).total_cmp(&dist(b)).then(a.cmp(b)));
+                for c in cands {
+                    if self.verify(l.o, c.0, c.1, q)? {
+                        let dc = dist(&c);
+                        if best.is_none_or(|b| dc < b.0) {
+                            best = Some((dc, l.o, c.0, c.1));
+                        }
+                        break;
+                    }
+                }
+            }
+            if let Some((_, o, m, n)) = best {
+                return Ok(Some(Frame::of(o).normal(m, n, q)));
+            }
+        }
+        // Fallback: the centroid of three vertices is interior, hence strictly feasible.
+        for l in &live {
+            let v = &l.pre.verts;
+            let (v0, v1, v2) = (&v[0], &v[1], &v[2]);
+            let d12 = mul(v1.d, v2.d)?;
+            let d02 = mul(v0.d, v2.d)?;
+            let d01 = mul(v0.d, v1.d)?;
+            let a = add(add(mul(v0.a, d12)?, mul(v1.a, d02)?)?, mul(v2.a, d01)?)?;
+            let b = add(add(mul(v0.b, d12)?, mul(v1.b, d02)?)?, mul(v2.b, d01)?)?;
+            let d = mul(3, mul(v0.d, d12)?)?;
+            let g = gcd(gcd(a, b), d);
+            let (m, n, q) = (to_i64(a / g)?, to_i64(b / g)?, to_i64(d / g)?);
+            if self.verify(l.o, m, n, q)? {
+                return Ok(Some(Frame::of(l.o).normal(m, n, q)));
+            }
+        }
+        Ok(None)
+    }
+
+    /// Whether `(alpha, beta) = (m / q, n / q)` in orientation `o` satisfies every
+    /// constraint exactly (thickness over all stored voxels, orientation of all directions).
+    fn verify(&self, o: usize, m: i64, n: i64, q: i64) -> CoreResult<bool> {
+        let fr = Frame::of(o);
+        let mut nrm = [0i128; 3];
+        nrm[fr.i] = m as i128;
+        nrm[fr.j] = n as i128;
+        nrm[fr.k] = (fr.s * q) as i128;
+        let dot = |p: &[i64; 3]| -> CoreResult<i128> {
+            let mut s = 0i128;
+            for a in 0..3 {
+                s = add(s, mul(nrm[a], p[a] as i128)?)?;
+            }
+            Ok(s)
+        };
+        for d in (0..6).filter(|d| self.dirs >> d & 1 == 1) {
+            if dot(&DIRS[d])? <= 0 {
+                return Ok(false);
+            }
+        }
+        let (mut lo, mut hi) = (i128::MAX, i128::MIN);
+        for p in &self.voxels {
+            let g = dot(p)?;
+            lo = lo.min(g);
+            hi = hi.max(g);
+        }
+        Ok(mul(self.den as i128, hi - lo)? < mul(self.num as i128, q as i128)?)
+    }
+
+    /// For the simplest normal `(a, b, c)`: `([a, b, c, mu], bound)` with
+    /// `0 <= a x + b y + c z + mu < bound` for every stored voxel, `mu = -min`, and
+    /// `bound = ceil(t max(|a|, |b|, |c|))`. `None` when `simplest_normal` is `None`.
+    pub fn digital_plane(&self) -> Option<([i64; 4], i64)> {
+        let n = self.simplest_normal()?;
+        let dot = |p: &[i64; 3]| -> Option<i128> {
+            let mut s = 0i128;
+            for a in 0..3 {
+                s = s.checked_add((n[a] as i128).checked_mul(p[a] as i128)?)?;
+            }
+            Some(s)
+        };
+        let mut lo = i128::MAX;
+        let mut hi = i128::MIN;
+        for p in &self.voxels {
+            let g = dot(p)?;
+            lo = lo.min(g);
+            hi = hi.max(g);
+        }
+        let big = n.iter().map(|c| c.unsigned_abs()).max()? as i128;
+        let (num, den) = (self.num as i128, self.den as i128);
+        let bound = (num.checked_mul(big)? + den - 1) / den;
+        if hi - lo >= bound {
+            return None; // cannot happen: the normal was verified against every voxel
+        }
+        let mu = i64::try_from(-lo).ok()?;
+        Some(([n[0], n[1], n[2], mu], i64::try_from(bound).ok()?))
+    }
+
+    /// Check the internal invariants (used in tests): every polygon is convex, CCW, with
+    /// positive area, its vertices are the intersections of consecutive lines, and every
+    /// vertex cache holds the exact min / max over the stored voxels.
+    pub fn check_invariants(&self) -> CoreResult<()> {
+        use std::cmp::Ordering::*;
+        let bad = |what: String| Err(CoreError::Internal(what));
+        for (o, pre) in self.pre.iter().enumerate() {
+            let Some(pre) = pre else { continue };
+            let fr = Frame::of(o);
+            let m = pre.lines.len();
+            if m < 3 || pre.verts.len() != m {
+                return bad(format!("orientation {o}: {m} lines"));
+            }
+            for n in 0..m {
+                let (l1, l2) = (&pre.lines[n], &pre.lines[(n + 1) % m]);
+                let det = l1.u as i128 * l2.v as i128 - l2.u as i128 * l1.v as i128;
+                if det <= 0 {
+                    return bad(format!("orientation {o}: lines {n} not turning CCW"));
+                }
+                let v = &pre.verts[n];
+                let w = Vertex::meet(l1, l2).expect("det > 0");
+                if (v.a, v.b, v.d) != (w.a, w.b, w.d) {
+                    return bad(format!("orientation {o}: vertex {n} is not its lines' meet"));
+                }
+                for (e, l) in pre.lines.iter().enumerate() {
+                    let s = v.side(l)?;
+                    let incident = e == n || e == (n + 1) % m;
+                    if s == Greater || (!incident && s != Less) {
+                        return bad(format!("orientation {o}: vertex {n} vs line {e}: {s:?}"));
+                    }
+                }
+                if self.voxels.is_empty() {
+                    continue;
+                }
+                if !v.cached {
+                    return bad(format!("orientation {o}: vertex {n} uncached"));
+                }
+                let vals = self
+                    .voxels
+                    .iter()
+                    .map(|p| v.value(&fr, p))
+                    .collect::<CoreResult<Vec<_>>>()?;
+                let lo = *vals.iter().min().expect("non-empty");
+                let hi = *vals.iter().max().expect("non-empty");
+                if lo != v.lo || hi != v.hi || vals[v.arg_lo] != lo || vals[v.arg_hi] != hi {
+                    return bad(format!("orientation {o}: vertex {n} cache is wrong"));
+                }
+                if (self.den as i128) * (hi - lo) > (self.num as i128) * v.d {
+                    return bad(format!("orientation {o}: vertex {n} is too thick"));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn dir_mask(points: &[([i64; 3], u8)]) -> CoreResult<u8> {
+    let mut mask = 0u8;
+    for &(_, d) in points {
+        if d >= 6 {
+            return Err(CoreError::InvalidInput(format!(
+                "surfel direction {d} is not in 0..6"
+            )));
+        }
+        mask |= 1 << d;
+    }
+    Ok(mask)
+}
+
+/// All `(m, n)` with `(m / q, n / q)` in the closed square and strictly inside the data
+/// lines of `pre` (exact). `swap`: enumerate `n` in the outer loop (narrower axis).
+fn lattice_points(pre: &Preimage, q: i64, swap: bool) -> CoreResult<Vec<(i64, i64)>> {
+    let q = q as i128;
+    let (mut lo, mut hi) = (i128::MAX, i128::MIN);
+    for v in &pre.verts {
+        let x = mul(if swap { v.b } else { v.a }, q)?;
+        lo = lo.min(-(-x).div_euclid(v.d));
+        hi = hi.max(x.div_euclid(v.d));
+    }
+    let mut out = Vec::new();
+    for m in lo..=hi {
+        let (mut nlo, mut nhi) = (-q, q);
+        for l in &pre.lines {
+            let (co, ci) = if swap { (l.v, l.u) } else { (l.u, l.v) };
+            let mut r = sub(mul(l.w as i128, q)?, mul(co as i128, m)?)?;
+            if l.strict {
+                r -= 1;
+            }
+            match ci.cmp(&0) {
+                std::cmp::Ordering::Greater => nhi = nhi.min(r.div_euclid(ci as i128)),
+                std::cmp::Ordering::Less => nlo = nlo.max(-r.div_euclid(-(ci as i128))),
+                std::cmp::Ordering::Equal => {
+                    if r < 0 {
+                        nhi = nlo - 1;
+                    }
+                }
+            }
+            if nlo > nhi {
+                break;
+            }
+        }
+        for n in nlo..=nhi {
+            let (m, n) = (m as i64, n as i64);
+            out.push(if swap { (n, m) } else { (m, n) });
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// splitmix64: a small deterministic generator for the tests.
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^ (z >> 31)
+        }
+        /// Uniform in `lo..=hi`.
+        fn range(&mut self, lo: i64, hi: i64) -> i64 {
+            lo + (self.next() % (hi - lo + 1) as u64) as i64
+        }
+        fn shuffle<T>(&mut self, v: &mut [T]) {
+            for n in (1..v.len()).rev() {
+                let m = self.range(0, n as i64) as usize;
+                v.swap(n, m);
+            }
+        }
+    }
+
+    fn dot(n: &[i64; 3], p: &[i64; 3]) -> i64 {
+        n[0] * p[0] + n[1] * p[1] + n[2] * p[2]
+    }
+
+    /// Directions `d` with `n . d > 0`.
+    fn outward_dirs(n: &[i64; 3]) -> Vec<u8> {
+        (0..6u8).filter(|&d| dot(n, &DIRS[d as usize]) > 0).collect()
+    }
+
+    /// Map a point given with the dominant axis last to the dominant axis `k`.
+    fn to_axis(p: [i64; 3], k: usize) -> [i64; 3] {
+        match k {
+            0 => [p[2], p[0], p[1]],
+            1 => [p[0], p[2], p[1]],
+            _ => p,
+        }
+    }
+
+    /// A random naive plane `0 <= n.p + mu < |n|_inf` (dominant component strictly
+    /// largest) and its voxels over a `size x size` patch, each with an outward direction.
+    fn random_plane(rng: &mut Rng, size: i64) -> ([i64; 3], Vec<([i64; 3], u8)>) {
+        let c = rng.range(2, 9);
+        let (a, b) = (rng.range(1 - c, c - 1), rng.range(1 - c, c - 1));
+        let c = if rng.next() % 2 == 0 { c } else { -c };
+        let mu = rng.range(-50, 50);
+        let (x0, y0) = (rng.range(-20, 20), rng.range(-20, 20));
+        let k = rng.range(0, 2) as usize;
+        let n = to_axis([a, b, c], k);
+        let dirs = outward_dirs(&n);
+        let mut pts = Vec::new();
+        for x in x0..x0 + size {
+            for y in y0..y0 + size {
+                // z with 0 <= a x + b y + c z + mu < |c|.
+                let r = a * x + b * y + mu;
+                let z = if c > 0 {
+                    (-r).div_euclid(c) + ((-r).rem_euclid(c) != 0) as i64
+                } else {
+                    r.div_euclid(-c)
+                };
+                let p = to_axis([x, y, z], k);
+                let v = dot(&n, &p) + mu;
+                assert!(0 <= v && v < c.abs(), "bad test plane");
+                let d = dirs[rng.range(0, dirs.len() as i64 - 1) as usize];
+                pts.push((p, d));
+            }
+        }
+        (n, pts)
+    }
+
+    fn check_digital(rec: &PlaneRecognizer, pts: &[([i64; 3], u8)]) {
+        let ([a, b, c, mu], bound) = rec.digital_plane().expect("a digital plane");
+        let big = a.abs().max(b.abs()).max(c.abs());
+        let t = (rec.num as i64 * big + rec.den as i64 - 1) / rec.den as i64;
+        assert_eq!(bound, t);
+        let mut lo = i64::MAX;
+        for (p, d) in pts {
+            let v = dot(&[a, b, c], p) + mu;
+            assert!(0 <= v && v < bound, "voxel {p:?} gives {v} outside [0, {bound})");
+            assert!(dot(&[a, b, c], &DIRS[*d as usize]) > 0, "normal not outward");
+            lo = lo.min(v);
+        }
+        assert_eq!(lo, 0, "mu is not -min");
+    }
+
+    #[test]
+    fn random_naive_planes_are_accepted() {
+        let mut rng = Rng(1);
+        for _ in 0..150 {
+            let (n, mut pts) = random_plane(&mut rng, 10);
+            rng.shuffle(&mut pts);
+            let mut rec = PlaneRecognizer::new(1, 1);
+            for (e, &(p, d)) in pts.iter().enumerate() {
+                assert!(rec.extend(p, d).unwrap(), "voxel {e} of plane {n:?} rejected");
+                if e % 17 == 0 {
+                    rec.check_invariants().unwrap();
+                }
+            }
+            rec.check_invariants().unwrap();
+            assert_eq!(rec.len(), pts.len());
+            check_digital(&rec, &pts);
+            // The generating normal is in the preimage, so the simplest one is no bigger.
+            let s = rec.simplest_normal().unwrap();
+            let big = |v: &[i64; 3]| v.iter().map(|c| c.abs()).max().unwrap();
+            assert!(big(&s) <= big(&n), "{s:?} is not simpler than {n:?}");
+            // All at once gives the same answer.
+            let mut many = PlaneRecognizer::new(1, 1);
+            assert!(many.extend_many(&pts).unwrap());
+            many.check_invariants().unwrap();
+            assert_eq!(many.simplest_normal(), Some(s));
+        }
+    }
+
+    #[test]
+    fn moving_a_voxel_by_two_is_rejected_and_changes_nothing() {
+        let mut rng = Rng(2);
+        for _ in 0..60 {
+            let (n, pts) = random_plane(&mut rng, 12);
+            let k = (0..3).max_by_key(|&a| n[a].abs()).unwrap();
+            // An interior voxel of the patch.
+            let pick = 12 * rng.range(2, 9) as usize + rng.range(2, 9) as usize;
+            let mut rec = PlaneRecognizer::new(1, 1);
+            let rest: Vec<_> = (0..pts.len()).filter(|&e| e != pick).map(|e| pts[e]).collect();
+            assert!(rec.extend_many(&rest).unwrap());
+            let before = rec.clone();
+            let (p, d) = pts[pick];
+            for delta in [-2, 2] {
+                let mut q = p;
+                q[k] += delta;
+                assert!(!rec.is_extendable(q, d).unwrap());
+                assert!(!rec.extend(q, d).unwrap(), "moved voxel accepted for {n:?}");
+                assert_eq!(rec, before, "a rejected extend changed the state");
+                assert_eq!(rec.simplest_normal(), before.simplest_normal());
+                let mut batch = rest[..5].to_vec();
+                batch.push((q, d));
+                assert!(!rec.extend_many(&batch).unwrap());
+                assert_eq!(rec, before, "a rejected extend_many changed the state");
+            }
+            assert!(rec.is_extendable(p, d).unwrap());
+            assert!(rec.extend(p, d).unwrap());
+            rec.check_invariants().unwrap();
+        }
+    }
+
+    // ---- brute-force oracle --------------------------------------------------------
+
+    /// `u x + v y <= w` (or `<` when strict) on rationals.
+    type OLine = (i128, i128, i128, bool);
+
+    /// Exact feasibility of orientation `o` by vertex enumeration of the arrangement: the
+    /// closed region's vertices are intersections of constraint lines; the open preimage
+    /// is non-empty iff three non-collinear such vertices exist and their centroid
+    /// satisfies every strict constraint.
+    fn oracle_orientation(pts: &[([i64; 3], u8)], o: usize, num: i128, den: i128) -> bool {
+        let fr = Frame::of(o);
+        let s = fr.s as i128;
+        let mut lines: Vec<OLine> = vec![
+            (1, 0, 1, false),
+            (-1, 0, 1, false),
+            (0, 1, 1, false),
+            (0, -1, 1, false),
+        ];
+        for &(_, d) in pts {
+            let e = DIRS[d as usize];
+            let (ei, ej, ek) = (e[fr.i] as i128, e[fr.j] as i128, e[fr.k] as i128);
+            if ei == 0 && ej == 0 {
+                if ek * s <= 0 {
+                    return false;
+                }
+            } else {
+                lines.push((-ei, -ej, 0, true));
+            }
+        }
+        for (p, _) in pts {
+            for (q, _) in pts {
+                let dx = (p[fr.i] - q[fr.i]) as i128;
+                let dy = (p[fr.j] - q[fr.j]) as i128;
+                let dz = (p[fr.k] - q[fr.k]) as i128;
+                if dx == 0 && dy == 0 {
+                    if den * dz.abs() >= num {
+                        return false;
+                    }
+                    continue;
+                }
+                lines.push((den * dx, den * dy, num - den * s * dz, true));
+            }
+        }
+        lines.sort();
+        lines.dedup();
+        let holds = |l: &OLine, x: i128, y: i128, d: i128, strict: bool| {
+            let v = l.0 * x + l.1 * y;
+            if strict && l.3 {
+                v < l.2 * d
+            } else {
+                v <= l.2 * d
+            }
+        };
+        let mut verts: Vec<(i128, i128, i128)> = Vec::new();
+        for (n, l1) in lines.iter().enumerate() {
+            for l2 in &lines[n + 1..] {
+                let mut d = l1.0 * l2.1 - l2.0 * l1.1;
+                if d == 0 {
+                    continue;
+                }
+                let mut x = l1.2 * l2.1 - l2.2 * l1.1;
+                let mut y = l1.0 * l2.2 - l2.0 * l1.2;
+                if d < 0 {
+                    (d, x, y) = (-d, -x, -y);
+                }
+                let g = gcd(gcd(x, y), d);
+                let v = (x / g, y / g, d / g);
+                if lines.iter().all(|l| holds(l, v.0, v.1, v.2, false)) {
+                    verts.push(v);
+                }
+            }
+        }
+        verts.sort();
+        verts.dedup();
+        let m = verts.len();
+        for a in 0..m {
+            for b in a + 1..m {
+                for c in b + 1..m {
+                    let (p, q, r) = (verts[a], verts[b], verts[c]);
+                    let cross = (q.0 * p.2 - p.0 * q.2) * (r.1 * p.2 - p.1 * r.2)
+                        - (q.1 * p.2 - p.1 * q.2) * (r.0 * p.2 - p.0 * r.2);
+                    if cross == 0 {
+                        continue;
+                    }
+                    let d = 3 * p.2 * q.2 * r.2;
+                    let x = p.0 * q.2 * r.2 + q.0 * p.2 * r.2 + r.0 * p.2 * q.2;
+                    let y = p.1 * q.2 * r.2 + q.1 * p.2 * r.2 + r.1 * p.2 * q.2;
+                    assert!(
+                        lines.iter().all(|l| holds(l, x, y, d, true)),
+                        "positive area but the centroid is not strictly feasible"
+                    );
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// Whether the integer normal `n` satisfies both constraints exactly.
+    fn normal_ok(pts: &[([i64; 3], u8)], n: &[i64; 3], num: i64, den: i64) -> bool {
+        let big = n.iter().map(|c| c.abs()).max().unwrap();
+        if big == 0 || pts.iter().any(|(_, d)| dot(n, &DIRS[*d as usize]) <= 0) {
+            return false;
+        }
+        let vals: Vec<i64> = pts.iter().map(|(p, _)| dot(n, p)).collect();
+        let spread = vals.iter().max().unwrap() - vals.iter().min().unwrap();
+        den * spread < num * big
+    }
+
+    #[test]
+    fn agrees_with_a_brute_force_oracle() {
+        let mut rng = Rng(3);
+        let mut accepted_total = 0;
+        let mut rejected_total = 0;
+        for trial in 0..400 {
+            let (num, den) = [(1, 1), (1, 1), (2, 1), (3, 2)][trial % 4];
+            // Points near a random plane, perturbed, with mostly outward directions.
+            let n = [rng.range(-3, 3), rng.range(-3, 3), rng.range(-3, 3)];
+            let n = if n == [0, 0, 0] { [0, 0, 1] } else { n };
+            let out = outward_dirs(&n);
+            let mut rec = PlaneRecognizer::new(num, den);
+            let mut set: Vec<([i64; 3], u8)> = Vec::new();
+            for _ in 0..7 {
+                let p = [rng.range(0, 3), rng.range(0, 3), rng.range(0, 3)];
+                let d = if rng.next() % 5 == 0 {
+                    rng.range(0, 5) as u8
+                } else {
+                    out[rng.range(0, out.len() as i64 - 1) as usize]
+                };
+                let mut with = set.clone();
+                with.push((p, d));
+                let feas: Vec<bool> = (0..6)
+                    .map(|o| oracle_orientation(&with, o, num as i128, den as i128))
+                    .collect();
+                let expect = feas.iter().any(|&f| f);
+                assert_eq!(rec.is_extendable(p, d).unwrap(), expect, "{with:?} t={num}/{den}");
+                let before = rec.clone();
+                assert_eq!(rec.extend(p, d).unwrap(), expect, "{with:?}");
+                if expect {
+                    accepted_total += 1;
+                    set = with;
+                    for (o, f) in feas.iter().enumerate() {
+                        assert_eq!(rec.pre[o].is_some(), *f, "orientation {o} of {set:?}");
+                    }
+                    rec.check_invariants().unwrap();
+                } else {
+                    rejected_total += 1;
+                    assert_eq!(rec, before);
+                }
+            }
+            // The simplest normal is valid and no normal with a smaller dominant
+            // component is (brute force over all small integer vectors).
+            let s = rec.simplest_normal().unwrap();
+            assert!(normal_ok(&set, &s, num as i64, den as i64), "{s:?} for {set:?}");
+            let big = s.iter().map(|c| c.abs()).max().unwrap();
+            assert!(big <= 30, "unexpectedly complex normal {s:?} for {set:?}, t={num}/{den}");
+            let r = big - 1;
+            for a in -r..=r {
+                for b in -r..=r {
+                    for c in -r..=r {
+                        assert!(
+                            !normal_ok(&set, &[a, b, c], num as i64, den as i64),
+                            "{:?} is simpler than {s:?} for {set:?}",
+                            [a, b, c]
+                        );
+                    }
+                }
+            }
+            check_digital(&rec, &set);
+        }
+        assert!(accepted_total > 300 && rejected_total > 300, "{accepted_total} {rejected_total}");
+    }
+
+    fn patch(f: impl Fn(i64, i64) -> [i64; 3], dirs: &[u8]) -> Vec<([i64; 3], u8)> {
+        let mut pts = Vec::new();
+        for u in 0..9 {
+            for v in 0..9 {
+                for &d in dirs {
+                    pts.push((f(u, v), d));
+                }
+            }
+        }
+        pts
+    }
+
+    fn normal_of(pts: &[([i64; 3], u8)], num: u32, den: u32) -> Option<[i64; 3]> {
+        let mut rec = PlaneRecognizer::new(num, den);
+        for &(p, d) in pts {
+            if !rec.extend(p, d).unwrap() {
+                return None;
+            }
+        }
+        rec.check_invariants().unwrap();
+        check_digital(&rec, pts);
+        rec.simplest_normal()
+    }
+
+    #[test]
+    fn axis_planes_give_unit_normals() {
+        let z = patch(|u, v| [u + 3, v - 2, 7], &[4]);
+        assert_eq!(normal_of(&z, 1, 1), Some([0, 0, 1]));
+        let mz = patch(|u, v| [u, v, -4], &[5]);
+        assert_eq!(normal_of(&mz, 1, 1), Some([0, 0, -1]));
+        let x = patch(|u, v| [5, u, v], &[0]);
+        assert_eq!(normal_of(&x, 1, 1), Some([1, 0, 0]));
+        let my = patch(|u, v| [u, 1, v], &[3]);
+        assert_eq!(normal_of(&my, 1, 1), Some([0, -1, 0]));
+        // Also with the thicker plane.
+        assert_eq!(normal_of(&x, 2, 1), Some([1, 0, 0]));
+    }
+
+    #[test]
+    fn chamfers_give_45_degree_normals() {
+        // x + z = 4, surfels +x and +z (a staircase).
+        let xz = patch(|u, v| [u, v, 4 - u], &[0, 4]);
+        assert_eq!(normal_of(&xz, 1, 1), Some([1, 0, 1]));
+        // -y + z = 0 with surfels -y and +z.
+        let yz = patch(|u, v| [v, u, u], &[3, 4]);
+        assert_eq!(normal_of(&yz, 1, 1), Some([0, -1, 1]));
+        // x - y = 2 with surfels +x and -y.
+        let xy = patch(|u, v| [u, u - 2, v], &[0, 3]);
+        assert_eq!(normal_of(&xy, 1, 1), Some([1, -1, 0]));
+        // x + y + z = 0: the corner of the square.
+        let mut diag = Vec::new();
+        for x in -4..5 {
+            for y in -4..5 {
+                for d in [0, 2, 4] {
+                    diag.push(([x, y, -x - y], d));
+                }
+            }
+        }
+        assert_eq!(normal_of(&diag, 1, 1), Some([1, 1, 1]));
+    }
+
+    #[test]
+    fn thickness_two_accepts_what_naive_rejects() {
+        // A flat patch with a second layer on some columns (|dz| = 1).
+        let mut pts = patch(|u, v| [u, v, 0], &[4]);
+        pts.extend(patch(|u, v| [u, v, 1], &[4]).into_iter().step_by(3));
+        assert_eq!(normal_of(&pts, 1, 1), None);
+        assert_eq!(normal_of(&pts, 2, 1), Some([0, 0, 1]));
+        assert_eq!(normal_of(&pts, 3, 2), Some([0, 0, 1]));
+        // |dz| = 2 is exactly t = 2: rejected (the thickness is strict).
+        let mut three = pts.clone();
+        three.push(([4, 4, 2], 4));
+        three.push(([4, 4, 1], 4));
+        assert_eq!(normal_of(&three, 2, 1), None);
+        assert_eq!(normal_of(&three, 5, 2), Some([0, 0, 1]));
+        // Naive, two voxels in one column: the equality case W == 1 everywhere for the
+        // z orientations (the x and y ones die on the 3 x 3 base).
+        let mut two: Vec<_> = (0..9).map(|e| ([e % 3, e / 3, 0], 4)).collect();
+        assert_eq!(normal_of(&two, 1, 1), Some([0, 0, 1]));
+        two.push(([1, 1, 1], 4));
+        assert_eq!(normal_of(&two, 1, 1), None);
+        // Without the base, x-dominant planes such as 2x + z do contain the column.
+        let column = [([0, 0, 0], 4), ([0, 0, 1], 4)];
+        let n = normal_of(&column, 1, 1).unwrap();
+        assert!(n[2] > 0 && n[2].abs() < n[0].abs().max(n[1].abs()), "{n:?}");
+    }
+
+    #[test]
+    fn contradicting_directions_are_rejected() {
+        let mut rec = PlaneRecognizer::new(1, 1);
+        assert!(rec.extend([0, 0, 0], 4).unwrap());
+        let before = rec.clone();
+        assert!(!rec.extend([3, 0, 0], 5).unwrap());
+        assert_eq!(rec, before);
+        assert!(!rec.extend([0, 0, 0], 5).unwrap());
+        // +x then -x on a flat +z patch: the second one contradicts the first.
+        let mut rec = PlaneRecognizer::new(1, 1);
+        assert!(rec.extend_many(&patch(|u, v| [u, v, 0], &[4])).unwrap());
+        assert!(rec.extend([8, 3, 0], 0).unwrap());
+        assert_eq!(rec.simplest_normal().map(|n| n[0] > 0), Some(true));
+        assert!(!rec.extend([0, 3, 0], 1).unwrap());
+        assert!(rec.extend([0, 3, 0], 4).unwrap());
+        rec.check_invariants().unwrap();
+        assert!(matches!(rec.extend([0, 0, 0], 9), Err(CoreError::InvalidInput(_))));
+    }
+
+    #[test]
+    fn huge_coordinates_report_overflow_instead_of_wrapping() {
+        let mut rec = PlaneRecognizer::new(1, 1);
+        assert!(rec.extend([i64::MAX - 5, 0, 0], 4).unwrap());
+        let before = rec.clone();
+        let r = rec.extend([i64::MIN + 5, 1, 0], 4);
+        assert_eq!(r, Err(CoreError::Overflow("digital plane recognition")));
+        assert_eq!(rec, before);
+        // Large but safe coordinates work exactly.
+        let big = 1i64 << 38;
+        let pts = patch(|u, v| [big + u, -big + v, big - u], &[0, 4]);
+        assert_eq!(normal_of(&pts, 1, 1), Some([1, 0, 1]));
+    }
+}

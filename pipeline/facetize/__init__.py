@@ -1,21 +1,48 @@
-"""facetize: turn solids, meshes and voxel scans into light, exact, planar CAD parts."""
+"""facetize: turn solids, meshes and voxel scans into light, exact, planar CAD parts.
+
+The pipeline is one function per stage over plain types::
+
+    load / mesh_of -> Mesh -> voxelise -> VoxelGrid -> surfels -> Surfels
+        -> segment_planes -> Segmentation -> build_facets -> FacetModel
+        -> to_shape -> solid -> export
+
+and `simplify` chains them. Importing facetize loads no CAD kernel.
+"""
 
 from __future__ import annotations
 
-from .errors import InternalError, FacetizeError, InputError, OutputError, ResourceError
+from ._version import __version__
+from .brep import mesh_of, to_shape
+from .errors import FacetizeError, InputError, InternalError, OutputError, ResourceError
+from .export import export
+from .facet import build_facets
+from .io import load
+from .segment import segment_planes
+from .simplify import Result, simplify
+from .surface import surfels
 from .types import FacetModel, Mesh, Segmentation, Surfels, VoxelGrid
-
-__version__ = "0.1.0"
+from .voxel import voxelise
 
 __all__ = [
-    "InternalError",
+    "__version__",
     "FacetModel",
     "FacetizeError",
     "InputError",
+    "InternalError",
     "Mesh",
     "OutputError",
     "ResourceError",
+    "Result",
     "Segmentation",
     "Surfels",
     "VoxelGrid",
+    "build_facets",
+    "export",
+    "load",
+    "mesh_of",
+    "segment_planes",
+    "simplify",
+    "surfels",
+    "to_shape",
+    "voxelise",
 ]

@@ -11,7 +11,7 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import NoReturn
 
-from . import __version__
+from ._version import __version__
 from .errors import FacetizeError, InputError
 
 log = logging.getLogger("facetize")

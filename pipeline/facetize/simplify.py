@@ -12,7 +12,7 @@ from typing import Any, Union
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .errors import FacetizeError, InputError, named
 from .facet import build_facets
 from .progress import StageProgress

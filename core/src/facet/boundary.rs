@@ -1,0 +1,327 @@
+//! The boundary between inside and outside cells: kept 2-faces, merged per plane into
+//! maximal polygons with holes, collinear vertices removed, watertightness checked.
+
+use std::cmp::Ordering;
+use std::collections::{BTreeMap, HashMap, HashSet};
+
+use crate::error::{CoreError, CoreResult};
+
+use super::arrangement::{bits, facet_key, Cell};
+use super::exact::{cross, dot, normal, Vec3, Vertices};
+
+fn internal(msg: impl Into<String>) -> CoreError {
+    CoreError::Internal(format!("facet boundary: {}", msg.into()))
+}
+
+/// A face of the model: loops of vertex indices (outer first, counter-clockwise seen from
+/// outside, then holes), on plane `plane` (a distinct-plane index) with outward normal
+/// `orient * (a, b, c)`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(super) struct Face {
+    pub loops: Vec<Vec<u32>>,
+    pub plane: usize,
+    pub orient: i8,
+}
+
+/// The facet of `cell` on plane `q` as a loop counter-clockwise seen from outside the cell.
+pub(super) fn facet_loop(
+    cell: &Cell,
+    q: usize,
+    planes: &[[i64; 4]],
+    vt: &Vertices,
+) -> CoreResult<Vec<u32>> {
+    let vs: Vec<u32> = cell
+        .verts
+        .iter()
+        .copied()
+        .filter(|&v| vt.on(v, q))
+        .collect();
+    let n = vs.len();
+    if n < 3 {
+        return Err(internal("a facet with fewer than 3 vertices"));
+    }
+    // Two vertices of the facet are adjacent iff they share a second cell plane.
+    let mut nb = vec![Vec::with_capacity(2); n];
+    for a in 0..n {
+        for b in a + 1..n {
+            let common = vt.zero[vs[a] as usize] & vt.zero[vs[b] as usize] & cell.planes;
+            if common.count_ones() >= 2 {
+                nb[a].push(b);
+                nb[b].push(a);
+            }
+        }
+    }
+    if nb.iter().any(|l| l.len() != 2) {
+        return Err(internal("a facet is not a simple cycle"));
+    }
+    let mut order = Vec::with_capacity(n);
+    let (mut prev, mut cur) = (usize::MAX, 0usize);
+    for _ in 0..n {
+        order.push(vs[cur]);
+        let next = if nb[cur][0] != prev {
+            nb[cur][0]
+        } else {
+            nb[cur][1]
+        };
+        prev = cur;
+        cur = next;
+    }
+    if cur != 0 {
+        return Err(internal("a facet cycle does not close"));
+    }
+    // Orient: the facet lies on the cell's side of the second plane r of edge u -> v; seen
+    // from the outward normal m = -side_q n_q, the facet is on the left: (m x d) . s_r n_r > 0.
+    let (u, v) = (order[0], order[1]);
+    let others = vt.zero[u as usize] & vt.zero[v as usize] & cell.planes & !(1u128 << q);
+    if others == 0 {
+        return Err(internal("a facet edge on a single cell plane"));
+    }
+    let r = others.trailing_zeros() as usize;
+    let m = normal(&planes[q]).map(|x| -x * cell.side_of(q) as i128);
+    let d = vt.edge_dir(u, v, q, planes)?;
+    let left = dot(&cross(&m, &d)?, &normal(&planes[r]))? * cell.side_of(r) as i128;
+    match left.cmp(&0) {
+        Ordering::Greater => {}
+        Ordering::Less => order.reverse(),
+        Ordering::Equal => return Err(internal("a degenerate facet edge")),
+    }
+    Ok(order)
+}
+
+/// Compare the counter-clockwise angles (seen from `m`) from `b` to `d1` and to `d2`.
+fn cmp_angle(b: &Vec3, d1: &Vec3, d2: &Vec3, m: &Vec3) -> CoreResult<Ordering> {
+    let half = |d: &Vec3| -> CoreResult<u8> {
+        let c = dot(&cross(b, d)?, m)?;
+        Ok(if c > 0 || (c == 0 && dot(b, d)? > 0) {
+            0
+        } else {
+            1
+        })
+    };
+    let (h1, h2) = (half(d1)?, half(d2)?);
+    if h1 != h2 {
+        return Ok(h1.cmp(&h2));
+    }
+    // Same half-turn: d1 comes first iff d2 is counter-clockwise of d1.
+    Ok(0.cmp(&dot(&cross(d1, d2)?, m)?))
+}
+
+struct UnionFind(Vec<usize>);
+
+impl UnionFind {
+    fn find(&mut self, mut a: usize) -> usize {
+        while self.0[a] != a {
+            self.0[a] = self.0[self.0[a]];
+            a = self.0[a];
+        }
+        a
+    }
+    fn union(&mut self, a: usize, b: usize) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            self.0[ra.max(rb)] = ra.min(rb);
+        }
+    }
+}
+
+/// Merge the polygons of one plane and orientation (outward normal `m`) into faces.
+fn merge_group(
+    q: usize,
+    orient: i8,
+    polys: &[Vec<u32>],
+    planes: &[[i64; 4]],
+    vt: &Vertices,
+) -> CoreResult<Vec<Face>> {
+    let m = normal(&planes[q]).map(|x| x * orient as i128);
+    let mut uf = UnionFind((0..polys.len()).collect());
+    let mut open: HashMap<(u32, u32), usize> = HashMap::new();
+    for (pi, poly) in polys.iter().enumerate() {
+        for (n, &a) in poly.iter().enumerate() {
+            let b = poly[(n + 1) % poly.len()];
+            if let Some(pj) = open.remove(&(b, a)) {
+                uf.union(pi, pj);
+            } else if open.insert((a, b), pi).is_some() {
+                return Err(internal("two coplanar faces share a directed edge"));
+            }
+        }
+    }
+    let mut edges: Vec<((u32, u32), usize)> = open.into_iter().collect();
+    edges.sort_unstable();
+    let mut out: HashMap<u32, Vec<usize>> = HashMap::new();
+    let mut dirs = Vec::with_capacity(edges.len());
+    for (e, &((a, b), _)) in edges.iter().enumerate() {
+        out.entry(a).or_default().push(e);
+        dirs.push(vt.edge_dir(a, b, q, planes)?);
+    }
+    // Trace loops with the region on the left; at a vertex with several outgoing edges take
+    // the first clockwise from the reversed incoming edge (the sharpest left turn), which
+    // keeps each region corner with its own loop, so loops touch but never cross.
+    let mut used = vec![false; edges.len()];
+    let mut loops: BTreeMap<usize, Vec<(Vec<u32>, f64)>> = BTreeMap::new();
+    for start in 0..edges.len() {
+        if used[start] {
+            continue;
+        }
+        let comp = uf.find(edges[start].1);
+        let mut lp = Vec::new();
+        let mut cur = start;
+        loop {
+            used[cur] = true;
+            lp.push(edges[cur].0 .0);
+            if uf.find(edges[cur].1) != comp {
+                return Err(internal("a boundary loop spans two regions"));
+            }
+            let cands = out
+                .get(&edges[cur].0 .1)
+                .ok_or_else(|| internal("a boundary edge leads to a dead end"))?;
+            let mut next = cands[0];
+            if cands.len() > 1 {
+                let back = dirs[cur].map(|x| -x);
+                for &c in &cands[1..] {
+                    if cmp_angle(&back, &dirs[c], &dirs[next], &m)? == Ordering::Greater {
+                        next = c;
+                    }
+                }
+            }
+            if next == start {
+                break;
+            }
+            if used[next] {
+                return Err(internal("boundary loops cross"));
+            }
+            cur = next;
+        }
+        let area = signed_area(&lp, vt, &m);
+        loops.entry(comp).or_default().push((lp, area));
+    }
+    let mut faces = Vec::with_capacity(loops.len());
+    for (_, mut ls) in loops {
+        // Exactly one loop per region winds positively (its outer boundary, possibly with
+        // holes pinched onto it); the largest signed area is the robust way to find it.
+        let outer = (0..ls.len())
+            .max_by(|&a, &b| ls[a].1.total_cmp(&ls[b].1))
+            .expect("a region has a loop");
+        let first = ls.swap_remove(outer);
+        let mut face = vec![first.0];
+        face.extend(ls.into_iter().map(|l| l.0));
+        faces.push(Face {
+            loops: face,
+            plane: q,
+            orient,
+        });
+    }
+    Ok(faces)
+}
+
+fn signed_area(lp: &[u32], vt: &Vertices, m: &Vec3) -> f64 {
+    let mf = m.map(|x| x as f64);
+    let p0 = vt.approx[lp[0] as usize];
+    let mut s = 0.0;
+    for w in lp[1..].windows(2) {
+        let (a, b) = (vt.approx[w[0] as usize], vt.approx[w[1] as usize]);
+        let u = [a[0] - p0[0], a[1] - p0[1], a[2] - p0[2]];
+        let v = [b[0] - p0[0], b[1] - p0[1], b[2] - p0[2]];
+        s += (u[1] * v[2] - u[2] * v[1]) * mf[0]
+            + (u[2] * v[0] - u[0] * v[2]) * mf[1]
+            + (u[0] * v[1] - u[1] * v[0]) * mf[2];
+    }
+    s
+}
+
+/// The faces between inside and outside cells, merged into maximal polygons per plane.
+pub(super) fn extract(
+    cells: &[Cell],
+    inside: &[bool],
+    planes: &[[i64; 4]],
+    vt: &Vertices,
+) -> CoreResult<Vec<Face>> {
+    // Every 2-face is a facet of both cells beside it with the same vertex set; one held by a
+    // single inside cell separates it from an outside cell (or the box's outside).
+    let mut held: HashMap<(u8, Vec<u32>), (u32, usize)> = HashMap::new();
+    for (ci, cell) in cells.iter().enumerate().filter(|&(ci, _)| inside[ci]) {
+        for q in bits(cell.planes) {
+            let e = held
+                .entry((q as u8, facet_key(cell, q, vt)))
+                .or_insert((0, ci));
+            e.0 += 1;
+        }
+    }
+    let mut kept: Vec<(u8, usize)> = held
+        .into_iter()
+        .filter(|(_, (count, _))| *count == 1)
+        .map(|((q, _), (_, ci))| (q, ci))
+        .collect();
+    kept.sort_unstable();
+    let mut groups: BTreeMap<(usize, i8), Vec<Vec<u32>>> = BTreeMap::new();
+    for (q, ci) in kept {
+        let q = q as usize;
+        let cell = &cells[ci];
+        groups
+            .entry((q, -cell.side_of(q)))
+            .or_default()
+            .push(facet_loop(cell, q, planes, vt)?);
+    }
+    let mut faces = Vec::new();
+    for ((q, orient), polys) in groups {
+        faces.extend(merge_group(q, orient, &polys, planes, vt)?);
+    }
+    Ok(faces)
+}
+
+/// Drop every vertex with exactly two incident edges (the middle of a straight edge) from
+/// the loops using it.
+pub(super) fn remove_collinear(faces: &mut [Face], nverts: usize) -> CoreResult<()> {
+    let mut edges = HashSet::new();
+    for lp in faces.iter().flat_map(|f| &f.loops) {
+        for (n, &a) in lp.iter().enumerate() {
+            let b = lp[(n + 1) % lp.len()];
+            edges.insert((a.min(b), a.max(b)));
+        }
+    }
+    let mut degree = vec![0u32; nverts];
+    for (a, b) in edges {
+        degree[a as usize] += 1;
+        degree[b as usize] += 1;
+    }
+    for lp in faces.iter_mut().flat_map(|f| f.loops.iter_mut()) {
+        lp.retain(|&v| degree[v as usize] != 2);
+        if lp.len() < 3 {
+            return Err(internal("a loop collapsed under collinear-vertex removal"));
+        }
+    }
+    Ok(())
+}
+
+/// Every undirected edge must be used by exactly two loops, once in each direction. An edge
+/// used `2k > 2` times, balanced, is a non-manifold edge of the labelled cells (two inside
+/// cells meeting only along an edge): reported as invalid input, not a bug.
+pub(super) fn check_watertight(faces: &[Face], vt: &Vertices) -> CoreResult<()> {
+    let mut count: HashMap<(u32, u32), u32> = HashMap::new();
+    for lp in faces.iter().flat_map(|f| &f.loops) {
+        for (n, &a) in lp.iter().enumerate() {
+            let b = lp[(n + 1) % lp.len()];
+            if a == b {
+                return Err(internal("a loop repeats a vertex consecutively"));
+            }
+            *count.entry((a, b)).or_default() += 1;
+        }
+    }
+    for (&(a, b), &f) in &count {
+        let r = count.get(&(b, a)).copied().unwrap_or(0);
+        if f == 1 && r == 1 {
+            continue;
+        }
+        if f == r {
+            let (p, q) = (vt.approx[a as usize], vt.approx[b as usize]);
+            return Err(CoreError::InvalidInput(format!(
+                "the labelled cells meet along a non-manifold edge {p:?} - {q:?} \
+                 (used by {} faces); the solid is not a manifold there",
+                2 * f
+            )));
+        }
+        return Err(internal(format!(
+            "the model is not watertight at edge {a}-{b} ({f} vs {r} uses)"
+        )));
+    }
+    Ok(())
+}

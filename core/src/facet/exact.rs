@@ -1,0 +1,260 @@
+//! Exact integer kernel of the facet stage: canonical planes, checked `i128` arithmetic,
+//! three-plane intersections (Cramer's rule) and the shared table of arrangement vertices.
+//!
+//! Integer ranges (doubled grid coordinates): with plane coefficients `|a|, |b|, |c| <= 2^20`
+//! and `|d| <= 2^34`, a vertex has `W = det <= 6 * 2^60 < 2^63` and `|X|, |Y|, |Z| < 2^77`,
+//! and evaluating a plane at a vertex stays below `2^99`. Every operation is checked, so
+//! larger inputs fail with [`CoreError::Overflow`] instead of wrapping.
+
+use std::collections::HashMap;
+
+use crate::error::{CoreError, CoreResult};
+
+const OVERFLOW: CoreError = CoreError::Overflow("facet arrangement");
+
+#[inline]
+pub(super) fn mul(a: i128, b: i128) -> CoreResult<i128> {
+    a.checked_mul(b).ok_or(OVERFLOW)
+}
+
+#[inline]
+pub(super) fn add(a: i128, b: i128) -> CoreResult<i128> {
+    a.checked_add(b).ok_or(OVERFLOW)
+}
+
+#[inline]
+pub(super) fn sub(a: i128, b: i128) -> CoreResult<i128> {
+    a.checked_sub(b).ok_or(OVERFLOW)
+}
+
+pub(super) fn gcd(mut a: u128, mut b: u128) -> u128 {
+    while b != 0 {
+        let t = a % b;
+        a = b;
+        b = t;
+    }
+    a
+}
+
+pub(super) type Vec3 = [i128; 3];
+
+pub(super) fn cross(u: &Vec3, v: &Vec3) -> CoreResult<Vec3> {
+    Ok([
+        sub(mul(u[1], v[2])?, mul(u[2], v[1])?)?,
+        sub(mul(u[2], v[0])?, mul(u[0], v[2])?)?,
+        sub(mul(u[0], v[1])?, mul(u[1], v[0])?)?,
+    ])
+}
+
+pub(super) fn dot(u: &Vec3, v: &Vec3) -> CoreResult<i128> {
+    add(add(mul(u[0], v[0])?, mul(u[1], v[1])?)?, mul(u[2], v[2])?)
+}
+
+/// `v / gcd(v)` (the zero vector stays zero).
+pub(super) fn reduce(v: Vec3) -> Vec3 {
+    let g = gcd(
+        gcd(v[0].unsigned_abs(), v[1].unsigned_abs()),
+        v[2].unsigned_abs(),
+    );
+    if g <= 1 {
+        return v;
+    }
+    let g = g as i128; // g <= max |v_i| < 2^127
+    [v[0] / g, v[1] / g, v[2] / g]
+}
+
+pub(super) fn normal(p: &[i64; 4]) -> Vec3 {
+    [p[0] as i128, p[1] as i128, p[2] as i128]
+}
+
+/// The canonical form of plane `p`: divided by the gcd of its four coefficients and signed
+/// so that the first non-zero of `(a, b, c)` is positive, with `+1` if `p` is a positive
+/// multiple of it and `-1` if a negative one. `None` if `a = b = c = 0`.
+pub(super) fn canonical(p: &[i64; 4]) -> CoreResult<Option<([i64; 4], i8)>> {
+    let q = p.map(|x| x as i128);
+    let Some(&first) = q[..3].iter().find(|&&x| x != 0) else {
+        return Ok(None);
+    };
+    let g = q
+        .iter()
+        .fold(0u128, |g, &x| gcd(g, x.unsigned_abs()))
+        .max(1) as i128;
+    let sign: i128 = if first > 0 { 1 } else { -1 };
+    let mut out = [0i64; 4];
+    for (o, &x) in out.iter_mut().zip(&q) {
+        *o = i64::try_from(x / g * sign).map_err(|_| OVERFLOW)?;
+    }
+    Ok(Some((out, sign as i8)))
+}
+
+fn det3(m: [[i128; 3]; 3]) -> CoreResult<i128> {
+    let c0 = sub(mul(m[1][1], m[2][2])?, mul(m[1][2], m[2][1])?)?;
+    let c1 = sub(mul(m[1][0], m[2][2])?, mul(m[1][2], m[2][0])?)?;
+    let c2 = sub(mul(m[1][0], m[2][1])?, mul(m[1][1], m[2][0])?)?;
+    add(
+        sub(mul(m[0][0], c0)?, mul(m[0][1], c1)?)?,
+        mul(m[0][2], c2)?,
+    )
+}
+
+/// The common point of three planes as reduced homogeneous integers `(X, Y, Z, W)`,
+/// `W > 0` and `gcd(X, Y, Z, W) = 1` (so equal points have equal representations);
+/// `None` if the planes are not independent.
+pub(super) fn intersect(p: &[i64; 4], q: &[i64; 4], r: &[i64; 4]) -> CoreResult<Option<[i128; 4]>> {
+    let rows = [p, q, r].map(|s| s.map(|x| x as i128));
+    let m = rows.map(|s| [s[0], s[1], s[2]]);
+    let w = det3(m)?;
+    if w == 0 {
+        return Ok(None);
+    }
+    let mut h = [0i128; 4];
+    for (axis, slot) in h.iter_mut().take(3).enumerate() {
+        let mut mc = m;
+        for (row, src) in mc.iter_mut().zip(&rows) {
+            row[axis] = -src[3];
+        }
+        *slot = det3(mc)?;
+    }
+    h[3] = w;
+    if w < 0 {
+        for x in h.iter_mut() {
+            *x = -*x;
+        }
+    }
+    let g = h.iter().fold(0u128, |g, &x| gcd(g, x.unsigned_abs()));
+    if g > 1 {
+        let g = g as i128;
+        for x in h.iter_mut() {
+            *x /= g;
+        }
+    }
+    Ok(Some(h))
+}
+
+/// `a X + b Y + c Z + d W` (its sign is the side of the point, since `W > 0`).
+pub(super) fn eval(p: &[i64; 4], h: &[i128; 4]) -> CoreResult<i128> {
+    let mut s = mul(p[3] as i128, h[3])?;
+    for axis in 0..3 {
+        s = add(s, mul(p[axis] as i128, h[axis])?)?;
+    }
+    Ok(s)
+}
+
+/// All arrangement vertices, one per distinct exact point, with their side of every plane:
+/// bit `p` of `zero[v]` says vertex `v` lies on plane `p`, bit `p` of `pos[v]` that it lies
+/// strictly on the positive side. Planes are indexed by `u128` bits (at most 128 planes).
+#[derive(Debug, Default)]
+pub(super) struct Vertices {
+    pub coords: Vec<[i128; 4]>,
+    pub approx: Vec<[f64; 3]>,
+    pub zero: Vec<u128>,
+    pub pos: Vec<u128>,
+    index: HashMap<[i128; 4], u32>,
+}
+
+impl Vertices {
+    /// The index of point `h` (reduced homogeneous), inserting it (and its signs against
+    /// every plane, `O(planes)`) if it is new.
+    pub fn get_or_insert(&mut self, h: [i128; 4], planes: &[[i64; 4]]) -> CoreResult<u32> {
+        if let Some(&v) = self.index.get(&h) {
+            return Ok(v);
+        }
+        let (mut zero, mut pos) = (0u128, 0u128);
+        for (n, p) in planes.iter().enumerate() {
+            let s = eval(p, &h)?;
+            if s == 0 {
+                zero |= 1 << n;
+            } else if s > 0 {
+                pos |= 1 << n;
+            }
+        }
+        let v = u32::try_from(self.coords.len())
+            .map_err(|_| CoreError::Internal("too many arrangement vertices".into()))?;
+        let w = h[3] as f64;
+        self.approx
+            .push([h[0] as f64 / w, h[1] as f64 / w, h[2] as f64 / w]);
+        self.coords.push(h);
+        self.zero.push(zero);
+        self.pos.push(pos);
+        self.index.insert(h, v);
+        Ok(v)
+    }
+
+    /// Whether vertex `v` lies on plane `plane`.
+    #[inline]
+    pub fn on(&self, v: u32, plane: usize) -> bool {
+        self.zero[v as usize] >> plane & 1 == 1
+    }
+
+    /// The direction from vertex `u` to vertex `v` (two distinct vertices of one edge of the
+    /// arrangement lying on plane `q`), as a reduced integer vector parallel to that edge.
+    ///
+    /// It is `+-(n_q x n_r)` for another plane `r` through both; the sign comes from a plane
+    /// `p` through `u` but not `v`: `p(v) = W_v * n_p . (v - u)`, so exactly.
+    pub fn edge_dir(&self, u: u32, v: u32, q: usize, planes: &[[i64; 4]]) -> CoreResult<Vec3> {
+        let (zu, zv) = (self.zero[u as usize], self.zero[v as usize]);
+        let others = zu & zv & !(1u128 << q);
+        let off = zu & !zv;
+        if others == 0 || off == 0 || zu & zv & (1u128 << q) == 0 {
+            return Err(CoreError::Internal(format!(
+                "edge {u}-{v} is not an arrangement edge on plane {q}"
+            )));
+        }
+        let r = others.trailing_zeros() as usize;
+        let p = off.trailing_zeros() as usize;
+        let t = reduce(cross(&normal(&planes[q]), &normal(&planes[r]))?);
+        let along = dot(&normal(&planes[p]), &t)?;
+        let pv_positive = self.pos[v as usize] >> p & 1 == 1;
+        if along == 0 {
+            return Err(CoreError::Internal("degenerate edge direction".into()));
+        }
+        Ok(if (along > 0) == pv_positive {
+            t
+        } else {
+            t.map(|x| -x)
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn canonical_form_and_intersection() {
+        assert_eq!(
+            canonical(&[-2, 0, 4, 6]).unwrap(),
+            Some(([1, 0, -2, -3], -1))
+        );
+        assert_eq!(canonical(&[0, 3, 0, -9]).unwrap(), Some(([0, 1, 0, -3], 1)));
+        assert_eq!(canonical(&[0, 0, 0, 5]).unwrap(), None);
+        // x = 1, y = 2, x + y + 2 z = 0  ->  (1, 2, -3/2): (2, 4, -3, 2).
+        let h = intersect(&[1, 0, 0, -1], &[0, 1, 0, -2], &[1, 1, 2, 0])
+            .unwrap()
+            .unwrap();
+        assert_eq!(h, [2, 4, -3, 2]);
+        assert_eq!(eval(&[1, 1, 2, 0], &h).unwrap(), 0);
+        assert_eq!(
+            intersect(&[1, 0, 0, 0], &[2, 0, 0, 1], &[0, 1, 0, 0]).unwrap(),
+            None
+        );
+        // Coefficients at the documented limits stay exact.
+        let big = [
+            [(1 << 20) - 1, -(1 << 20) + 3, 7, 1 << 34],
+            [5, (1 << 20) - 5, -(1 << 20), -(1 << 34) + 1],
+            [-(1 << 20), 11, (1 << 20) - 7, 12345678901],
+        ];
+        let h = intersect(&big[0], &big[1], &big[2]).unwrap().unwrap();
+        for p in &big {
+            assert_eq!(eval(p, &h).unwrap(), 0);
+        }
+        // Beyond i128 the answer is an error, never a wrapped value.
+        let huge = [i64::MAX, i64::MAX - 1, 3, i64::MAX];
+        let r = intersect(
+            &huge,
+            &[1, i64::MAX, 0, i64::MAX],
+            &[i64::MAX, 2, i64::MAX, 1],
+        );
+        assert!(matches!(r, Err(CoreError::Overflow(_))));
+    }
+}

@@ -1,0 +1,211 @@
+//! Facets: planes + occupancy -> a watertight planar [`Facets`] model (arrangement route).
+//!
+//! The grid box is cut by every plane into convex cells, exactly (integer homogeneous
+//! vertices, `i128`, checked); each cell is labelled inside or outside by the voxel centres
+//! it holds; the 2-faces between inside and outside cells, merged per plane into maximal
+//! polygons with holes and stripped of collinear vertices, are the faces of the model.
+//!
+//! Submodules: `exact` (integer kernel and vertex table), `arrangement` (cells, labels),
+//! `boundary` (faces, merging, watertightness).
+
+mod arrangement;
+mod boundary;
+mod exact;
+#[cfg(test)]
+mod tests;
+
+use crate::error::{CoreError, CoreResult};
+use crate::grid::VoxelGrid;
+
+use exact::{canonical, Vertices};
+
+/// The most distinct planes `build_facets` accepts (the six planes of the grid box come on
+/// top and are not counted, unless an input plane coincides with one).
+pub const MAX_PLANES: usize = 64;
+
+/// A watertight polygonal model in doubled grid coordinates.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Facets {
+    /// Vertex coordinates in doubled grid coordinates (voxel corner `i` at `X = 2 i`).
+    pub vertices: Vec<[f64; 3]>,
+    /// Per face, its loops of vertex indices: outer loop first, counter-clockwise seen
+    /// from outside, then holes (clockwise).
+    pub faces: Vec<Vec<Vec<u32>>>,
+    /// Per face, the index of its plane in the `planes` argument of `build_facets`.
+    pub face_plane: Vec<u32>,
+}
+
+/// Build the solid bounded by `planes` (rows `[a, b, c, d]`: `a X + b Y + c Z + d = 0`
+/// in doubled grid coordinates, normal outward) whose cells agree with `grid`.
+///
+/// The grid box `[0, 2 nx] x [0, 2 ny] x [0, 2 nz]` is cut exactly by every distinct plane
+/// (rows equal up to a non-zero factor, of either sign, are one plane); each convex cell is
+/// inside iff it holds more set than unset voxel centres (a centre on a plane counts for the
+/// cell on the positive side of the plane scaled so that its first non-zero of `a, b, c` is
+/// positive). A cell without centres (a sliver thinner than a voxel) takes the label that
+/// minimises the area of the inside/outside boundary around it, the voxel holding its
+/// vertex centroid breaking ties (see `arrangement::labels`).
+///
+/// Guarantees on success:
+/// * watertight: every undirected edge is used by exactly two loops, once in each direction;
+/// * each face is one connected planar region: an outer loop counter-clockwise seen from
+///   outside, then its holes; loops never cross (they may touch at a vertex);
+/// * one vertex index per distinct exact point, each used by some face, and no vertex with
+///   only two incident edges; `vertices` are the exact points rounded to `f64`;
+/// * `face_plane[f]` is an input row of face `f`'s plane, one whose normal points out of
+///   the solid when the input holds such a row.
+///
+/// Integer ranges: `|a|, |b|, |c|` up to about `2^20` and `|d|` up to about `2^34` are exact
+/// in `i128`; every operation is checked, larger rows fail with [`CoreError::Overflow`].
+///
+/// Errors: [`CoreError::TooManyPlanes`] beyond [`MAX_PLANES`] distinct planes;
+/// [`CoreError::InvalidInput`] for a row with `a = b = c = 0`, an empty grid shape, an
+/// inside cell reaching the grid box (the planes do not enclose the solid) or inside cells
+/// meeting along a non-manifold edge; [`CoreError::Internal`] if the result fails its own
+/// watertightness check.
+///
+/// Cost: `k` planes make `O(k^3)` cells; splitting is `O(cells * vertices^2)` per plane,
+/// labelling `O(bounding-box rows * planes)` per cell, the boundary `O(faces log faces)`.
+pub fn build_facets(grid: &VoxelGrid, planes: &[[i64; 4]]) -> CoreResult<Facets> {
+    build(grid, planes).map(|b| b.facets)
+}
+
+/// The distinct planes: `0..6` the grid box (`X = 0`, `X = 2 nx`, `Y = 0`, ...), then the
+/// other input planes, all canonical; per distinct plane, its input rows and their sign.
+struct PlaneSet {
+    planes: Vec<[i64; 4]>,
+    inputs: Vec<Vec<(u32, i8)>>,
+    distinct_inputs: usize,
+}
+
+impl PlaneSet {
+    fn new(shape: [usize; 3], rows: &[[i64; 4]]) -> CoreResult<PlaneSet> {
+        let mut planes = Vec::new();
+        for (axis, &n) in shape.iter().enumerate() {
+            let extent = i64::try_from(n)
+                .ok()
+                .and_then(|n| n.checked_mul(2))
+                .ok_or(CoreError::Overflow("grid box"))?;
+            let mut p = [0i64; 4];
+            p[axis] = 1;
+            planes.push(p);
+            p[3] = -extent;
+            planes.push(p);
+        }
+        let mut inputs = vec![Vec::new(); 6];
+        let mut index: std::collections::HashMap<[i64; 4], usize> =
+            planes.iter().enumerate().map(|(n, &p)| (p, n)).collect();
+        for (row, p) in rows.iter().enumerate() {
+            let (c, sign) = canonical(p)?.ok_or_else(|| {
+                CoreError::InvalidInput(format!("plane {row} has a zero normal: {p:?}"))
+            })?;
+            let n = *index.entry(c).or_insert_with(|| {
+                planes.push(c);
+                inputs.push(Vec::new());
+                planes.len() - 1
+            });
+            let row = u32::try_from(row)
+                .map_err(|_| CoreError::InvalidInput("too many planes".into()))?;
+            inputs[n].push((row, sign));
+        }
+        let distinct_inputs = inputs.iter().filter(|l| !l.is_empty()).count();
+        Ok(PlaneSet {
+            planes,
+            inputs,
+            distinct_inputs,
+        })
+    }
+
+    /// The input row for a face on plane `q` with outward normal `orient * n_q`.
+    fn input_row(&self, q: usize, orient: i8) -> Option<u32> {
+        let rows = &self.inputs[q];
+        rows.iter()
+            .find(|&&(_, s)| s == orient)
+            .or(rows.first())
+            .map(|&(r, _)| r)
+    }
+}
+
+/// The result with what the tests inspect.
+#[cfg_attr(not(test), allow(dead_code))]
+struct Built {
+    facets: Facets,
+    /// The exact point of each output vertex (homogeneous, `W > 0`).
+    exact: Vec<[i128; 4]>,
+    cells: usize,
+    inside_cells: usize,
+}
+
+fn build(grid: &VoxelGrid, rows: &[[i64; 4]]) -> CoreResult<Built> {
+    if grid.shape.contains(&0) {
+        return Err(CoreError::InvalidInput(format!(
+            "empty grid shape {:?}",
+            grid.shape
+        )));
+    }
+    let set = PlaneSet::new(grid.shape, rows)?;
+    if set.distinct_inputs > MAX_PLANES {
+        return Err(CoreError::TooManyPlanes {
+            planes: set.distinct_inputs,
+            limit: MAX_PLANES,
+        });
+    }
+    let empty = Built {
+        facets: Facets::default(),
+        exact: Vec::new(),
+        cells: 0,
+        inside_cells: 0,
+    };
+    if grid.count() == 0 {
+        return Ok(empty);
+    }
+    let planes = &set.planes;
+    let mut vt = Vertices::default();
+    let cells = arrangement::build_cells(planes, &mut vt)?;
+    let counts = arrangement::count_centres(&cells, planes, &vt, grid)?;
+    let inside = arrangement::labels(&cells, &counts, planes, &vt, grid)?;
+    let mut faces = boundary::extract(&cells, &inside, planes, &vt)?;
+    if faces
+        .iter()
+        .any(|f| set.input_row(f.plane, f.orient).is_none())
+    {
+        return Err(CoreError::InvalidInput(
+            "an inside cell reaches the grid box: the planes do not enclose the solid".into(),
+        ));
+    }
+    boundary::remove_collinear(&mut faces, vt.coords.len())?;
+    boundary::check_watertight(&faces, &vt)?;
+
+    let mut remap = vec![u32::MAX; vt.coords.len()];
+    let mut out = Facets::default();
+    let mut exact = Vec::new();
+    for face in &faces {
+        let row = set
+            .input_row(face.plane, face.orient)
+            .ok_or_else(|| CoreError::Internal("a face without an input plane".into()))?;
+        let loops = face
+            .loops
+            .iter()
+            .map(|lp| {
+                lp.iter()
+                    .map(|&v| {
+                        if remap[v as usize] == u32::MAX {
+                            remap[v as usize] = out.vertices.len() as u32;
+                            out.vertices.push(vt.approx[v as usize]);
+                            exact.push(vt.coords[v as usize]);
+                        }
+                        remap[v as usize]
+                    })
+                    .collect()
+            })
+            .collect();
+        out.faces.push(loops);
+        out.face_plane.push(row);
+    }
+    Ok(Built {
+        facets: out,
+        exact,
+        cells: cells.len(),
+        inside_cells: inside.iter().filter(|&&b| b).count(),
+    })
+}

@@ -1,0 +1,724 @@
+//! Tests of the facet stage: analytic solids voxelised by their centres, planes in doubled
+//! coordinates, results checked exactly (planarity, watertightness) and by volume.
+
+use std::collections::{HashMap, HashSet};
+use std::time::Instant;
+
+use super::arrangement::{bits, build_cells, count_centres};
+use super::boundary::facet_loop;
+use super::exact::{eval, Vertices};
+use super::*;
+
+/// A grid whose voxel `(i, j, k)` is set iff `inside(2i+1, 2j+1, 2k+1)`.
+fn voxelise(shape: [usize; 3], inside: impl Fn(i64, i64, i64) -> bool) -> VoxelGrid {
+    let mut g = VoxelGrid::new(shape);
+    for k in 0..shape[2] as i64 {
+        for j in 0..shape[1] as i64 {
+            for i in 0..shape[0] as i64 {
+                if inside(2 * i + 1, 2 * j + 1, 2 * k + 1) {
+                    g.set(i, j, k, true);
+                }
+            }
+        }
+    }
+    g
+}
+
+/// The solid `{p : row(p) < 0 for every row}` voxelised by centres.
+fn voxelise_planes(shape: [usize; 3], rows: &[[i64; 4]]) -> VoxelGrid {
+    voxelise(shape, |x, y, z| {
+        rows.iter()
+            .all(|r| r[0] * x + r[1] * y + r[2] * z + r[3] < 0)
+    })
+}
+
+/// Axis-aligned box planes (outward) for voxels `lo..hi` on each axis.
+fn box_planes(lo: [i64; 3], hi: [i64; 3]) -> Vec<[i64; 4]> {
+    let mut out = Vec::new();
+    for a in 0..3 {
+        let mut p = [0i64; 4];
+        p[a] = -1;
+        p[3] = 2 * lo[a];
+        out.push(p);
+        let mut p = [0i64; 4];
+        p[a] = 1;
+        p[3] = -2 * hi[a];
+        out.push(p);
+    }
+    out
+}
+
+fn loop_edges(lp: &[u32]) -> impl Iterator<Item = (u32, u32)> + '_ {
+    lp.iter()
+        .enumerate()
+        .map(|(n, &a)| (a, lp[(n + 1) % lp.len()]))
+}
+
+/// Volume by the divergence theorem (fan per loop; holes wind the other way).
+fn volume(f: &Facets) -> f64 {
+    let mut v = 0.0;
+    for lp in f.faces.iter().flatten() {
+        let p0 = f.vertices[lp[0] as usize];
+        for w in lp[1..].windows(2) {
+            let (a, b) = (f.vertices[w[0] as usize], f.vertices[w[1] as usize]);
+            v += p0[0] * (a[1] * b[2] - a[2] * b[1]) - p0[1] * (a[0] * b[2] - a[2] * b[0])
+                + p0[2] * (a[0] * b[1] - a[1] * b[0]);
+        }
+    }
+    v / 6.0
+}
+
+fn undirected_edges(f: &Facets) -> HashSet<(u32, u32)> {
+    f.faces
+        .iter()
+        .flatten()
+        .flat_map(|lp| loop_edges(lp))
+        .map(|(a, b)| (a.min(b), a.max(b)))
+        .collect()
+}
+
+/// Independent checks of every guarantee of `build_facets`.
+fn check(b: &Built, rows: &[[i64; 4]]) {
+    let f = &b.facets;
+    assert_eq!(f.faces.len(), f.face_plane.len());
+    assert_eq!(f.vertices.len(), b.exact.len());
+    // Watertight: each directed edge once, its reverse once.
+    let mut count: HashMap<(u32, u32), u32> = HashMap::new();
+    for lp in f.faces.iter().flatten() {
+        assert!(lp.len() >= 3);
+        for e in loop_edges(lp) {
+            *count.entry(e).or_default() += 1;
+        }
+    }
+    for (&(a, c), &n) in &count {
+        assert_eq!(n, 1, "directed edge {a}-{c} used {n} times");
+        assert_eq!(count.get(&(c, a)), Some(&1), "edge {a}-{c} has no twin");
+    }
+    // Planar, exactly, on the named input row.
+    for (face, &row) in f.faces.iter().zip(&f.face_plane) {
+        for &v in face.iter().flatten() {
+            assert_eq!(eval(&rows[row as usize], &b.exact[v as usize]).unwrap(), 0);
+        }
+    }
+    // Every vertex used; distinct exact points; no vertex of degree 2.
+    let used: HashSet<u32> = f.faces.iter().flatten().flatten().copied().collect();
+    assert_eq!(used.len(), f.vertices.len());
+    let distinct: HashSet<[i128; 4]> = b.exact.iter().copied().collect();
+    assert_eq!(distinct.len(), b.exact.len());
+    let mut degree = vec![0; f.vertices.len()];
+    for (a, c) in undirected_edges(f) {
+        degree[a as usize] += 1;
+        degree[c as usize] += 1;
+    }
+    assert!(degree.iter().all(|&d| d >= 3), "degrees {degree:?}");
+    // Outer loops wind counter-clockwise seen along the face's outward normal: the solid's
+    // total volume is positive and each outer loop has the largest area of its face.
+    if !f.faces.is_empty() {
+        assert!(volume(f) > 0.0);
+    }
+}
+
+fn run(grid: &VoxelGrid, rows: &[[i64; 4]]) -> Built {
+    let b = build(grid, rows).unwrap_or_else(|e| panic!("build failed: {e}"));
+    check(&b, rows);
+    assert_eq!(build_facets(grid, rows).unwrap(), b.facets, "deterministic");
+    b
+}
+
+fn holes(f: &Facets) -> usize {
+    f.faces.iter().map(|face| face.len() - 1).sum()
+}
+
+#[test]
+fn axis_aligned_box() {
+    let rows = box_planes([2, 3, 1], [10, 8, 6]);
+    let grid = voxelise_planes([12, 11, 8], &rows);
+    assert_eq!(grid.count(), 8 * 5 * 5);
+    let b = run(&grid, &rows);
+    let f = &b.facets;
+    assert_eq!(f.faces.len(), 6);
+    assert!(f
+        .faces
+        .iter()
+        .all(|face| face.len() == 1 && face[0].len() == 4));
+    assert_eq!(f.vertices.len(), 8);
+    assert_eq!(volume(f), grid.count() as f64 * 8.0);
+    // Each face names the row of its own plane, whose normal points outward.
+    let mut planes: Vec<u32> = f.face_plane.clone();
+    planes.sort_unstable();
+    assert_eq!(planes, vec![0, 1, 2, 3, 4, 5]);
+    for v in &f.vertices {
+        assert!([4.0, 20.0].contains(&v[0]) && [6.0, 16.0].contains(&v[1]));
+        assert!([2.0, 12.0].contains(&v[2]));
+    }
+    assert_eq!(b.cells, 27);
+    assert_eq!(b.inside_cells, 1);
+}
+
+#[test]
+fn l_shaped_prism() {
+    let shape = [9, 9, 6];
+    let grid = voxelise(shape, |x, y, z| {
+        (2..8).contains(&z) && x > 2 && y > 2 && ((x < 14 && y < 6) || (x < 6 && y < 14))
+    });
+    let rows = [
+        [-1, 0, 0, 2],
+        [1, 0, 0, -14],
+        [1, 0, 0, -6],
+        [0, -1, 0, 2],
+        [0, 1, 0, -14],
+        [0, 1, 0, -6],
+        [0, 0, -1, 2],
+        [0, 0, 1, -8],
+    ];
+    let b = run(&grid, &rows);
+    let f = &b.facets;
+    assert_eq!(f.faces.len(), 8);
+    let mut sizes: Vec<usize> = f.faces.iter().map(|face| face[0].len()).collect();
+    sizes.sort_unstable();
+    assert_eq!(sizes, vec![4, 4, 4, 4, 4, 4, 6, 6]);
+    assert!(f.faces.iter().all(|face| face.len() == 1));
+    assert_eq!(f.vertices.len(), 12);
+    assert_eq!(volume(f), grid.count() as f64 * 8.0);
+    assert_eq!(volume(f), (6.0 * 2.0 + 2.0 * 4.0) * 3.0 * 8.0);
+}
+
+#[test]
+fn box_with_through_hole_has_genus_one() {
+    let shape = [11, 11, 7];
+    let grid = voxelise(shape, |x, y, z| {
+        let solid = (2..18).contains(&x) && (2..18).contains(&y) && (2..10).contains(&z);
+        let hole = (6..12).contains(&x) && (8..14).contains(&y);
+        solid && !hole
+    });
+    let mut rows = box_planes([1, 1, 1], [9, 9, 5]);
+    rows.extend([[1, 0, 0, -6], [-1, 0, 0, 12], [0, 1, 0, -8], [0, -1, 0, 14]]);
+    let b = run(&grid, &rows);
+    let f = &b.facets;
+    // 4 outer walls, 4 hole walls, top and bottom each with one hole.
+    assert_eq!(f.faces.len(), 10);
+    assert_eq!(holes(f), 2);
+    for face in &f.faces {
+        let z: Vec<f64> = face[0].iter().map(|&v| f.vertices[v as usize][2]).collect();
+        if z.iter().all(|&w| w == z[0]) {
+            assert_eq!(face.len(), 2, "top/bottom face has a hole");
+            assert_eq!((face[0].len(), face[1].len()), (4, 4));
+        } else {
+            assert_eq!(face.len(), 1);
+        }
+    }
+    let (v, e, nf) = (
+        f.vertices.len() as i64,
+        undirected_edges(f).len() as i64,
+        f.faces.len() as i64,
+    );
+    assert_eq!((v, e), (16, 24));
+    // Euler for faces with holes: V - E + (F - H) = 2 - 2 g.
+    let genus = 1;
+    assert_eq!(v - e + nf - holes(f) as i64, 2 - 2 * genus);
+    assert_eq!(volume(f), grid.count() as f64 * 8.0);
+}
+
+#[test]
+fn chamfered_cube() {
+    let shape = [13, 13, 13];
+    let mut rows = box_planes([1, 1, 1], [11, 11, 11]);
+    rows.push([1, 0, 1, -35]); // X + Z = 35: no centre on it (X + Z is even).
+    let grid = voxelise_planes(shape, &rows);
+    let b = run(&grid, &rows);
+    let f = &b.facets;
+    assert_eq!(f.faces.len(), 7);
+    assert_eq!(f.vertices.len(), 10);
+    let exact = 20.0f64.powi(3) - 0.5 * 9.0 * 9.0 * 20.0;
+    assert!((volume(f) - exact).abs() < 1e-9, "{} vs {exact}", volume(f));
+    assert!((volume(f) - grid.count() as f64 * 8.0).abs() < 8.0 * 20.0);
+}
+
+#[test]
+fn hexagonal_prism_with_sixty_degree_normals() {
+    let shape = [44, 44, 12];
+    // Normals (1, 0), (4, 7), (-4, 7), ... approximate the six 60-degree directions; the
+    // offsets keep every centre off the planes.
+    let rows = [
+        [1, 0, 0, -72],
+        [4, 7, 0, -692],
+        [-4, 7, 0, -364],
+        [-1, 0, 0, 10],
+        [-4, -7, 0, 210],
+        [4, -7, 0, -118],
+        [0, 0, -1, 2],
+        [0, 0, 1, -20],
+    ];
+    let grid = voxelise_planes(shape, &rows);
+    let b = run(&grid, &rows);
+    let f = &b.facets;
+    assert_eq!(f.faces.len(), 8);
+    assert_eq!(f.vertices.len(), 12);
+    let mut sizes: Vec<usize> = f.faces.iter().map(|face| face[0].len()).collect();
+    sizes.sort_unstable();
+    assert_eq!(sizes, vec![4, 4, 4, 4, 4, 4, 6, 6]);
+    // The analytic hexagon: consecutive side lines intersected.
+    let lines: Vec<[f64; 3]> = rows[..6]
+        .iter()
+        .map(|r| [r[0] as f64, r[1] as f64, r[3] as f64])
+        .collect();
+    let corners: Vec<[f64; 2]> = (0..6)
+        .map(|n| {
+            let (p, q) = (lines[n], lines[(n + 1) % 6]);
+            let det = p[0] * q[1] - p[1] * q[0];
+            [
+                (-p[2] * q[1] + q[2] * p[1]) / det,
+                (-p[0] * q[2] + q[0] * p[2]) / det,
+            ]
+        })
+        .collect();
+    let area: f64 = (0..6)
+        .map(|n| {
+            let (a, c) = (corners[n], corners[(n + 1) % 6]);
+            a[0] * c[1] - a[1] * c[0]
+        })
+        .sum::<f64>()
+        .abs()
+        / 2.0;
+    let exact = area * 18.0;
+    assert!(
+        (volume(f) - exact).abs() < 1e-6 * exact,
+        "{} vs {exact}",
+        volume(f)
+    );
+    assert!((volume(f) - grid.count() as f64 * 8.0).abs() < 0.05 * exact);
+}
+
+/// A small deterministic generator (xorshift64*).
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn range(&mut self, lo: i64, hi: i64) -> i64 {
+        lo + (self.next() % (hi - lo) as u64) as i64
+    }
+}
+
+/// Whether some lattice edge has its four voxels in a checkerboard (a non-manifold edge).
+fn has_checkerboard_edge(g: &VoxelGrid) -> bool {
+    let [nx, ny, nz] = g.shape.map(|n| n as i64);
+    for k in -1..=nz {
+        for j in -1..=ny {
+            for i in -1..=nx {
+                let p = [i, j, k];
+                for a in 0..3 {
+                    let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+                    let at = |db: i64, dc: i64| {
+                        let mut q = p;
+                        q[b] += db;
+                        q[c] += dc;
+                        g.get(q[0], q[1], q[2])
+                    };
+                    let (v00, v11, v10, v01) = (at(0, 0), at(1, 1), at(1, 0), at(0, 1));
+                    if v00 == v11 && v10 == v01 && v00 != v10 {
+                        return true;
+                    }
+                }
+            }
+        }
+    }
+    false
+}
+
+#[test]
+fn random_unions_of_boxes() {
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let shape = [14, 13, 12];
+    let (mut built, mut non_manifold) = (0, 0);
+    for _ in 0..150 {
+        let n = rng.range(2, 5) as usize;
+        let boxes: Vec<([i64; 3], [i64; 3])> = (0..n)
+            .map(|_| {
+                let lo = [rng.range(1, 10), rng.range(1, 9), rng.range(1, 8)];
+                let hi = [
+                    rng.range(lo[0] + 1, 13),
+                    rng.range(lo[1] + 1, 12),
+                    rng.range(lo[2] + 1, 11),
+                ];
+                (lo, hi)
+            })
+            .collect();
+        let grid = voxelise(shape, |x, y, z| {
+            boxes.iter().any(|(lo, hi)| {
+                let p = [x, y, z];
+                (0..3).all(|a| 2 * lo[a] < p[a] && p[a] < 2 * hi[a])
+            })
+        });
+        let rows: Vec<[i64; 4]> = boxes
+            .iter()
+            .flat_map(|(lo, hi)| box_planes(*lo, *hi))
+            .collect();
+        match build(&grid, &rows) {
+            Ok(b) => {
+                built += 1;
+                check(&b, &rows);
+                let f = &b.facets;
+                assert_eq!(volume(f), grid.count() as f64 * 8.0);
+                let mut faces_at = vec![HashSet::new(); f.vertices.len()];
+                for (fi, face) in f.faces.iter().enumerate() {
+                    for &v in face.iter().flatten() {
+                        faces_at[v as usize].insert(fi);
+                    }
+                }
+                assert!(faces_at.iter().all(|s| s.len() >= 3));
+                assert!(!has_checkerboard_edge(&grid));
+            }
+            Err(CoreError::InvalidInput(msg)) => {
+                assert!(msg.contains("non-manifold"), "{msg}");
+                assert!(has_checkerboard_edge(&grid));
+                non_manifold += 1;
+            }
+            Err(e) => panic!("unexpected error {e}"),
+        }
+    }
+    println!("{built} built, {non_manifold} non-manifold");
+    assert!(built > 100, "{built} built, {non_manifold} non-manifold");
+}
+
+#[test]
+fn duplicate_and_opposite_planes_are_one_plane() {
+    let base = box_planes([2, 3, 1], [10, 8, 6]);
+    let grid = voxelise_planes([12, 11, 8], &base);
+    // Row 0 flipped (inward) first, then scaled copies, then the outward row again.
+    let mut rows = vec![base[0].map(|x| -x)];
+    rows.extend(base.iter().map(|r| r.map(|x| 3 * x)));
+    rows.extend(base.iter().copied());
+    rows.push(base[3].map(|x| -7 * x));
+    let b = run(&grid, &rows);
+    let f = &b.facets;
+    assert_eq!(f.faces.len(), 6);
+    assert_eq!(f.vertices.len(), 8);
+    assert_eq!(b.cells, 27);
+    // Each face names a row whose normal is the face's outward normal (the flipped row 0
+    // is never chosen), checked by the Newell normal of the outer loop.
+    for (face, &row) in f.faces.iter().zip(&f.face_plane) {
+        assert_ne!(row, 0);
+        let lp = &face[0];
+        let mut n = [0f64; 3];
+        for (a, c) in loop_edges(lp) {
+            let (p, q) = (f.vertices[a as usize], f.vertices[c as usize]);
+            n[0] += (p[1] - q[1]) * (p[2] + q[2]);
+            n[1] += (p[2] - q[2]) * (p[0] + q[0]);
+            n[2] += (p[0] - q[0]) * (p[1] + q[1]);
+        }
+        let r = rows[row as usize];
+        assert!(n[0] * r[0] as f64 + n[1] * r[1] as f64 + n[2] * r[2] as f64 > 0.0);
+    }
+    // Rows beyond the exact range fail as overflow, never as a wrapped result.
+    let big = 1i64 << 58;
+    let mut rows = base.clone();
+    rows.push([big + 1, big - 3, 5, -10 * big]);
+    rows.push([big - 7, -big + 1, big / 3, -(big / 4) * 9]);
+    let err = build_facets(&grid, &rows).unwrap_err();
+    assert!(matches!(err, CoreError::Overflow(_)), "{err}");
+    // A row with a zero normal is rejected.
+    let err = build_facets(&grid, &[[0, 0, 0, 1]]).unwrap_err();
+    assert!(matches!(err, CoreError::InvalidInput(_)));
+}
+
+#[test]
+fn planes_touching_the_solid_only_at_a_vertex_or_an_edge_do_not_split_it() {
+    let mut rows = box_planes([2, 3, 1], [10, 8, 6]);
+    let grid = voxelise_planes([12, 11, 8], &rows);
+    // Through the corner (4, 6, 2) only; through the edge X = 4, Z = 2 only; and through
+    // the opposite corner (20, 16, 12), four planes meeting there.
+    rows.push([1, 1, 1, -12]);
+    rows.push([1, 0, 1, -6]);
+    rows.push([1, 2, 1, -64]);
+    let b = run(&grid, &rows);
+    let f = &b.facets;
+    assert_eq!(f.faces.len(), 6);
+    assert_eq!(f.vertices.len(), 8);
+    assert_eq!(b.inside_cells, 1);
+    assert_eq!(volume(f), grid.count() as f64 * 8.0);
+}
+
+#[test]
+fn planes_through_existing_vertices_split_and_merge_back() {
+    // A cube split by the diagonal planes X = Y and X + Y = 24 (through its vertical edges:
+    // 4 planes through each of those lines' vertices); faces merge back to the cube's.
+    let mut rows = box_planes([1, 1, 1], [11, 11, 11]);
+    let grid = voxelise_planes([13, 13, 13], &rows);
+    rows.push([1, -1, 0, 0]);
+    rows.push([1, 1, 0, -24]);
+    rows.push([0, 1, -1, 0]);
+    let b = run(&grid, &rows);
+    let f = &b.facets;
+    assert_eq!(b.inside_cells, 8);
+    assert_eq!(f.faces.len(), 6);
+    assert!(f
+        .faces
+        .iter()
+        .all(|face| face.len() == 1 && face[0].len() == 4));
+    assert_eq!(f.vertices.len(), 8);
+    assert_eq!(volume(f), grid.count() as f64 * 8.0);
+}
+
+#[test]
+fn too_many_planes() {
+    let grid = voxelise_planes([8, 8, 8], &box_planes([1, 1, 1], [7, 7, 7]));
+    let rows: Vec<[i64; 4]> = (0..=MAX_PLANES as i64).map(|n| [1, n, 0, -5]).collect();
+    assert_eq!(
+        build_facets(&grid, &rows).unwrap_err(),
+        CoreError::TooManyPlanes {
+            planes: MAX_PLANES + 1,
+            limit: MAX_PLANES
+        }
+    );
+    // Many copies of the same planes are not many planes.
+    let rows: Vec<[i64; 4]> = (1..=100)
+        .flat_map(|n| {
+            box_planes([1, 1, 1], [7, 7, 7])
+                .into_iter()
+                .map(move |r| r.map(|x| x * n))
+        })
+        .collect();
+    let b = run(&grid, &rows);
+    assert_eq!(b.facets.faces.len(), 6);
+}
+
+#[test]
+fn solid_not_enclosed_and_non_manifold_edges_are_reported() {
+    let rows = box_planes([2, 3, 1], [10, 8, 6]);
+    let grid = voxelise_planes([12, 11, 8], &rows);
+    let err = build_facets(&grid, &rows[..5]).unwrap_err();
+    assert!(
+        matches!(&err, CoreError::InvalidInput(m) if m.contains("grid box")),
+        "{err}"
+    );
+    // Two cubes sharing only an edge.
+    let mut g = VoxelGrid::new([6, 6, 4]);
+    for (i, j) in [(1, 1), (2, 2)] {
+        g.set(i, j, 1, true);
+    }
+    let mut rows = box_planes([1, 1, 1], [2, 2, 2]);
+    rows.extend(box_planes([2, 2, 1], [3, 3, 2]));
+    let err = build_facets(&g, &rows).unwrap_err();
+    assert!(
+        matches!(&err, CoreError::InvalidInput(m) if m.contains("non-manifold")),
+        "{err}"
+    );
+    // Two cubes sharing only a vertex are fine (manifold edges, a pinched vertex).
+    let mut g = VoxelGrid::new([6, 6, 6]);
+    g.set(1, 1, 1, true);
+    g.set(2, 2, 2, true);
+    let mut rows = box_planes([1, 1, 1], [2, 2, 2]);
+    rows.extend(box_planes([2, 2, 2], [3, 3, 3]));
+    let b = run(&g, &rows);
+    assert_eq!(b.facets.faces.len(), 12);
+    assert_eq!(b.facets.vertices.len(), 15);
+    assert_eq!(volume(&b.facets), 16.0);
+    // An empty grid gives an empty model.
+    let empty = VoxelGrid::new([4, 4, 4]);
+    assert_eq!(build_facets(&empty, &rows).unwrap(), Facets::default());
+}
+
+/// Oblique planes through a box: every cell is a closed convex polytope, the cells tile
+/// the box, and every voxel centre is counted in exactly one cell.
+#[test]
+fn arrangement_cells_tile_the_box() {
+    let shape = [20, 17, 15];
+    let rows: Vec<[i64; 4]> = vec![
+        [1, 0, 1, -35],
+        [3, -2, 5, -60],
+        [-7, 4, 1, 21],
+        [1, 1, 1, -33], // through lattice points: centres on it
+        [2, -1, 0, -20],
+        [0, 5, -3, -11],
+        [1, 2, 0, -40],
+        [4, 4, -4, -8],
+    ];
+    let set = PlaneSet::new(shape, &rows).unwrap();
+    let mut vt = Vertices::default();
+    let cells = build_cells(&set.planes, &mut vt).unwrap();
+    assert!(cells.len() > 60, "{} cells", cells.len());
+    let mut total = 0.0;
+    for cell in &cells {
+        // Each vertex lies on or strictly on the cell's side of every cell plane.
+        for &v in &cell.verts {
+            for p in bits(cell.planes) {
+                let s = eval(&set.planes[p], &vt.coords[v as usize]).unwrap();
+                assert!(s == 0 || (s > 0) == (cell.side_of(p) > 0));
+            }
+        }
+        let mut count: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut faces = Vec::new();
+        for q in bits(cell.planes) {
+            let lp = facet_loop(cell, q, &set.planes, &vt).unwrap();
+            for e in loop_edges(&lp) {
+                *count.entry(e).or_default() += 1;
+            }
+            faces.push(vec![lp]);
+        }
+        for (&(a, c), &n) in &count {
+            assert_eq!((n, count.get(&(c, a))), (1, Some(&1)));
+        }
+        let (v, e, nf) = (cell.verts.len(), count.len() / 2, faces.len());
+        assert_eq!(v + nf, e + 2, "Euler");
+        let f = Facets {
+            vertices: vt.approx.clone(),
+            faces,
+            face_plane: vec![],
+        };
+        let vol = volume(&f);
+        assert!(vol > 0.0);
+        total += vol;
+    }
+    let box_volume = 8.0 * (shape[0] * shape[1] * shape[2]) as f64;
+    assert!(
+        (total - box_volume).abs() < 1e-9 * box_volume,
+        "{total} vs {box_volume}"
+    );
+    let grid = voxelise(shape, |x, y, _| (x + y) % 3 == 0);
+    let counts = count_centres(&cells, &set.planes, &vt, &grid).unwrap();
+    let set_total: u64 = counts.iter().map(|c| c.0).sum();
+    let all: u64 = counts.iter().map(|c| c.0 + c.1).sum();
+    assert_eq!(all, grid.len() as u64);
+    assert_eq!(set_total, grid.count());
+}
+
+/// `n` planes tangent to the sphere of centre `c` and radius `r` (doubled coordinates) at
+/// Fibonacci directions turned by `twist`, normals rounded to integers of size `scale`.
+fn tangent_planes(n: usize, c: [f64; 3], r: f64, twist: f64, scale: f64) -> Vec<[i64; 4]> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|k| {
+            let z = 1.0 - 2.0 * (k as f64 + 0.5) / n as f64;
+            let t = golden * k as f64 + twist;
+            let rho = (1.0 - z * z).sqrt();
+            let m = [rho * t.cos(), rho * t.sin(), z].map(|x| (x * scale).round() as i64);
+            let len = ((m[0] * m[0] + m[1] * m[1] + m[2] * m[2]) as f64).sqrt();
+            let along = m[0] as f64 * c[0] + m[1] as f64 * c[1] + m[2] as f64 * c[2];
+            [m[0], m[1], m[2], -(along + r * len).round() as i64]
+        })
+        .collect()
+}
+
+fn assert_clear_of_border(grid: &VoxelGrid) {
+    let [nx, ny, nz] = grid.shape.map(|n| n as i64);
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                let border =
+                    i == 0 || j == 0 || k == 0 || i == nx - 1 || j == ny - 1 || k == nz - 1;
+                assert!(
+                    !(border && grid.get(i, j, k)),
+                    "the test solid touches the grid border"
+                );
+            }
+        }
+    }
+}
+
+/// A convex polytope of `n` tangent planes around the box centre, voxelised by centres.
+fn sphere_polytope(n: usize, size: usize, scale: f64) -> (VoxelGrid, Vec<[i64; 4]>) {
+    let c = size as f64;
+    let rows = tangent_planes(n, [c; 3], 0.45 * size as f64, 0.0, scale);
+    let grid = voxelise_planes([size; 3], &rows);
+    assert_clear_of_border(&grid);
+    (grid, rows)
+}
+
+/// The union of two overlapping convex polytopes of `n / 2` tangent planes each (a
+/// non-convex solid with oblique concave edges), voxelised by centres.
+fn two_polytopes(n: usize, size: usize, scale: f64) -> (VoxelGrid, Vec<[i64; 4]>) {
+    let s = size as f64;
+    let a = tangent_planes(n / 2, [0.8 * s, 0.85 * s, 0.9 * s], 0.3 * s, 0.0, scale);
+    let b = tangent_planes(
+        n - n / 2,
+        [1.2 * s, 1.1 * s, 1.15 * s],
+        0.35 * s,
+        0.7,
+        scale,
+    );
+    let inside = |rows: &[[i64; 4]], x: i64, y: i64, z: i64| {
+        rows.iter().all(|r| {
+            (r[0] as i128 * x as i128
+                + r[1] as i128 * y as i128
+                + r[2] as i128 * z as i128
+                + r[3] as i128)
+                < 0
+        })
+    };
+    let grid = voxelise([size; 3], |x, y, z| {
+        inside(&a, x, y, z) || inside(&b, x, y, z)
+    });
+    assert_clear_of_border(&grid);
+    let mut rows = a;
+    rows.extend(b);
+    (grid, rows)
+}
+
+#[test]
+fn sphere_polytopes() {
+    for n in [8, 12, 20] {
+        let (grid, rows) = sphere_polytope(n, 32, 1000.0);
+        let b = run(&grid, &rows);
+        let f = &b.facets;
+        assert_eq!(f.faces.len(), n, "{n} planes");
+        let err = (volume(f) - grid.count() as f64 * 8.0).abs();
+        assert!(err < 0.1 * volume(f), "{n} planes: volume off by {err}");
+    }
+    for n in [12, 20] {
+        let (grid, rows) = two_polytopes(n, 40, 1000.0);
+        let b = run(&grid, &rows);
+        let f = &b.facets;
+        assert!(b.inside_cells > 2);
+        assert!(
+            f.faces.len() >= n - 2 && f.faces.len() <= n + 4,
+            "{} faces",
+            f.faces.len()
+        );
+        let err = (volume(f) - grid.count() as f64 * 8.0).abs();
+        assert!(err < 0.1 * volume(f), "{n} planes: volume off by {err}");
+    }
+}
+
+/// Release-mode timings: `cargo test --release -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn timings() {
+    let cases = [
+        (8, 128),
+        (16, 128),
+        (32, 128),
+        (64, 128),
+        (32, 256),
+        (64, 256),
+    ];
+    for (shape, (n, size)) in cases
+        .iter()
+        .map(|&c| ("convex", c))
+        .chain(cases[1..].iter().map(|&c| ("union", c)))
+    {
+        let (grid, rows) = if shape == "convex" {
+            sphere_polytope(n, size, (1 << 19) as f64)
+        } else {
+            two_polytopes(n, size, (1 << 19) as f64)
+        };
+        let t = Instant::now();
+        let b = build(&grid, &rows).unwrap();
+        let dt = t.elapsed();
+        check(&b, &rows);
+        let rel = volume(&b.facets) / (grid.count() as f64 * 8.0) - 1.0;
+        println!(
+            "{shape} {n:3} planes, {size}^3: {:6} cells ({} inside), {} faces, {} vertices, \
+             volume {rel:+.1e} off the voxel volume, {:.3} s",
+            b.cells,
+            b.inside_cells,
+            b.facets.faces.len(),
+            b.facets.vertices.len(),
+            dt.as_secs_f64()
+        );
+    }
+}

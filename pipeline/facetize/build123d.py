@@ -1,0 +1,1 @@
+../../plugin/build123d.py
