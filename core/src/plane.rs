@@ -53,6 +53,10 @@ use crate::error::{CoreError, CoreResult};
 /// [`PlaneRecognizer::simplest_normal`] before it falls back to an interior rational point.
 pub const SIMPLEST_NORMAL_MAX_DENOMINATOR: i64 = 1 << 20;
 
+/// Stored voxels are scanned by runs of this many, skipping a run whose bounding box
+/// cannot beat the current extremes.
+const BLOCK: usize = 64;
+
 /// Unit steps of the six surfel directions (same order as `surface::DIRECTIONS`).
 const DIRS: [[i64; 3]; 6] = [
     [1, 0, 0],
@@ -113,7 +117,7 @@ impl Frame {
             i,
             j,
             k,
-            s: if o % 2 == 0 { 1 } else { -1 },
+            s: if o.is_multiple_of(2) { 1 } else { -1 },
         }
     }
 
@@ -328,6 +332,8 @@ pub struct PlaneRecognizer {
     num: u32,
     den: u32,
     voxels: Vec<[i64; 3]>,
+    /// Bounding box of each run of `BLOCK` consecutive stored voxels (scan pruning).
+    blocks: Vec<[[i64; 3]; 2]>,
     /// Union of the surfel directions seen (bit mask).
     dirs: u8,
     /// The closed preimage of each orientation, `None` once infeasible.
@@ -342,11 +348,15 @@ impl PlaneRecognizer {
     /// # Panics
     /// If `num` or `den` is zero.
     pub fn new(num: u32, den: u32) -> Self {
-        assert!(num > 0 && den > 0, "plane thickness num/den must be positive");
+        assert!(
+            num > 0 && den > 0,
+            "plane thickness num/den must be positive"
+        );
         PlaneRecognizer {
             num,
             den,
             voxels: Vec::new(),
+            blocks: Vec::new(),
             dirs: 0,
             pre: std::array::from_fn(|_| Some(Preimage::square())),
             columns: std::array::from_fn(|_| Some(ColumnMap::default())),
@@ -377,7 +387,9 @@ impl PlaneRecognizer {
 
     /// Whether `extend(voxel, dir)` would succeed; never mutates.
     pub fn is_extendable(&self, voxel: [i64; 3], dir: u8) -> CoreResult<bool> {
-        Ok(self.attempt(&[voxel], dir_mask(&[(voxel, dir)])?)?.is_some())
+        Ok(self
+            .attempt(&[voxel], dir_mask(&[(voxel, dir)])?)?
+            .is_some())
     }
 
     /// Add all `points` if the union stays a digital plane, else nothing (all or nothing).
@@ -425,7 +437,10 @@ impl PlaneRecognizer {
             let Some(map) = slot else { continue };
             let fr = Frame::of(2 * k);
             if let [p] = extra {
-                let (lo, hi) = map.get(&(p[fr.i], p[fr.j])).copied().unwrap_or((p[k], p[k]));
+                let (lo, hi) = map
+                    .get(&(p[fr.i], p[fr.j]))
+                    .copied()
+                    .unwrap_or((p[k], p[k]));
                 let spread = hi.max(p[k]) as i128 - lo.min(p[k]) as i128;
                 dead[k] = mul(spread, self.den as i128)? >= self.num as i128;
                 continue;
@@ -452,8 +467,8 @@ impl PlaneRecognizer {
     fn advance(&self, pre: &mut Preimage, fr: &Frame, pts: &Points, mask: u8) -> CoreResult<bool> {
         // Orientation constraints of new directions: n . d > 0.
         let new = mask & !pre.dirs;
-        for d in (0..6).filter(|d| new >> d & 1 == 1) {
-            let (axis, sd) = (d / 2, if d % 2 == 0 { 1 } else { -1 });
+        for d in (0..6usize).filter(|d| new >> d & 1 == 1) {
+            let (axis, sd) = (d / 2, if d.is_multiple_of(2) { 1 } else { -1 });
             if axis == fr.k {
                 if sd != fr.s {
                     return Ok(false);
@@ -480,22 +495,64 @@ impl PlaneRecognizer {
                 v.include(val, nb + e);
             }
         }
-        let (num, den) = (self.num as i128, self.den as i128);
-        loop {
-            for v in pre.verts.iter_mut().filter(|v| !v.cached) {
-                for (n, p) in pts.base.iter().chain(pts.extra).enumerate() {
-                    let val = v.value(fr, p)?;
-                    v.include(val, n);
+        // Few new points: clip first by their strips against every cached extreme voxel
+        // (valid constraints, O(#vertices) each) so that most rejections need no scan.
+        if pts.extra.len() <= 4 {
+            let mut cuts = Vec::new();
+            for v in pre.verts.iter().filter(|v| v.cached) {
+                for e in nb..nb + pts.extra.len() {
+                    let p = pts.get(e);
+                    cuts.push(self.pair_line(fr, p, pts.get(v.arg_lo))?);
+                    cuts.push(self.pair_line(fr, pts.get(v.arg_hi), p)?);
                 }
             }
+            cuts.sort_unstable_by_key(|l| (l.u, l.v, l.w));
+            cuts.dedup();
+            for c in cuts {
+                if !pre.clip(c)? {
+                    return Ok(false);
+                }
+            }
+        }
+        let (num, den) = (self.num as i128, self.den as i128);
+        // Voxels extreme at some vertex so far, plus the new ones: new vertices are first
+        // evaluated on this small support; a violation there is already a valid cut, and
+        // only a vertex that passes is scanned against all voxels.
+        let mut support: Vec<usize> = pre
+            .verts
+            .iter()
+            .filter(|v| v.cached)
+            .flat_map(|v| [v.arg_lo, v.arg_hi])
+            .chain(nb..nb + pts.extra.len())
+            .collect();
+        support.sort_unstable();
+        support.dedup();
+        loop {
             let mut cuts = Vec::new();
             for v in &pre.verts {
-                if mul(den, sub(v.hi, v.lo)?)? > mul(num, v.d)? {
-                    cuts.push(self.pair_line(fr, pts.get(v.arg_hi), pts.get(v.arg_lo))?);
+                let (lo, hi, arg_lo, arg_hi) = if v.cached {
+                    (v.lo, v.hi, v.arg_lo, v.arg_hi)
+                } else {
+                    let mut w = *v;
+                    for &n in &support {
+                        w.include(w.value(fr, pts.get(n))?, n);
+                    }
+                    (w.lo, w.hi, w.arg_lo, w.arg_hi)
+                };
+                if mul(den, sub(hi, lo)?)? > mul(num, v.d)? {
+                    cuts.push(self.pair_line(fr, pts.get(arg_hi), pts.get(arg_lo))?);
                 }
             }
             if cuts.is_empty() {
-                return Ok(true);
+                if pre.verts.iter().all(|v| v.cached) {
+                    return Ok(true);
+                }
+                for v in pre.verts.iter_mut().filter(|v| !v.cached) {
+                    self.full_scan(v, fr, pts, &support)?;
+                    support.push(v.arg_lo);
+                    support.push(v.arg_hi);
+                }
+                continue;
             }
             for c in cuts {
                 if !pre.clip(c)? {
@@ -503,6 +560,45 @@ impl PlaneRecognizer {
                 }
             }
         }
+    }
+
+    /// Exact min / max of `d f` at `v` over all points: seeded with the support, then the
+    /// stored voxels by blocks (a block is skipped when its bounding box shows it cannot
+    /// hold a new extreme), then the extra points.
+    fn full_scan(
+        &self,
+        v: &mut Vertex,
+        fr: &Frame,
+        pts: &Points,
+        support: &[usize],
+    ) -> CoreResult<()> {
+        for &n in support {
+            v.include(v.value(fr, pts.get(n))?, n);
+        }
+        let coef = [(v.a, fr.i), (v.b, fr.j), (v.d * fr.s as i128, fr.k)];
+        for (bi, b) in self.blocks.iter().enumerate() {
+            if v.cached {
+                let (mut ub, mut lb) = (0i128, 0i128);
+                for &(c, a) in &coef {
+                    let (x, y) = (mul(c, b[0][a] as i128)?, mul(c, b[1][a] as i128)?);
+                    ub = add(ub, x.max(y))?;
+                    lb = add(lb, x.min(y))?;
+                }
+                if ub <= v.hi && lb >= v.lo {
+                    continue;
+                }
+            }
+            let start = bi * BLOCK;
+            let end = (start + BLOCK).min(pts.base.len());
+            for n in start..end {
+                v.include(v.value(fr, &pts.base[n])?, n);
+            }
+        }
+        let nb = pts.base.len();
+        for (e, p) in pts.extra.iter().enumerate() {
+            v.include(v.value(fr, p)?, nb + e);
+        }
+        Ok(())
     }
 
     /// The closed constraint `f(p) - f(q) <= t`:
@@ -524,13 +620,26 @@ impl PlaneRecognizer {
     fn commit(&mut self, pre: [Option<Preimage>; 6], extra: &[[i64; 3]], mask: u8) {
         self.pre = pre;
         self.dirs |= mask;
-        self.voxels.extend_from_slice(extra);
+        for p in extra {
+            if self.voxels.len().is_multiple_of(BLOCK) {
+                self.blocks.push([*p, *p]);
+            } else {
+                let b = self.blocks.last_mut().expect("a block");
+                for a in 0..3 {
+                    b[0][a] = b[0][a].min(p[a]);
+                    b[1][a] = b[1][a].max(p[a]);
+                }
+            }
+            self.voxels.push(*p);
+        }
         for k in 0..3 {
             if self.pre[2 * k].is_none() && self.pre[2 * k + 1].is_none() {
                 self.columns[k] = None;
                 continue;
             }
-            let Some(map) = self.columns[k].as_mut() else { continue };
+            let Some(map) = self.columns[k].as_mut() else {
+                continue;
+            };
             let fr = Frame::of(2 * k);
             for p in extra {
                 let e = map.entry((p[fr.i], p[fr.j])).or_insert((p[k], p[k]));
@@ -589,7 +698,10 @@ impl PlaneRecognizer {
                 ];
                 let ext = |a: usize| {
                     let lo = coords.iter().map(|c| c[a]).fold(f64::INFINITY, f64::min);
-                    let hi = coords.iter().map(|c| c[a]).fold(f64::NEG_INFINITY, f64::max);
+                    let hi = coords
+                        .iter()
+                        .map(|c| c[a])
+                        .fold(f64::NEG_INFINITY, f64::max);
                     [lo, hi]
                 };
                 let (ea, eb) = (ext(0), ext(1));
@@ -730,7 +842,9 @@ impl PlaneRecognizer {
                 let v = &pre.verts[n];
                 let w = Vertex::meet(l1, l2).expect("det > 0");
                 if (v.a, v.b, v.d) != (w.a, w.b, w.d) {
-                    return bad(format!("orientation {o}: vertex {n} is not its lines' meet"));
+                    return bad(format!(
+                        "orientation {o}: vertex {n} is not its lines' meet"
+                    ));
                 }
                 for (e, l) in pre.lines.iter().enumerate() {
                     let s = v.side(l)?;
@@ -850,7 +964,9 @@ mod tests {
 
     /// Directions `d` with `n . d > 0`.
     fn outward_dirs(n: &[i64; 3]) -> Vec<u8> {
-        (0..6u8).filter(|&d| dot(n, &DIRS[d as usize]) > 0).collect()
+        (0..6u8)
+            .filter(|&d| dot(n, &DIRS[d as usize]) > 0)
+            .collect()
     }
 
     /// Map a point given with the dominant axis last to the dominant axis `k`.
@@ -867,7 +983,7 @@ mod tests {
     fn random_plane(rng: &mut Rng, size: i64) -> ([i64; 3], Vec<([i64; 3], u8)>) {
         let c = rng.range(2, 9);
         let (a, b) = (rng.range(1 - c, c - 1), rng.range(1 - c, c - 1));
-        let c = if rng.next() % 2 == 0 { c } else { -c };
+        let c = if rng.next().is_multiple_of(2) { c } else { -c };
         let mu = rng.range(-50, 50);
         let (x0, y0) = (rng.range(-20, 20), rng.range(-20, 20));
         let k = rng.range(0, 2) as usize;
@@ -901,8 +1017,14 @@ mod tests {
         let mut lo = i64::MAX;
         for (p, d) in pts {
             let v = dot(&[a, b, c], p) + mu;
-            assert!(0 <= v && v < bound, "voxel {p:?} gives {v} outside [0, {bound})");
-            assert!(dot(&[a, b, c], &DIRS[*d as usize]) > 0, "normal not outward");
+            assert!(
+                0 <= v && v < bound,
+                "voxel {p:?} gives {v} outside [0, {bound})"
+            );
+            assert!(
+                dot(&[a, b, c], &DIRS[*d as usize]) > 0,
+                "normal not outward"
+            );
             lo = lo.min(v);
         }
         assert_eq!(lo, 0, "mu is not -min");
@@ -916,7 +1038,10 @@ mod tests {
             rng.shuffle(&mut pts);
             let mut rec = PlaneRecognizer::new(1, 1);
             for (e, &(p, d)) in pts.iter().enumerate() {
-                assert!(rec.extend(p, d).unwrap(), "voxel {e} of plane {n:?} rejected");
+                assert!(
+                    rec.extend(p, d).unwrap(),
+                    "voxel {e} of plane {n:?} rejected"
+                );
                 if e % 17 == 0 {
                     rec.check_invariants().unwrap();
                 }
@@ -945,7 +1070,10 @@ mod tests {
             // An interior voxel of the patch.
             let pick = 12 * rng.range(2, 9) as usize + rng.range(2, 9) as usize;
             let mut rec = PlaneRecognizer::new(1, 1);
-            let rest: Vec<_> = (0..pts.len()).filter(|&e| e != pick).map(|e| pts[e]).collect();
+            let rest: Vec<_> = (0..pts.len())
+                .filter(|&e| e != pick)
+                .map(|e| pts[e])
+                .collect();
             assert!(rec.extend_many(&rest).unwrap());
             let before = rec.clone();
             let (p, d) = pts[pick];
@@ -1091,7 +1219,7 @@ mod tests {
             let mut set: Vec<([i64; 3], u8)> = Vec::new();
             for _ in 0..7 {
                 let p = [rng.range(0, 3), rng.range(0, 3), rng.range(0, 3)];
-                let d = if rng.next() % 5 == 0 {
+                let d = if rng.next().is_multiple_of(5) {
                     rng.range(0, 5) as u8
                 } else {
                     out[rng.range(0, out.len() as i64 - 1) as usize]
@@ -1102,7 +1230,11 @@ mod tests {
                     .map(|o| oracle_orientation(&with, o, num as i128, den as i128))
                     .collect();
                 let expect = feas.iter().any(|&f| f);
-                assert_eq!(rec.is_extendable(p, d).unwrap(), expect, "{with:?} t={num}/{den}");
+                assert_eq!(
+                    rec.is_extendable(p, d).unwrap(),
+                    expect,
+                    "{with:?} t={num}/{den}"
+                );
                 let before = rec.clone();
                 assert_eq!(rec.extend(p, d).unwrap(), expect, "{with:?}");
                 if expect {
@@ -1120,9 +1252,15 @@ mod tests {
             // The simplest normal is valid and no normal with a smaller dominant
             // component is (brute force over all small integer vectors).
             let s = rec.simplest_normal().unwrap();
-            assert!(normal_ok(&set, &s, num as i64, den as i64), "{s:?} for {set:?}");
+            assert!(
+                normal_ok(&set, &s, num as i64, den as i64),
+                "{s:?} for {set:?}"
+            );
             let big = s.iter().map(|c| c.abs()).max().unwrap();
-            assert!(big <= 30, "unexpectedly complex normal {s:?} for {set:?}, t={num}/{den}");
+            assert!(
+                big <= 30,
+                "unexpectedly complex normal {s:?} for {set:?}, t={num}/{den}"
+            );
             let r = big - 1;
             for a in -r..=r {
                 for b in -r..=r {
@@ -1137,7 +1275,10 @@ mod tests {
             }
             check_digital(&rec, &set);
         }
-        assert!(accepted_total > 300 && rejected_total > 300, "{accepted_total} {rejected_total}");
+        assert!(
+            accepted_total > 300 && rejected_total > 300,
+            "{accepted_total} {rejected_total}"
+        );
     }
 
     fn patch(f: impl Fn(i64, i64) -> [i64; 3], dirs: &[u8]) -> Vec<([i64; 3], u8)> {
@@ -1243,7 +1384,10 @@ mod tests {
         assert!(!rec.extend([0, 3, 0], 1).unwrap());
         assert!(rec.extend([0, 3, 0], 4).unwrap());
         rec.check_invariants().unwrap();
-        assert!(matches!(rec.extend([0, 0, 0], 9), Err(CoreError::InvalidInput(_))));
+        assert!(matches!(
+            rec.extend([0, 0, 0], 9),
+            Err(CoreError::InvalidInput(_))
+        ));
     }
 
     #[test]

@@ -6,15 +6,18 @@
 //!    (ring by ring) over the adjacency, offering every frontier surfel to its
 //!    [`PlaneRecognizer`]; a rejected surfel is not offered again to that region (its
 //!    preimage only shrinks, it would be rejected again).
-//! 2. **Boundary refinement.** A greedy region can take one row of a neighbouring face
-//!    (e.g. the top face of a box takes the top row of a side face: voxels and directions
-//!    are consistent with a plane tilted by 1/size), which tilts its normal. A surfel whose
-//!    direction is more dominant in a neighbouring segment's normal (`n.d / |n|_inf`
-//!    strictly larger) moves there if that segment's recogniser accepts it; the segments
-//!    that lost surfels are rebuilt and split into connected components.
+//! 2. **Boundary refinement.** A greedy region can take rows of a neighbouring face (e.g.
+//!    the top face of a box takes the top row of a side face: voxels and directions are
+//!    consistent with a plane tilted by 1/size), which tilts its normal. A boundary surfel
+//!    moves to a neighbouring segment that accepts it if its direction is more than twice
+//!    as dominant there (`n.d / |n|_inf`), or at least 2/3 as dominant and the surfel
+//!    centre strictly closer to that segment's real plane. Segments that lost surfels are
+//!    rebuilt and split into connected components (at most `REFINE_PASSES` passes).
 //! 3. **Small segments** (fewer than [`MIN_SEGMENT_SIZE`] surfels) are absorbed, all or
 //!    nothing, by a neighbouring segment whose recogniser accepts all their surfels,
-//!    largest neighbour first.
+//!    largest neighbour first; failing that, and for fragments below [`DISSOLVE_SIZE`],
+//!    they are dissolved surfel by surfel into neighbours that accept them (all or
+//!    nothing).
 //! 4. **Merging.** Two neighbouring segments merge when their union is still one digital
 //!    plane (recogniser of the larger + `extend_many` of the smaller).
 //! 5. Labels are renumbered `0..s` by decreasing size (ties: smallest surfel index).
@@ -52,10 +55,17 @@ pub struct Segmentation {
 /// Segments with fewer surfels are offered to their neighbours (step 3).
 pub const MIN_SEGMENT_SIZE: usize = 8;
 
+/// Segments below this size are also dissolved surfel by surfel into their neighbours
+/// when every surfel fits one of them (step 3).
+pub const DISSOLVE_SIZE: usize = 2 * MIN_SEGMENT_SIZE;
+
 /// Maximal number of boundary-refinement passes (step 2).
-const REFINE_PASSES: usize = 4;
+const REFINE_PASSES: usize = 8;
 
 const NONE: u32 = u32::MAX;
+
+/// (dominance fraction, squared-distance fraction) of a surfel against a segment.
+type Key = ((i128, i128), (i128, i128));
 
 struct State<'a> {
     surfels: &'a Surfels,
@@ -92,7 +102,12 @@ pub fn segment_planes(surfels: &Surfels, num: u32, den: u32) -> CoreResult<Segme
             "surfel direction {d} is not in 0..6"
         )));
     }
-    if surfels.neighbours.iter().flatten().any(|&b| b as usize >= n) {
+    if surfels
+        .neighbours
+        .iter()
+        .flatten()
+        .any(|&b| b as usize >= n)
+    {
         return Err(CoreError::InvalidInput(
             "surfel neighbour index out of range".into(),
         ));
@@ -215,9 +230,10 @@ impl State<'_> {
             .enumerate()
             .map(|(seg, r)| match r {
                 None => Ok(None),
-                Some(r) => r.simplest_normal().map(Some).ok_or_else(|| {
-                    CoreError::Internal(format!("segment {seg} has no normal"))
-                }),
+                Some(r) => r
+                    .simplest_normal()
+                    .map(Some)
+                    .ok_or_else(|| CoreError::Internal(format!("segment {seg} has no normal"))),
             })
             .collect()
     }
@@ -228,33 +244,67 @@ impl State<'_> {
         let nb = &self.surfels.neighbours;
         for _ in 0..REFINE_PASSES {
             let normals = self.normals()?;
-            // score(seg, d) = n.d / |n|_inf as a fraction (numerator, denominator).
-            let score = |seg: u32, d: u8| -> (i128, i128) {
-                let n = normals[seg as usize].expect("live segment");
-                let e = DIRECTIONS[d as usize];
-                let dot = (0..3).map(|a| n[a] as i128 * e[a] as i128).sum::<i128>();
-                let big = n.iter().map(|c| c.unsigned_abs()).max().unwrap_or(1) as i128;
-                (dot, big)
+            // Real plane n . X + o = 0 of each segment (doubled coordinates, o from the
+            // mean surfel centre) and |n|^2.
+            let mut planes: Vec<Option<([i128; 3], i128, i128)>> = vec![None; normals.len()];
+            for (g, n) in normals.iter().enumerate() {
+                let Some(n) = n else { continue };
+                let n = n.map(|c| c as i128);
+                let members = &self.members[g];
+                let mut sum = 0i128;
+                for &s in members {
+                    sum = sum
+                        .checked_add(Self::centre_dot(&self.points, &n, s)?)
+                        .ok_or(OVERFLOW)?;
+                }
+                let cnt = members.len().max(1) as i128;
+                let o = -(2 * sum + cnt).div_euclid(2 * cnt);
+                planes[g] = Some((n, o, n.iter().map(|c| c * c).sum()));
+            }
+            let points = &self.points;
+            // Squared distance of the centre of surfel s to the plane of g, as a fraction.
+            let dist = |g: u32, s: u32| -> CoreResult<(i128, i128)> {
+                let (n, o, nn) = planes[g as usize].expect("live segment");
+                let r = Self::centre_dot(points, &n, s)? + o;
+                Ok((r.checked_mul(r).ok_or(OVERFLOW)?, nn))
             };
-            let better = |x: (i128, i128), y: (i128, i128)| x.0 * y.1 > y.0 * x.1;
+            let closer = |x: (i128, i128), y: (i128, i128)| -> CoreResult<bool> {
+                Ok(x.0.checked_mul(y.1).ok_or(OVERFLOW)? < y.0.checked_mul(x.1).ok_or(OVERFLOW)?)
+            };
+            // Dominance of direction d in the normal of g: n.d / |n|_inf as a fraction.
+            let score = |g: u32, d: u8| -> (i128, i128) {
+                let (n, _, _) = planes[g as usize].expect("live segment");
+                let e = DIRECTIONS[d as usize];
+                let dot = (0..3).map(|a| n[a] * e[a] as i128).sum::<i128>();
+                (dot, n.iter().map(|c| c.abs()).max().unwrap_or(1))
+            };
+            // x beats y: its direction is more than twice as dominant, or at least 2/3
+            // as dominant and the plane strictly closer.
+            let key_less = |x: ((i128, i128), (i128, i128)),
+                            y: ((i128, i128), (i128, i128))|
+             -> CoreResult<bool> {
+                let (sx, sy) = (x.0 .0 * y.0 .1, y.0 .0 * x.0 .1);
+                Ok(sx > 2 * sy || (3 * sx >= 2 * sy && closer(x.1, y.1)?))
+            };
             let mut lost = vec![false; self.recs.len()];
             let mut moved = false;
+            #[allow(clippy::needless_range_loop)] // labels change inside the loop
             for s in 0..self.labels.len() {
                 let a = self.labels[s];
                 let d = self.points[s].1;
-                let mut best: Option<(u32, (i128, i128))> = None;
+                let mut best: Option<(u32, Key)> = None;
                 for &t in &nb[s] {
                     let b = self.labels[t as usize];
-                    if b == a {
+                    if b == a || best.is_some_and(|(bb, _)| bb == b) {
                         continue;
                     }
-                    let sb = score(b, d);
+                    let kb = (score(b, d), dist(b, s as u32)?);
                     let beats = match best {
-                        None => better(sb, score(a, d)),
-                        Some((bb, sc)) => better(sb, sc) || (!better(sc, sb) && b < bb),
+                        None => key_less(kb, (score(a, d), dist(a, s as u32)?))?,
+                        Some((bb, kc)) => key_less(kb, kc)? || (!key_less(kc, kb)? && b < bb),
                     };
                     if beats {
-                        best = Some((b, sb));
+                        best = Some((b, kb));
                     }
                 }
                 let Some((b, _)) = best else { continue };
@@ -277,6 +327,20 @@ impl State<'_> {
             }
         }
         Ok(())
+    }
+
+    /// `n . (2 voxel + 1 + d)` for surfel `s`: the normal against its doubled centre.
+    fn centre_dot(points: &[([i64; 3], u8)], n: &[i128; 3], s: u32) -> CoreResult<i128> {
+        let (p, d) = points[s as usize];
+        let e = DIRECTIONS[d as usize];
+        let mut sum = 0i128;
+        for a in 0..3 {
+            let x = 2 * p[a] as i128 + 1 + e[a] as i128;
+            sum = sum
+                .checked_add(n[a].checked_mul(x).ok_or(OVERFLOW)?)
+                .ok_or(OVERFLOW)?;
+        }
+        Ok(sum)
     }
 
     /// Rebuild the recogniser of `seg` from its members; give each connected component
@@ -367,15 +431,83 @@ impl State<'_> {
                 continue;
             }
             let pts = self.seg_points(g);
+            let mut done = false;
             for b in self.neighbours_of(g) {
                 let rec = self.recs[b as usize].as_mut().expect("live neighbour");
                 if rec.extend_many(&pts)? {
                     self.relabel(g, b);
+                    done = true;
                     break;
                 }
             }
+            if !done {
+                self.dissolve(g)?;
+            }
+        }
+        // Fragments a little larger that fit, surfel by surfel, their neighbours' planes.
+        let mut frags: Vec<u32> = (0..self.recs.len() as u32)
+            .filter(|&g| {
+                let n = self.members[g as usize].len();
+                self.recs[g as usize].is_some() && (MIN_SEGMENT_SIZE..DISSOLVE_SIZE).contains(&n)
+            })
+            .collect();
+        frags.sort_by_key(|&g| (self.members[g as usize].len(), g));
+        for g in frags {
+            if self.recs[g as usize].is_some() {
+                self.dissolve(g)?;
+            }
         }
         Ok(())
+    }
+
+    /// Hand the surfels of `g` one by one (ring by ring from its boundary) to adjacent
+    /// segments whose recogniser accepts them; all or nothing.
+    fn dissolve(&mut self, g: u32) -> CoreResult<bool> {
+        let nb = &self.surfels.neighbours;
+        let around = self.neighbours_of(g);
+        let saved: Vec<(u32, PlaneRecognizer)> = around
+            .iter()
+            .map(|&b| (b, self.recs[b as usize].clone().expect("live neighbour")))
+            .collect();
+        let mut left = self.members[g as usize].clone();
+        let mut moved: Vec<u32> = Vec::new();
+        loop {
+            let before = left.len();
+            left.retain(|&s| {
+                for &t in &nb[s as usize] {
+                    let b = self.labels[t as usize];
+                    if b == g {
+                        continue;
+                    }
+                    let (p, d) = self.points[s as usize];
+                    let rec = self.recs[b as usize].as_mut().expect("live neighbour");
+                    if rec.extend(p, d).unwrap_or(false) {
+                        self.labels[s as usize] = b;
+                        moved.push(s);
+                        return false;
+                    }
+                }
+                true
+            });
+            if left.is_empty() || left.len() == before {
+                break;
+            }
+        }
+        if !left.is_empty() {
+            for s in moved {
+                self.labels[s as usize] = g;
+            }
+            for (b, rec) in saved {
+                self.recs[b as usize] = Some(rec);
+            }
+            return Ok(false);
+        }
+        for s in std::mem::take(&mut self.members[g as usize]) {
+            let b = self.labels[s as usize];
+            self.members[b as usize].push(s);
+        }
+        self.recs[g as usize] = None;
+        Ok(true)
     }
 
     /// Step 4: merge neighbouring segments whose union is one digital plane.
@@ -396,7 +528,11 @@ impl State<'_> {
             let mut pairs: Vec<(u32, u32)> = pairs.into_iter().collect();
             let sizes: Vec<usize> = self.members.iter().map(Vec::len).collect();
             pairs.sort_by_key(|&(a, b)| {
-                (std::cmp::Reverse(sizes[a as usize] + sizes[b as usize]), a, b)
+                (
+                    std::cmp::Reverse(sizes[a as usize] + sizes[b as usize]),
+                    a,
+                    b,
+                )
             });
             let mut merged = false;
             let mut touched = vec![false; self.recs.len()];
@@ -405,11 +541,12 @@ impl State<'_> {
                     continue;
                 }
                 let size = |g: u32| self.members[g as usize].len();
-                let (big, small) = if (size(a), std::cmp::Reverse(a)) >= (size(b), std::cmp::Reverse(b)) {
-                    (a, b)
-                } else {
-                    (b, a)
-                };
+                let (big, small) =
+                    if (size(a), std::cmp::Reverse(a)) >= (size(b), std::cmp::Reverse(b)) {
+                        (a, b)
+                    } else {
+                        (b, a)
+                    };
                 let pts = self.seg_points(small);
                 let rec = self.recs[big as usize].as_mut().expect("live segment");
                 if rec.extend_many(&pts)? {
@@ -434,7 +571,13 @@ impl State<'_> {
         let mut live: Vec<u32> = (0..self.recs.len() as u32)
             .filter(|&g| self.recs[g as usize].is_some())
             .collect();
-        let first = |g: u32| self.members[g as usize].iter().min().copied().unwrap_or(NONE);
+        let first = |g: u32| {
+            self.members[g as usize]
+                .iter()
+                .min()
+                .copied()
+                .unwrap_or(NONE)
+        };
         live.sort_by_key(|&g| (std::cmp::Reverse(self.members[g as usize].len()), first(g)));
         let mut relabel = vec![NONE; self.recs.len()];
         let mut planes = Vec::with_capacity(live.len());
@@ -554,9 +697,17 @@ mod tests {
                 let v = s.voxel[i].map(|x| x as i64);
                 let e = DIRECTIONS[s.dir[i] as usize];
                 let f = a * v[0] + b * v[1] + c * v[2] + mu;
-                assert!(0 <= f && f < p.bound, "segment {l}: voxel {v:?} off its plane");
-                assert!(a * e[0] + b * e[1] + c * e[2] > 0, "segment {l}: normal not outward");
-                sum += (0..3).map(|k| p.normal[k] * (2 * v[k] + 1 + e[k])).sum::<i64>();
+                assert!(
+                    0 <= f && f < p.bound,
+                    "segment {l}: voxel {v:?} off its plane"
+                );
+                assert!(
+                    a * e[0] + b * e[1] + c * e[2] > 0,
+                    "segment {l}: normal not outward"
+                );
+                sum += (0..3)
+                    .map(|k| p.normal[k] * (2 * v[k] + 1 + e[k]))
+                    .sum::<i64>();
             }
             let mean = sum as f64 / m.len() as f64;
             assert!((p.offset as f64 + mean).abs() <= 0.5, "segment {l} offset");
@@ -591,12 +742,19 @@ mod tests {
         assert_eq!(seg.planes.len(), 6);
         assert_eq!(
             sorted_normals(&seg),
-            vec![[-1, 0, 0], [0, -1, 0], [0, 0, -1], [0, 0, 1], [0, 1, 0], [1, 0, 0]]
+            vec![
+                [-1, 0, 0],
+                [0, -1, 0],
+                [0, 0, -1],
+                [0, 0, 1],
+                [0, 1, 0],
+                [1, 0, 0]
+            ]
         );
         // Each face is exactly the surfels of its direction.
         for (i, &l) in seg.labels.iter().enumerate() {
             let n = seg.planes[l as usize].normal;
-            assert_eq!(n, DIRECTIONS[s.dir[i] as usize].map(|c| c as i64));
+            assert_eq!(n, DIRECTIONS[s.dir[i] as usize]);
         }
         let sizes: Vec<usize> = seg.planes.iter().map(|p| p.size).collect();
         assert_eq!(sizes, vec![108, 108, 84, 84, 63, 63]);
@@ -638,7 +796,7 @@ mod tests {
         );
         for (i, &l) in seg.labels.iter().enumerate() {
             let n = seg.planes[l as usize].normal;
-            assert_eq!(n, DIRECTIONS[s.dir[i] as usize].map(|c| c as i64));
+            assert_eq!(n, DIRECTIONS[s.dir[i] as usize]);
         }
     }
 
@@ -693,17 +851,11 @@ mod tests {
             }
         }
         let faces: Vec<usize> = (0..planes.len()).filter(|&h| pure[h] >= 40).collect();
-        for (l, p) in seg.planes.iter().enumerate() {
-            let mut count = vec![0usize; planes.len() + 1];
-            for (i, &ll) in seg.labels.iter().enumerate() {
-                if ll as usize == l {
-                    count[face_of[i].unwrap_or(planes.len())] += 1;
-                }
-            }
-            eprintln!("DBG {l} {:?} size {} {count:?}", p.normal, p.size);
-        }
-        eprintln!("DBG pure {pure:?}");
-        assert_eq!(faces.len(), planes.len(), "every cut makes a face: {pure:?}");
+        assert_eq!(
+            faces.len(),
+            planes.len(),
+            "every cut makes a face: {pure:?}"
+        );
         assert_eq!(seg.planes.len(), faces.len(), "{:?}", sorted_normals(&seg));
         // Each segment covers mostly one face, each face by one segment, and the segment
         // normal is close to the face normal.
@@ -718,7 +870,10 @@ mod tests {
                 }
             }
             let h = (0..planes.len()).max_by_key(|&h| count[h]).unwrap();
-            assert!(count[h] * 10 >= p.size * 8, "segment {l} mixes faces: {count:?}");
+            assert!(
+                count[h] * 10 >= p.size * 8,
+                "segment {l} mixes faces: {count:?}"
+            );
             assert!(!covered[h], "face {h} split");
             covered[h] = true;
             let n = planes[h].0.map(|c| c as f64);
@@ -726,7 +881,12 @@ mod tests {
             let cos = (n[0] * m[0] + n[1] * m[1] + n[2] * m[2])
                 / (n.iter().map(|c| c * c).sum::<f64>() * m.iter().map(|c| c * c).sum::<f64>())
                     .sqrt();
-            assert!(cos > 0.99, "segment {l} normal {:?} vs face {:?}", p.normal, planes[h].0);
+            assert!(
+                cos > 0.99,
+                "segment {l} normal {:?} vs face {:?}",
+                p.normal,
+                planes[h].0
+            );
         }
     }
 
@@ -747,9 +907,18 @@ mod tests {
                 check(&s, &a);
             }
             assert!(a.planes.len() > 6);
-            // Symmetric shape: the six axis caps are flat faces.
-            for d in DIRECTIONS {
-                assert!(a.planes.iter().any(|p| p.normal == d.map(|x| x as i64)), "{d:?}");
+            // Every segment is a digital plane of the requested thickness.
+            for (l, p) in a.planes.iter().enumerate() {
+                let big = p.normal.iter().map(|c| c.abs()).max().unwrap();
+                assert_eq!(p.bound, (num as i64 * big + den as i64 - 1) / den as i64);
+                for (i, &ll) in a.labels.iter().enumerate() {
+                    if ll as usize == l {
+                        let v = s.voxel[i].map(|x| x as i64);
+                        let [x, y, z, mu] = p.digital;
+                        let f = x * v[0] + y * v[1] + z * v[2] + mu;
+                        assert!(0 <= f && f < p.bound);
+                    }
+                }
             }
         }
     }
@@ -758,12 +927,19 @@ mod tests {
     fn bad_input_is_reported() {
         let g = grid_where([3, 3, 3], |i, j, k| (i, j, k) == (1, 1, 1));
         let mut s = surfels(&g);
-        assert!(matches!(segment_planes(&s, 0, 1), Err(CoreError::InvalidInput(_))));
+        assert!(matches!(
+            segment_planes(&s, 0, 1),
+            Err(CoreError::InvalidInput(_))
+        ));
         let one = segment_planes(&s, 1, 1).unwrap();
         check(&s, &one);
-        assert_eq!(one.planes.len(), 6);
+        // A lone voxel: e.g. +x+y+z and -x-y-z, two (1, 1, 1)-like planes.
+        assert_eq!(one.planes.len(), 2);
         s.dir[0] = 7;
-        assert!(matches!(segment_planes(&s, 1, 1), Err(CoreError::InvalidInput(_))));
+        assert!(matches!(
+            segment_planes(&s, 1, 1),
+            Err(CoreError::InvalidInput(_))
+        ));
         assert_eq!(
             segment_planes(&Surfels::default(), 1, 1).unwrap(),
             Segmentation::default()

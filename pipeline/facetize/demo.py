@@ -7,6 +7,7 @@ CAD kernel.
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -78,3 +79,46 @@ def demo_face_count() -> int:
     if curved:
         log.warning("the demo part has %d non-planar faces", curved)
     return len(normals)
+
+
+#: Files `run_demo` writes, in the order of its summary.
+DEMO_FILES = ("demo-input.step", "demo-facets.step", "demo-report.json", "demo.png")
+
+
+def run_demo(directory: Path, *, resolution: int | None = None, progress: bool = True) -> dict:
+    """Simplify the demo bracket and write its input, result, report and picture.
+
+    Parameters
+    ----------
+    directory : Path
+        Where to write `DEMO_FILES` (created if missing).
+    resolution : int, optional
+        Voxels along the largest extent (default 128).
+    progress : bool, default True
+        Show a progress bar on stderr.
+
+    Returns
+    -------
+    dict
+        The run's report.
+    """
+    import json
+    from contextlib import ExitStack
+
+    from .backends import ocp
+    from .export import staged
+    from .picture import render_comparison
+    from .simplify import simplify
+
+    directory.mkdir(parents=True, exist_ok=True)
+    part = demo_part()
+    result = simplify(part, resolution=resolution, progress=progress)
+    result.report["input"] = "demo bracket (facetize demo)"
+    paths = [directory / name for name in DEMO_FILES]
+    with ExitStack() as stack:
+        staging = [stack.enter_context(staged(path)) for path in paths]
+        ocp.write_shape(ocp.as_topods(part), staging[0])
+        ocp.write_shape(result.shape, staging[1])
+        staging[2].write_text(json.dumps(result.report, indent=2) + "\n")
+        render_comparison(result.mesh, result.facets, staging[3])
+    return result.report
