@@ -1,18 +1,31 @@
 //! Segmentation: `Surfels` -> digital-plane segments and one fitted plane each.
 //!
-//! 1. **Growth.** Seeds are ordered by flatness — the number of surfels of the same
-//!    direction within the 2-ring of the adjacency, more first, ties by index — so large
-//!    flat planes are found first and deterministically. Each region grows breadth-first
-//!    (ring by ring) over the adjacency, offering every frontier surfel to its
-//!    [`PlaneRecognizer`]; a rejected surfel is not offered again to that region (its
+//! 0. **Smoothed normals** (floating point, used for *ordering only*; plane membership is
+//!    always decided by the exact [`PlaneRecognizer`]): starting from the surfel
+//!    directions, each normal is replaced `SMOOTH_ITERS` times by the normalised sum of
+//!    itself and its four neighbours. The *flatness* of a surfel is the mean agreement
+//!    (cosine) of its smoothed normal with those of its 2-ring.
+//! 1. **Best-first growth.** Seeds are taken flattest first (ties by index); in the first
+//!    growth only seeds of flatness `>= SEED_FLATNESS`. A region grows from a priority
+//!    queue: the frontier surfel whose smoothed normal agrees best with the region's mean
+//!    smoothed normal first (ties first in, first out), so a face's interior is absorbed
+//!    before its edges, whose surfels would tilt the preimage away from the true plane. In
+//!    the first growth a region stops at surfels agreeing less than `GROW_AGREEMENT`; edge
+//!    strips stay unlabelled for step 2. The frontier is offered in batches with
+//!    `extend_many` (up to a quarter of the region), falling back to single extends for a
+//!    batch that fails; a rejected surfel is not offered again to that region (its
 //!    preimage only shrinks, it would be rejected again).
-//! 2. **Boundary refinement.** A greedy region can take rows of a neighbouring face (e.g.
-//!    the top face of a box takes the top row of a side face: voxels and directions are
-//!    consistent with a plane tilted by 1/size), which tilts its normal. A boundary surfel
-//!    moves to a neighbouring segment that accepts it if its direction is more than twice
-//!    as dominant there (`n.d / |n|_inf`), or at least 2/3 as dominant and the surfel
-//!    centre strictly closer to that segment's real plane. Segments that lost surfels are
-//!    rebuilt and split into connected components (at most `REFINE_PASSES` passes).
+//! 2. **Reassignment** (`REASSIGN_PASSES` times, each followed by steps 3 and 4). Every
+//!    segment with at least `CORE_MIN` surfels at bel distance `> CORE_DIST` (else `> 1`)
+//!    from other segments is rebuilt from that core; the cores then compete, best first,
+//!    for all other surfels (non-core surfels, small segments, unlabelled ones): first
+//!    the surfels that *exit* the core's estimated half-space (inner voxel in, outer voxel
+//!    out: for a solid digitised by voxel centres such a surfel is in the face's naive
+//!    plane), then by agreement of the smoothed normal with the core's normal. A surfel
+//!    nobody takes stays in its segment when that segment's new recogniser or (for a
+//!    segment without a core) its rebuilt leftover accepts it; the rest are grown into
+//!    new segments (step 1 without limits). Segments are then split into connected
+//!    components.
 //! 3. **Small segments** (fewer than [`MIN_SEGMENT_SIZE`] surfels) are absorbed, all or
 //!    nothing, by a neighbouring segment whose recogniser accepts all their surfels,
 //!    largest neighbour first; failing that, and for fragments below [`DISSOLVE_SIZE`],
@@ -24,7 +37,8 @@
 //!
 //! Every segment is connected in the adjacency and is recognised as one digital plane.
 
-use std::collections::{BTreeSet, VecDeque};
+use std::cmp::Reverse;
+use std::collections::{BTreeSet, BinaryHeap, HashSet, VecDeque};
 
 use crate::error::{CoreError, CoreResult};
 use crate::plane::PlaneRecognizer;
@@ -59,13 +73,10 @@ pub const MIN_SEGMENT_SIZE: usize = 8;
 /// when every surfel fits one of them (step 3).
 pub const DISSOLVE_SIZE: usize = 2 * MIN_SEGMENT_SIZE;
 
-/// Maximal number of boundary-refinement passes (step 2).
-const REFINE_PASSES: usize = 8;
+/// Number of reassignment passes (step 4).
+const REASSIGN_PASSES: usize = 2;
 
 const NONE: u32 = u32::MAX;
-
-/// (dominance fraction, squared-distance fraction) of a surfel against a segment.
-type Key = ((i128, i128), (i128, i128));
 
 struct State<'a> {
     surfels: &'a Surfels,
@@ -76,6 +87,71 @@ struct State<'a> {
     /// Recogniser of each segment (`None`: segment deleted).
     recs: Vec<Option<PlaneRecognizer>>,
     members: Vec<Vec<u32>>,
+    /// Smoothed unit normal of each surfel (floating point, for ordering only).
+    smooth: Vec<[f64; 3]>,
+    /// Flatness of each unlabelled surfel (set by `seed_order`).
+    flat: Vec<f64>,
+}
+
+/// First growth: only seeds of at least this flatness, and regions take only surfels whose
+/// smoothed normal agrees with theirs at least this much (cosines).
+const SEED_FLATNESS: f64 = 0.97;
+const GROW_AGREEMENT: f64 = 0.8;
+
+/// Smoothing iterations of the per-surfel normal estimate.
+const SMOOTH_ITERS: usize = 4;
+
+/// Region growth offers up to `size / BATCH_FRACTION` (at most `MAX_BATCH`) frontier
+/// surfels at once.
+const BATCH_FRACTION: usize = 4;
+const MAX_BATCH: usize = 1024;
+
+/// Reassignment: the core of a segment is its surfels at bel distance `> CORE_DIST` from
+/// every other segment (`> 1` when that leaves too few); a segment needs at least
+/// `CORE_MIN` core surfels to compete.
+const CORE_DIST: u32 = 2;
+const CORE_MIN: usize = 8;
+
+/// Integer normal of a core, its unit vector, and the estimated half-space `N . v <= c`.
+type CorePlane = ([i64; 3], [f64; 3], f64);
+
+fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Priority bucket of an agreement cosine (smaller is better).
+fn bucket(cos: f64) -> u32 {
+    ((1.0 - cos).clamp(0.0, 2.0) * 4096.0) as u32
+}
+
+/// Smoothed normals: starting from the surfel directions, `SMOOTH_ITERS` times replace
+/// each normal by the normalised sum of itself and its four neighbours.
+fn smoothed_normals(surfels: &Surfels) -> Vec<[f64; 3]> {
+    let nb = &surfels.neighbours;
+    let mut cur: Vec<[f64; 3]> = surfels
+        .dir
+        .iter()
+        .map(|&d| DIRECTIONS[d as usize].map(|c| c as f64))
+        .collect();
+    for _ in 0..SMOOTH_ITERS {
+        cur = (0..cur.len())
+            .map(|s| {
+                let mut m = cur[s];
+                for &t in &nb[s] {
+                    for a in 0..3 {
+                        m[a] += cur[t as usize][a];
+                    }
+                }
+                let len = dot3(&m, &m).sqrt();
+                if len > 1e-9 {
+                    m.map(|c| c / len)
+                } else {
+                    cur[s]
+                }
+            })
+            .collect();
+    }
+    cur
 }
 
 /// Segment `surfels` into digital planes of thickness `num/den` times the naive one.
@@ -123,11 +199,16 @@ pub fn segment_planes(surfels: &Surfels, num: u32, den: u32) -> CoreResult<Segme
         labels: vec![NONE; n],
         recs: Vec::new(),
         members: Vec::new(),
+        smooth: smoothed_normals(surfels),
+        flat: vec![0.0; n],
     };
-    st.grow()?;
-    st.refine()?;
-    st.absorb_small()?;
-    st.merge()?;
+    st.grow(true, true)?;
+    st.grow(false, true)?;
+    for _ in 0..REASSIGN_PASSES {
+        st.reassign()?;
+        st.absorb_small()?;
+        st.merge()?;
+    }
     st.finish()
 }
 
@@ -163,58 +244,131 @@ impl State<'_> {
     fn rebuild_members(&mut self) {
         self.members = vec![Vec::new(); self.recs.len()];
         for (s, &l) in self.labels.iter().enumerate() {
-            self.members[l as usize].push(s as u32);
+            if l != NONE {
+                self.members[l as usize].push(s as u32);
+            }
         }
     }
 
-    /// Step 1: seeded breadth-first region growth.
-    fn grow(&mut self) -> CoreResult<()> {
-        let n = self.labels.len();
+    /// Seed order of the unlabelled surfels: flattest first (mean agreement of the smoothed
+    /// normal with those of the 2-ring), ties by index.
+    fn seed_order(&mut self) -> Vec<u32> {
         let nb = &self.surfels.neighbours;
-        let dir = &self.surfels.dir;
-        // Flatness priority: surfels of the same direction within the 2-ring.
-        let priority: Vec<u32> = (0..n)
+        let nrm = &self.smooth;
+        let mut flat: Vec<(f64, u32)> = (0..self.labels.len() as u32)
+            .filter(|&s| self.labels[s as usize] == NONE)
             .map(|s| {
                 let mut ring: Vec<u32> = Vec::with_capacity(20);
-                for &a in &nb[s] {
+                for &a in &nb[s as usize] {
                     ring.push(a);
                     ring.extend_from_slice(&nb[a as usize]);
                 }
                 ring.sort_unstable();
                 ring.dedup();
-                ring.iter()
-                    .filter(|&&t| t as usize != s && dir[t as usize] == dir[s])
-                    .count() as u32
+                let (mut sum, mut cnt) = (0.0, 0usize);
+                for &t in ring.iter().filter(|&&t| t != s) {
+                    sum += dot3(&nrm[s as usize], &nrm[t as usize]);
+                    cnt += 1;
+                }
+                (sum / cnt.max(1) as f64, s)
             })
             .collect();
-        let mut order: Vec<u32> = (0..n as u32).collect();
-        order.sort_by_key(|&s| (std::cmp::Reverse(priority[s as usize]), s));
-        let mut tried = vec![NONE; n];
-        let mut queue = VecDeque::new();
+        for &(f, s) in &flat {
+            self.flat[s as usize] = f;
+        }
+        flat.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        flat.into_iter().map(|(_, s)| s).collect()
+    }
+
+    /// Step 1: seeded best-first region growth of the unlabelled surfels (see the module
+    /// documentation). New segments are appended.
+    fn grow(&mut self, flat_seeds: bool, limited: bool) -> CoreResult<()> {
+        let n = self.labels.len();
+        let mut order = self.seed_order();
+        if flat_seeds {
+            order.retain(|&s| self.flat[s as usize] >= SEED_FLATNESS);
+        }
+        let stop = if limited {
+            bucket(GROW_AGREEMENT)
+        } else {
+            u32::MAX
+        };
+        let nb = &self.surfels.neighbours;
+        let nrm = &self.smooth;
+        let points = &self.points;
+        let labels = &mut self.labels;
+        // Region that queued each surfel (a surfel is offered at most once per region: its
+        // preimage only shrinks, a rejected surfel would be rejected again).
+        let mut queued = vec![NONE; n];
+        let mut heap: BinaryHeap<Reverse<(u32, u64, u32)>> = BinaryHeap::new();
+        let mut batch: Vec<(u32, u64, u32)> = Vec::new();
+        let mut pts: Vec<([i64; 3], u8)> = Vec::new();
         for &seed in &order {
-            if self.labels[seed as usize] != NONE {
+            if labels[seed as usize] != NONE {
                 continue;
             }
             let r = self.recs.len() as u32;
-            let mut rec = self.new_rec();
-            let (p, d) = self.points[seed as usize];
-            if !rec.extend(p, d)? {
+            let mut rec = PlaneRecognizer::new(self.num, self.den);
+            if !rec.extend_many(&[points[seed as usize]])? {
                 return Err(CoreError::Internal("a single surfel is not a plane".into()));
             }
-            self.labels[seed as usize] = r;
-            tried[seed as usize] = r;
-            queue.push_back(seed);
-            while let Some(s) = queue.pop_front() {
-                for &t in &nb[s as usize] {
-                    let t = t as usize;
-                    if self.labels[t] != NONE || tried[t] == r {
+            queued[seed as usize] = r;
+            heap.clear();
+            let mut seq = 0u64;
+            let mut sum = [0.0f64; 3];
+            let mut size = 0usize;
+            // Label `t`, and queue its unlabelled neighbours by agreement with the region.
+            let mut accept =
+                |t: u32, labels: &mut Vec<u32>, heap: &mut BinaryHeap<Reverse<(u32, u64, u32)>>| {
+                    labels[t as usize] = r;
+                    size += 1;
+                    for a in 0..3 {
+                        sum[a] += nrm[t as usize][a];
+                    }
+                    let len = dot3(&sum, &sum).sqrt().max(1e-300);
+                    for &u in &nb[t as usize] {
+                        if labels[u as usize] == NONE && queued[u as usize] != r {
+                            queued[u as usize] = r;
+                            let key = bucket(dot3(&nrm[u as usize], &sum) / len);
+                            heap.push(Reverse((key, seq, u)));
+                            seq += 1;
+                        }
+                    }
+                    size
+                };
+            let mut size_now = accept(seed, labels, &mut heap);
+            let mut want = 1usize;
+            loop {
+                batch.clear();
+                while batch.len() < want {
+                    match heap.pop() {
+                        Some(Reverse(e)) if e.0 <= stop => batch.push(e),
+                        _ => break,
+                    }
+                }
+                if batch.is_empty() {
+                    break;
+                }
+                let cap = (size_now / BATCH_FRACTION).clamp(1, MAX_BATCH);
+                if batch.len() > 1 {
+                    pts.clear();
+                    pts.extend(batch.iter().map(|e| points[e.2 as usize]));
+                    if rec.extend_many(&pts)? {
+                        for e in &batch {
+                            size_now = accept(e.2, labels, &mut heap);
+                        }
+                        want = (2 * want).min(cap);
                         continue;
                     }
-                    tried[t] = r;
-                    let (p, d) = self.points[t];
-                    if rec.extend(p, d)? {
-                        self.labels[t] = r;
-                        queue.push_back(t as u32);
+                    want = (want / 4).max(1);
+                }
+                // Singles, in priority order (a failed batch, or a batch of one).
+                for e in &batch {
+                    if rec.extend_many(&[points[e.2 as usize]])? {
+                        size_now = accept(e.2, labels, &mut heap);
+                        if batch.len() == 1 {
+                            want = (2 * want).min(cap);
+                        }
                     }
                 }
             }
@@ -224,123 +378,167 @@ impl State<'_> {
         Ok(())
     }
 
-    fn normals(&self) -> CoreResult<Vec<Option<[i64; 3]>>> {
-        self.recs
-            .iter()
-            .enumerate()
-            .map(|(seg, r)| match r {
-                None => Ok(None),
-                Some(r) => r
-                    .simplest_normal()
-                    .map(Some)
-                    .ok_or_else(|| CoreError::Internal(format!("segment {seg} has no normal"))),
-            })
-            .collect()
-    }
-
-    /// Step 2: move boundary surfels to the neighbouring segment where their direction
-    /// is more dominant; rebuild and split the segments that lost surfels.
-    fn refine(&mut self) -> CoreResult<()> {
+    /// Reassignment: rebuild every segment with a large enough core from that core, then
+    /// let the cores compete for all other surfels, best first: a surfel whose outer voxel
+    /// leaves the core's estimated half-space while its inner voxel is in it comes first,
+    /// then by agreement of its smoothed normal with the core's normal. Surfels nobody
+    /// takes stay in their segment when it accepts them, else they are grown into new
+    /// segments. Every segment is finally split into connected components.
+    fn reassign(&mut self) -> CoreResult<()> {
+        let n = self.labels.len();
         let nb = &self.surfels.neighbours;
-        for _ in 0..REFINE_PASSES {
-            let normals = self.normals()?;
-            // Real plane n . X + o = 0 of each segment (doubled coordinates, o from the
-            // mean surfel centre) and |n|^2.
-            let mut planes: Vec<Option<([i128; 3], i128, i128)>> = vec![None; normals.len()];
-            for (g, n) in normals.iter().enumerate() {
-                let Some(n) = n else { continue };
-                let n = n.map(|c| c as i128);
-                let members = &self.members[g];
-                let mut sum = 0i128;
-                for &s in members {
-                    sum = sum
-                        .checked_add(Self::centre_dot(&self.points, &n, s)?)
-                        .ok_or(OVERFLOW)?;
-                }
-                let cnt = members.len().max(1) as i128;
-                let o = -(2 * sum + cnt).div_euclid(2 * cnt);
-                planes[g] = Some((n, o, n.iter().map(|c| c * c).sum()));
+        let labels = &self.labels;
+        // Bel distance to the nearest surfel of another segment.
+        let mut dist = vec![u32::MAX; n];
+        let mut queue = VecDeque::new();
+        for s in 0..n {
+            if nb[s].iter().any(|&t| labels[t as usize] != labels[s]) {
+                dist[s] = 0;
+                queue.push_back(s as u32);
             }
-            let points = &self.points;
-            // Squared distance of the centre of surfel s to the plane of g, as a fraction.
-            let dist = |g: u32, s: u32| -> CoreResult<(i128, i128)> {
-                let (n, o, nn) = planes[g as usize].expect("live segment");
-                let r = Self::centre_dot(points, &n, s)? + o;
-                Ok((r.checked_mul(r).ok_or(OVERFLOW)?, nn))
-            };
-            let closer = |x: (i128, i128), y: (i128, i128)| -> CoreResult<bool> {
-                Ok(x.0.checked_mul(y.1).ok_or(OVERFLOW)? < y.0.checked_mul(x.1).ok_or(OVERFLOW)?)
-            };
-            // Dominance of direction d in the normal of g: n.d / |n|_inf as a fraction.
-            let score = |g: u32, d: u8| -> (i128, i128) {
-                let (n, _, _) = planes[g as usize].expect("live segment");
-                let e = DIRECTIONS[d as usize];
-                let dot = (0..3).map(|a| n[a] * e[a] as i128).sum::<i128>();
-                (dot, n.iter().map(|c| c.abs()).max().unwrap_or(1))
-            };
-            // x beats y: its direction is more than twice as dominant, or at least 2/3
-            // as dominant and the plane strictly closer.
-            let key_less = |x: ((i128, i128), (i128, i128)),
-                            y: ((i128, i128), (i128, i128))|
-             -> CoreResult<bool> {
-                let (sx, sy) = (x.0 .0 * y.0 .1, y.0 .0 * x.0 .1);
-                Ok(sx > 2 * sy || (3 * sx >= 2 * sy && closer(x.1, y.1)?))
-            };
-            let mut lost = vec![false; self.recs.len()];
-            let mut moved = false;
-            #[allow(clippy::needless_range_loop)] // labels change inside the loop
-            for s in 0..self.labels.len() {
-                let a = self.labels[s];
-                let d = self.points[s].1;
-                let mut best: Option<(u32, Key)> = None;
-                for &t in &nb[s] {
-                    let b = self.labels[t as usize];
-                    if b == a || best.is_some_and(|(bb, _)| bb == b) {
-                        continue;
+        }
+        while let Some(s) = queue.pop_front() {
+            for &t in &nb[s as usize] {
+                if labels[t as usize] == labels[s as usize] && dist[t as usize] == u32::MAX {
+                    dist[t as usize] = dist[s as usize] + 1;
+                    queue.push_back(t);
+                }
+            }
+        }
+        let nseg = self.recs.len();
+        let mut new_labels = vec![NONE; n];
+        let mut core_rec: Vec<Option<PlaneRecognizer>> = vec![None; nseg];
+        // Per competing segment: integer normal, its unit vector, and the estimated
+        // half-space `N . v <= c` of the inner voxels (`c` half a unit above the top).
+        let mut planes: Vec<Option<CorePlane>> = vec![None; nseg];
+        for g in 0..nseg {
+            if self.recs[g].is_none() {
+                continue;
+            }
+            let members = &self.members[g];
+            let mut core = Vec::new();
+            for d in [CORE_DIST, 1] {
+                core = members
+                    .iter()
+                    .copied()
+                    .filter(|&s| dist[s as usize] >= d)
+                    .collect();
+                if core.len() >= CORE_MIN {
+                    break;
+                }
+            }
+            if core.len() < CORE_MIN {
+                continue;
+            }
+            let pts: Vec<([i64; 3], u8)> = core.iter().map(|&s| self.points[s as usize]).collect();
+            let mut rec = self.new_rec();
+            if !rec.extend_many(&pts)? {
+                return Err(CoreError::Internal(format!(
+                    "core of segment {g} is not a digital plane"
+                )));
+            }
+            let nn = rec
+                .simplest_normal()
+                .ok_or_else(|| CoreError::Internal(format!("core of {g} has no normal")))?;
+            let top = pts
+                .iter()
+                .map(|(p, _)| (0..3).map(|a| nn[a] as f64 * p[a] as f64).sum::<f64>())
+                .fold(f64::NEG_INFINITY, f64::max);
+            let nf = nn.map(|c| c as f64);
+            let len = dot3(&nf, &nf).sqrt();
+            planes[g] = Some((nn, nf.map(|c| c / len), top + 0.5));
+            for &s in &core {
+                new_labels[s as usize] = g as u32;
+            }
+            core_rec[g] = Some(rec);
+        }
+        let points = &self.points;
+        let nrm = &self.smooth;
+        // (class, agreement bucket, sequence, surfel, segment), smallest first.
+        type Entry = (u8, u32, u64, u32, u32);
+        let key = |t: u32, g: u32| -> (u8, u32) {
+            let (nn, unit, c) = planes[g as usize].expect("competing segment");
+            let (p, d) = points[t as usize];
+            let e = DIRECTIONS[d as usize];
+            let nd = (0..3).map(|a| nn[a] * e[a]).sum::<i64>() as f64;
+            let f = (0..3).map(|a| nn[a] as f64 * p[a] as f64).sum::<f64>();
+            // Inner voxel inside (f <= c), outer voxel outside (f + nd > c).
+            let exits = nd > 0.0 && f <= c && f + nd > c;
+            (u8::from(!exits), bucket(dot3(&nrm[t as usize], &unit)))
+        };
+        let mut offered: HashSet<(u32, u32)> = HashSet::new();
+        let mut heap: BinaryHeap<Reverse<Entry>> = BinaryHeap::new();
+        let mut seq = 0u64;
+        let mut offer = |t: u32, g: u32, heap: &mut BinaryHeap<Reverse<Entry>>| {
+            if offered.insert((t, g)) {
+                let (c, b) = key(t, g);
+                heap.push(Reverse((c, b, seq, t, g)));
+                seq += 1;
+            }
+        };
+        for s in 0..n as u32 {
+            let g = new_labels[s as usize];
+            if g == NONE {
+                continue;
+            }
+            for &t in &nb[s as usize] {
+                if new_labels[t as usize] == NONE {
+                    offer(t, g, &mut heap);
+                }
+            }
+        }
+        while let Some(Reverse((_, _, _, t, g))) = heap.pop() {
+            if new_labels[t as usize] != NONE {
+                continue;
+            }
+            let rec = core_rec[g as usize].as_mut().expect("competing segment");
+            if rec.extend_many(&[points[t as usize]])? {
+                new_labels[t as usize] = g;
+                for &u in &nb[t as usize] {
+                    if new_labels[u as usize] == NONE {
+                        offer(u, g, &mut heap);
                     }
-                    let kb = (score(b, d), dist(b, s as u32)?);
-                    let beats = match best {
-                        None => key_less(kb, (score(a, d), dist(a, s as u32)?))?,
-                        Some((bb, kc)) => key_less(kb, kc)? || (!key_less(kc, kb)? && b < bb),
-                    };
-                    if beats {
-                        best = Some((b, kb));
+                }
+            }
+        }
+        // Leftovers: a segment without a core keeps what nobody took; another segment
+        // keeps a leftover of its own when it accepts it.
+        let mut keeps = vec![false; nseg];
+        for s in 0..n {
+            if new_labels[s] != NONE {
+                continue;
+            }
+            let g = self.labels[s] as usize;
+            if g == NONE as usize {
+                continue;
+            }
+            match core_rec[g].as_mut() {
+                None => {
+                    new_labels[s] = g as u32;
+                    keeps[g] = true;
+                }
+                Some(rec) => {
+                    if rec.extend_many(&[points[s]])? {
+                        new_labels[s] = g as u32;
                     }
                 }
-                let Some((b, _)) = best else { continue };
-                let (p, dd) = self.points[s];
-                let rec = self.recs[b as usize].as_mut().expect("live segment");
-                if rec.extend(p, dd)? {
-                    self.labels[s] = b;
-                    lost[a as usize] = true;
-                    moved = true;
-                }
             }
-            if !moved {
-                break;
-            }
-            self.rebuild_members();
-            for seg in 0..self.recs.len() as u32 {
-                if lost[seg as usize] {
-                    self.split_and_rebuild(seg)?;
-                }
+        }
+        for g in 0..nseg {
+            self.recs[g] = match core_rec[g].take() {
+                Some(rec) => Some(rec),
+                None if keeps[g] => Some(self.new_rec()), // rebuilt below
+                None => None,
+            };
+        }
+        self.labels = new_labels;
+        self.grow(false, false)?;
+        for g in 0..self.recs.len() as u32 {
+            if self.recs[g as usize].is_some() {
+                self.split_and_rebuild(g)?;
             }
         }
         Ok(())
-    }
-
-    /// `n . (2 voxel + 1 + d)` for surfel `s`: the normal against its doubled centre.
-    fn centre_dot(points: &[([i64; 3], u8)], n: &[i128; 3], s: u32) -> CoreResult<i128> {
-        let (p, d) = points[s as usize];
-        let e = DIRECTIONS[d as usize];
-        let mut sum = 0i128;
-        for a in 0..3 {
-            let x = 2 * p[a] as i128 + 1 + e[a] as i128;
-            sum = sum
-                .checked_add(n[a].checked_mul(x).ok_or(OVERFLOW)?)
-                .ok_or(OVERFLOW)?;
-        }
-        Ok(sum)
     }
 
     /// Rebuild the recogniser of `seg` from its members; give each connected component
@@ -829,6 +1027,13 @@ mod tests {
         let s = surfels(&g);
         let seg = segment_planes(&s, 1, 1).unwrap();
         check(&s, &seg);
+        check_faces(&s, &seg, &planes, 40);
+    }
+
+    /// Attribute each surfel to the half-spaces `n . v <= c` its outer voxel violates; a
+    /// face "exists" with at least `min_pure` surfels attributed to it alone. Each segment
+    /// must cover mostly one face, each face one segment, with a close normal.
+    fn check_faces(s: &Surfels, seg: &Segmentation, planes: &[([i64; 3], i64)], min_pure: usize) {
         // Attribute each surfel to the planes its outer voxel violates; a face "exists"
         // with its surfels attributed to it alone.
         let mut face_of = Vec::with_capacity(s.len());
@@ -850,13 +1055,13 @@ mod tests {
                 face_of.push(None);
             }
         }
-        let faces: Vec<usize> = (0..planes.len()).filter(|&h| pure[h] >= 40).collect();
+        let faces: Vec<usize> = (0..planes.len()).filter(|&h| pure[h] >= min_pure).collect();
         assert_eq!(
             faces.len(),
             planes.len(),
             "every cut makes a face: {pure:?}"
         );
-        assert_eq!(seg.planes.len(), faces.len(), "{:?}", sorted_normals(&seg));
+        assert_eq!(seg.planes.len(), faces.len(), "{:?}", sorted_normals(seg));
         // Each segment covers mostly one face, each face by one segment, and the segment
         // normal is close to the face normal.
         let mut covered = vec![false; planes.len()];
@@ -888,6 +1093,29 @@ mod tests {
                 planes[h].0
             );
         }
+    }
+
+    #[test]
+    fn rotated_hex_prism_gives_eight_faces() {
+        // A hexagonal prism (apothem 14, height 20) turned by 30 degrees about x and 20
+        // about y: integer normals far from the axes, voxels whose centres are inside.
+        let planes = [
+            ([18, 9, -1], 958),
+            ([3, 17, 9], 1026),
+            ([-15, 9, 11], 419),
+            ([-18, -9, 1], -394),
+            ([-3, -17, -9], -482),
+            ([15, -9, -11], 159),
+            ([6, -10, 16], 509),
+            ([-6, 10, -16], -115),
+        ];
+        let g = convex([53; 3], &planes);
+        let s = surfels(&g);
+        let seg = segment_planes(&s, 1, 1).unwrap();
+        check(&s, &seg);
+        assert_eq!(seg.planes.len(), 8, "{:?}", sorted_normals(&seg));
+        check_faces(&s, &seg, &planes, 100);
+        assert_eq!(segment_planes(&s, 1, 1).unwrap(), seg, "not deterministic");
     }
 
     #[test]
