@@ -19,7 +19,10 @@ from facetize.backends import ocp
 def facetize(*args: object, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "facetize.cli", *map(str, args)],
-        capture_output=True, text=True, cwd=cwd, timeout=600,
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
     )
 
 
@@ -54,12 +57,22 @@ def test_console_script_is_installed() -> None:
 
 def test_simplify_writes_step_report_and_picture(step_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "proxy.step"
-    run = facetize("simplify", step_file, "-o", out, "--report", tmp_path / "r.json",
-                   "--picture", tmp_path / "p.png", "--resolution", "64")
+    run = facetize(
+        "simplify",
+        step_file,
+        "-o",
+        out,
+        "--report",
+        tmp_path / "r.json",
+        "--picture",
+        tmp_path / "p.png",
+        "--resolution",
+        "64",
+    )
     assert run.returncode == 0, run.stderr
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["faces"] == 8 and report["faces_in"] == 8
-    assert report["grid_shape"] == [66, 52, 36]
+    assert report["grid_shape"] == [66, 50, 34]  # 40 x 30 x 20 mm at 0.625 mm, +2
     back = ocp.shape_report(ocp.read_shape(out))
     assert back["valid"] and back["faces"] == 8
     assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -77,8 +90,19 @@ def test_simplify_output_formats(stl_file: Path, tmp_path: Path, suffix: str) ->
 
 
 def test_thickness_option_is_reported(stl_file: Path, tmp_path: Path) -> None:
-    run = facetize("simplify", stl_file, "-o", tmp_path / "a.step", "--thickness", "3/2",
-                   "--resolution", "32", "--report", tmp_path / "a.json", "-q")
+    run = facetize(
+        "simplify",
+        stl_file,
+        "-o",
+        tmp_path / "a.step",
+        "--thickness",
+        "3/2",
+        "--resolution",
+        "32",
+        "--report",
+        tmp_path / "a.json",
+        "-q",
+    )
     assert run.returncode == 0, run.stderr
     report = json.loads((tmp_path / "a.json").read_text())
     assert report["thickness"] == "3/2" and report["faces"] == 6
@@ -110,20 +134,34 @@ def bad_inputs(tmp: Path) -> dict[str, tuple[Path, str]]:
     (tmp / "part.xyz").write_text("1 2 3\n")
     (tmp / "none.stl").write_text("solid none\nendsolid none\n")
     return {
-        "missing": (tmp / "missing.step", "does not exist"),
+        "missing": (tmp / "missing.step", "no such file"),
         "empty": (tmp / "empty.stl", "empty"),
         "garbage step": (tmp / "garbage.step", "STEP"),
-        "truncated stl": (write_binary_stl(tmp / "cut.stl", [TRIANGLE] * 3, declared=10),
-                          "truncated"),
+        "truncated stl": (
+            write_binary_stl(tmp / "cut.stl", [TRIANGLE] * 3, declared=10),
+            "truncated",
+        ),
         "unknown extension": (tmp / "part.xyz", "unknown extension"),
         "no triangles": (tmp / "none.stl", "no triangles"),
-        "nan": (write_binary_stl(tmp / "nan.stl", [[(0, 0, 0), (float("nan"), 0, 0),
-                                                   (0, 1, 0)]]), "NaN"),
+        "nan": (
+            write_binary_stl(tmp / "nan.stl", [[(0, 0, 0), (float("nan"), 0, 0), (0, 1, 0)]]),
+            "NaN",
+        ),
     }
 
 
-@pytest.mark.parametrize("case", ["missing", "empty", "garbage step", "truncated stl",
-                                  "unknown extension", "no triangles", "nan"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "missing",
+        "empty",
+        "garbage step",
+        "truncated stl",
+        "unknown extension",
+        "no triangles",
+        "nan",
+    ],
+)
 def test_bad_input_files(case: str, tmp_path: Path) -> None:
     inputs = tmp_path / "in"
     inputs.mkdir()
@@ -174,8 +212,16 @@ def test_failure_in_a_late_stage_leaves_nothing(tmp_path: Path) -> None:
     cq.exporters.export(cq.Workplane().sphere(10), str(sphere))
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    run = facetize("simplify", sphere, "-o", out_dir / "s.step", "--resolution", "48",
-                   "--report", out_dir / "s.json")
+    run = facetize(
+        "simplify",
+        sphere,
+        "-o",
+        out_dir / "s.step",
+        "--resolution",
+        "48",
+        "--report",
+        out_dir / "s.json",
+    )
     assert_bad(run, "sphere.step", "planes", out_dir)
 
 

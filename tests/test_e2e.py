@@ -54,8 +54,11 @@ def test_round_trip(part: Part, source_kind: str, tmp_path) -> None:
 
     gaps = ocp.distances_to_shape(result.facets.vertices, original.wrapped)
     assert gaps.max() <= report["distance_bound"]
+    # No vertex strays beyond the a-priori bound of a naive plane: (1 + 1) voxels.
+    assert report["distance_checked"] <= 2 * report["pitch"]
+    assert report["distance_bound"] == pytest.approx(2 * report["pitch"])
     # Each face lies on its plane.
-    assert result.facets.max_plane_distance() < 1e-9 * report["pitch"] * 1e3
+    assert result.facets.max_plane_distance() < 1e-6 * report["pitch"]
 
 
 def test_axis_aligned_box_is_exact(tmp_path) -> None:
@@ -70,9 +73,23 @@ def test_axis_aligned_box_is_exact(tmp_path) -> None:
 
 def test_report_has_documented_keys(tmp_path) -> None:
     result, _ = run(PARTS[1], "cadquery", tmp_path)
-    for key in ("input", "pitch", "grid_shape", "voxels", "surfels", "segments", "faces",
-                "volume_in", "volume_out", "volume_error", "distance_bound", "valid",
-                "closed", "timings", "version"):
+    for key in (
+        "input",
+        "pitch",
+        "grid_shape",
+        "voxels",
+        "surfels",
+        "segments",
+        "faces",
+        "volume_in",
+        "volume_out",
+        "volume_error",
+        "distance_bound",
+        "valid",
+        "closed",
+        "timings",
+        "version",
+    ):
         assert key in result.report
     assert result.report["version"] == facetize.__version__
     assert set(result.report["timings"]) >= {"voxelise", "surfels", "segment", "facets"}

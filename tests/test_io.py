@@ -255,8 +255,11 @@ def test_read_volume_pad_shifts_by_pitch(tmp_path):
         ("long.vol", b"X: 2\nY: 2\nZ: 2\nVersion: 2\n.\n" + bytes(9), "expected 8 voxel bytes"),
         ("nozlib.vol", b"X: 2\nY: 2\nZ: 2\nVersion: 3\n.\n" + bytes(8), "zlib"),
         ("v9.vol", b"X: 2\nY: 2\nZ: 2\nVersion: 9\n.\n" + bytes(8), "Version 9"),
-        ("pitch.vol", b"X: 2\nY: 2\nZ: 2\nVoxel-Size: -1\nVersion: 2\n.\n" + bytes(8),
-         "Voxel-Size"),
+        (
+            "pitch.vol",
+            b"X: 2\nY: 2\nZ: 2\nVoxel-Size: -1\nVersion: 2\n.\n" + bytes(8),
+            "Voxel-Size",
+        ),
         ("blank.vol", b"X: 2\nY: 2\nZ: 2\nVersion: 2\n.\n" + bytes(8), "no voxel is set"),
         ("binary.vol", bytes(range(256)) * 4, "bad .vol header"),
     ],

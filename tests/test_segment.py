@@ -44,13 +44,16 @@ def test_l_prism_segments_and_planes_hold_their_surfels() -> None:
     planes = segmentation.planes()
     np.testing.assert_allclose(np.linalg.norm(planes[:, :3], axis=1), 1.0)
     centres = segmentation.surfels.centres()
-    gaps = np.abs(np.einsum("ij,ij->i", centres, planes[segmentation.labels, :3])
-                  + planes[segmentation.labels, 3])
+    gaps = np.abs(
+        np.einsum("ij,ij->i", centres, planes[segmentation.labels, :3])
+        + planes[segmentation.labels, 3]
+    )
     # Axis-aligned voxel faces: every surfel centre lies on its plane.
     assert gaps.max() < 1e-9
     # Outward: each surfel's direction agrees with its plane's normal.
-    assert (np.einsum("ij,ij->i", segmentation.surfels.normals(),
-                      planes[segmentation.labels, :3]) > 0).all()
+    assert (
+        np.einsum("ij,ij->i", segmentation.surfels.normals(), planes[segmentation.labels, :3]) > 0
+    ).all()
 
 
 def test_l_prism_facets_are_exact() -> None:
@@ -70,7 +73,9 @@ def test_digital_planes_bound_their_inner_voxels() -> None:
     occ = np.zeros((24, 24, 24), dtype=bool)
     index = np.indices(occ.shape).reshape(3, -1).T
     centre = index + 0.5
-    inside = (centre @ np.array([1, 2, 5]) < 70) & (centre.min(axis=1) > 2) & (centre.max(axis=1) < 21)
+    inside = (
+        (centre @ np.array([1, 2, 5]) < 70) & (centre.min(axis=1) > 2) & (centre.max(axis=1) < 21)
+    )
     occ.reshape(-1)[:] = inside
     segmentation = segment_planes(surfels(grid_of(occ)))
     voxels = segmentation.surfels.voxel.astype(np.int64)

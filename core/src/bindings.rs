@@ -41,15 +41,26 @@ fn grid_from(occupancy: &PyReadonlyArray1<'_, bool>, shape: [usize; 3]) -> PyRes
     Ok(VoxelGrid::from_bools(shape, values))
 }
 
-fn rows<const N: usize, T: Copy + numpy::Element>(a: &PyReadonlyArray2<'_, T>) -> PyResult<Vec<[T; N]>> {
+fn rows<const N: usize, T: Copy + numpy::Element>(
+    a: &PyReadonlyArray2<'_, T>,
+) -> PyResult<Vec<[T; N]>> {
     let view = a.as_array();
     if view.ncols() != N {
-        return Err(CoreError::InvalidInput(format!("expected {N} columns, got {}", view.ncols())).into());
+        return Err(
+            CoreError::InvalidInput(format!("expected {N} columns, got {}", view.ncols())).into(),
+        );
     }
-    Ok(view.rows().into_iter().map(|r| std::array::from_fn(|c| r[c])).collect())
+    Ok(view
+        .rows()
+        .into_iter()
+        .map(|r| std::array::from_fn(|c| r[c]))
+        .collect())
 }
 
-fn to_array2<'py, const N: usize, T: Copy + numpy::Element>(py: Python<'py>, data: &[[T; N]]) -> Bound<'py, PyArray2<T>> {
+fn to_array2<'py, const N: usize, T: Copy + numpy::Element>(
+    py: Python<'py>,
+    data: &[[T; N]],
+) -> Bound<'py, PyArray2<T>> {
     let flat: Vec<T> = data.iter().flat_map(|r| r.iter().copied()).collect();
     Array2::from_shape_vec((data.len(), N), flat)
         .expect("rows of N values")

@@ -180,7 +180,9 @@ mod tests {
         for k in 1..7 {
             for j in 1..7 {
                 for i in 1..7 {
-                    x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    x = x
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
                     if x >> 62 != 0 {
                         set.push([i, j, k]);
                     }

@@ -71,8 +71,7 @@ def _suffix_in(path: Path, suffixes: tuple[str, ...], what: str) -> str:
     suffix = path.suffix.lower()
     if suffix not in suffixes:
         raise InputError(
-            f"{path}: {suffix!r} is not a {what} extension; expected one of "
-            + ", ".join(suffixes)
+            f"{path}: {suffix!r} is not a {what} extension; expected one of " + ", ".join(suffixes)
         )
     return suffix
 
@@ -141,8 +140,7 @@ def _trimesh_arrays(path: Path, suffix: str) -> tuple[np.ndarray, np.ndarray]:
 
     what = suffix.lstrip(".").upper()
     try:
-        loaded = trimesh.load(str(path), file_type=suffix.lstrip("."), force="mesh",
-                              process=False)
+        loaded = trimesh.load(str(path), file_type=suffix.lstrip("."), force="mesh", process=False)
     except Exception as error:  # trimesh raises many kinds on bad content
         raise InputError(f"{path}: not a readable {what} file ({error})") from error
     vertices = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64)
@@ -218,7 +216,7 @@ def _vol_header(data: bytes, path: Path) -> tuple[dict[str, str], bytes]:
                 f"{path}: bad .vol header: line {number} {line!r} is not 'Key: value'"
             )
         fields[key.strip()] = value.strip()
-    return fields, data[end + 3:]
+    return fields, data[end + 3 :]
 
 
 def _vol_int(fields: dict[str, str], key: str, path: Path) -> int:
@@ -272,9 +270,7 @@ def _vol_values(path: Path) -> tuple[np.ndarray, float]:
 
 
 def _touches_border(occupancy: np.ndarray) -> bool:
-    return any(
-        occupancy.take(index, axis=axis).any() for axis in range(3) for index in (0, -1)
-    )
+    return any(occupancy.take(index, axis=axis).any() for axis in range(3) for index in (0, -1))
 
 
 def _grid(occupancy: np.ndarray, pitch: float, path: Path) -> VoxelGrid:

@@ -157,7 +157,9 @@ def _draw_input(plotter: Any, mesh: Mesh, title: str) -> None:
     surface = mesh_polydata(mesh)
     plotter.add_mesh(surface, color=INPUT_COLOUR, smooth_shading=False)
     edges = surface.extract_feature_edges(
-        feature_angle=FEATURE_ANGLE, boundary_edges=True, manifold_edges=False,
+        feature_angle=FEATURE_ANGLE,
+        boundary_edges=True,
+        manifold_edges=False,
         non_manifold_edges=True,
     )
     if edges.n_cells:

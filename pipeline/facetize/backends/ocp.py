@@ -169,10 +169,13 @@ def _face_triangles(face: TopoDS_Face) -> tuple[np.ndarray, np.ndarray] | None:
         ],
         dtype=np.float64,
     )
-    triangles = np.array(
-        [triangulation.Triangle(i).Get() for i in range(1, triangulation.NbTriangles() + 1)],
-        dtype=np.int64,
-    ) - 1
+    triangles = (
+        np.array(
+            [triangulation.Triangle(i).Get() for i in range(1, triangulation.NbTriangles() + 1)],
+            dtype=np.int64,
+        )
+        - 1
+    )
     if (face.Orientation() == TopAbs_REVERSED) != transform.IsNegative():
         triangles = triangles[:, ::-1]
     return nodes, triangles
@@ -225,8 +228,9 @@ def _collect(faces: list[TopoDS_Face], source: object) -> Mesh:
         all_triangles.append(meshed[1] + offset)
         offset += len(meshed[0])
     if missing:
-        log.warning("%d of %d faces of the %s have no triangulation", missing, len(faces),
-                    _kind(source))
+        log.warning(
+            "%d of %d faces of the %s have no triangulation", missing, len(faces), _kind(source)
+        )
     if not all_nodes:
         raise InputError(f"the {_kind(source)} did not tessellate into any triangle")
     return merge_coincident(np.concatenate(all_nodes), np.concatenate(all_triangles))
@@ -592,8 +596,10 @@ def facets_of(shape: object) -> FacetModel:
     vertices = TopTools_IndexedMapOfShape()
     TopExp.MapShapes_s(topods, TopAbs_VERTEX, vertices)
     points = np.array(
-        [BRep_Tool.Pnt_s(TopoDS.Vertex_s(vertices.FindKey(i))).Coord()
-         for i in range(1, vertices.Extent() + 1)],
+        [
+            BRep_Tool.Pnt_s(TopoDS.Vertex_s(vertices.FindKey(i))).Coord()
+            for i in range(1, vertices.Extent() + 1)
+        ],
         dtype=np.float64,
     ).reshape(-1, 3)
     faces = [TopoDS.Face_s(face) for face in _explore(topods, TopAbs_FACE)]

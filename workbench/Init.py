@@ -1,0 +1,1 @@
+"""FreeCAD start-up hook of the facetize Addon (no GUI: runs in freecadcmd too)."""

@@ -1,0 +1,1 @@
+"""The facetize FreeCAD workbench package (skeleton: commands arrive with its issue)."""
