@@ -8,6 +8,7 @@ import cadquery as cq
 import numpy as np
 import pytest
 import trimesh
+from conftest import DGTAL
 from OCP.IGESControl import IGESControl_Writer
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_VERTEX
 from OCP.TopExp import TopExp
@@ -18,7 +19,7 @@ from facetize.backends import ocp
 from facetize.errors import InputError
 from facetize.types import FacetModel
 
-SAMPLES = Path("/work/shared/data/dgtal-samples")
+SAMPLES = DGTAL
 
 
 def rotation(z: float, x: float, y: float) -> np.ndarray:

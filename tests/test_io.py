@@ -2,19 +2,19 @@ from __future__ import annotations
 
 import struct
 import zlib
-from pathlib import Path
 
 import cadquery as cq
 import numpy as np
 import pytest
 import trimesh
+from conftest import DGTAL
 
 from facetize import io
 from facetize.backends import ocp
 from facetize.errors import InputError
 from facetize.types import Mesh, VoxelGrid
 
-SAMPLES = Path("/work/shared/data/dgtal-samples")
+SAMPLES = DGTAL
 
 
 def box_mesh() -> trimesh.Trimesh:
