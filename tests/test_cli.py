@@ -128,6 +128,17 @@ def write_binary_stl(path: Path, triangles: list, declared: int | None = None) -
 TRIANGLE = [(0, 0, 0), (1, 0, 0), (0, 1, 0)]
 
 
+BAD_FILE_CASES = [
+    "missing",
+    "empty",
+    "garbage step",
+    "truncated stl",
+    "unknown extension",
+    "no triangles",
+    "nan",
+]
+
+
 def bad_inputs(tmp: Path) -> dict[str, tuple[Path, str]]:
     (tmp / "empty.stl").write_bytes(b"")
     (tmp / "garbage.step").write_text("this is not ISO-10303-21\n")
@@ -150,18 +161,7 @@ def bad_inputs(tmp: Path) -> dict[str, tuple[Path, str]]:
     }
 
 
-@pytest.mark.parametrize(
-    "case",
-    [
-        "missing",
-        "empty",
-        "garbage step",
-        "truncated stl",
-        "unknown extension",
-        "no triangles",
-        "nan",
-    ],
-)
+@pytest.mark.parametrize("case", BAD_FILE_CASES)
 def test_bad_input_files(case: str, tmp_path: Path) -> None:
     inputs = tmp_path / "in"
     inputs.mkdir()

@@ -8,24 +8,13 @@ import cadquery as cq
 import numpy as np
 import pytest
 from parts import box
-from test_cli import bad_inputs
+from test_cli import BAD_FILE_CASES, bad_inputs
 
 import facetize
 from facetize import FacetizeError, InputError, Mesh, OutputError, ResourceError, VoxelGrid
 
 
-@pytest.mark.parametrize(
-    "case",
-    [
-        "missing",
-        "empty",
-        "garbage step",
-        "truncated stl",
-        "unknown extension",
-        "no triangles",
-        "nan",
-    ],
-)
+@pytest.mark.parametrize("case", BAD_FILE_CASES)
 def test_bad_files_raise_input_errors_naming_the_file(case: str, tmp_path: Path) -> None:
     path, fragment = bad_inputs(tmp_path)[case]
     with pytest.raises(InputError) as caught:

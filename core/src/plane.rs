@@ -48,6 +48,7 @@ use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
 use crate::error::{CoreError, CoreResult};
+use crate::surface::DIRECTIONS as DIRS;
 
 /// Largest denominator (dominant normal component) tried by
 /// [`PlaneRecognizer::simplest_normal`] before it falls back to an interior rational point.
@@ -56,16 +57,6 @@ pub const SIMPLEST_NORMAL_MAX_DENOMINATOR: i64 = 1 << 20;
 /// Stored voxels are scanned by runs of this many, skipping a run whose bounding box
 /// cannot beat the current extremes.
 const BLOCK: usize = 64;
-
-/// Unit steps of the six surfel directions (same order as `surface::DIRECTIONS`).
-const DIRS: [[i64; 3]; 6] = [
-    [1, 0, 0],
-    [-1, 0, 0],
-    [0, 1, 0],
-    [0, -1, 0],
-    [0, 0, 1],
-    [0, 0, -1],
-];
 
 fn overflow() -> CoreError {
     CoreError::Overflow("digital plane recognition")
