@@ -1,7 +1,7 @@
 //! Segmentation: `Surfels` -> digital-plane segments and one fitted plane each.
 //!
 //! 0. **Smoothed normals** (floating point, used for *ordering only*; plane membership is
-//!    always decided by the exact [`PlaneRecognizer`]): starting from the surfel
+//!    always decided by the exact [`SurfelPlaneRecognizer`]): starting from the surfel
 //!    directions, each normal is replaced `SMOOTH_ITERS` times by the normalised sum of
 //!    itself and its four neighbours. The *flatness* of a surfel is the mean agreement
 //!    (cosine) of its smoothed normal with those of its 2-ring.
@@ -41,7 +41,7 @@ use std::cmp::Reverse;
 use std::collections::{BTreeSet, BinaryHeap, HashSet, VecDeque};
 
 use crate::error::{CoreError, CoreResult};
-use crate::plane::PlaneRecognizer;
+use crate::plane::SurfelPlaneRecognizer;
 use crate::surface::{Surfels, DIRECTIONS};
 
 /// One segment's plane.
@@ -85,7 +85,7 @@ struct State<'a> {
     den: u32,
     labels: Vec<u32>,
     /// Recogniser of each segment (`None`: segment deleted).
-    recs: Vec<Option<PlaneRecognizer>>,
+    recs: Vec<Option<SurfelPlaneRecognizer>>,
     members: Vec<Vec<u32>>,
     /// Smoothed unit normal of each surfel (floating point, for ordering only).
     smooth: Vec<[f64; 3]>,
@@ -213,11 +213,11 @@ pub fn segment_planes(surfels: &Surfels, num: u32, den: u32) -> CoreResult<Segme
 }
 
 impl State<'_> {
-    fn new_rec(&self) -> PlaneRecognizer {
-        PlaneRecognizer::new(self.num, self.den)
+    fn new_rec(&self) -> SurfelPlaneRecognizer {
+        SurfelPlaneRecognizer::new(self.num, self.den)
     }
 
-    fn rec(&self, seg: u32) -> CoreResult<&PlaneRecognizer> {
+    fn rec(&self, seg: u32) -> CoreResult<&SurfelPlaneRecognizer> {
         self.recs[seg as usize]
             .as_ref()
             .ok_or_else(|| CoreError::Internal(format!("segment {seg} has no recogniser")))
@@ -231,7 +231,7 @@ impl State<'_> {
     }
 
     /// A recogniser for the members of `seg` (they must form one digital plane).
-    fn rebuild(&self, seg: u32) -> CoreResult<PlaneRecognizer> {
+    fn rebuild(&self, seg: u32) -> CoreResult<SurfelPlaneRecognizer> {
         let mut rec = self.new_rec();
         if !rec.extend_many(&self.seg_points(seg))? {
             return Err(CoreError::Internal(format!(
@@ -308,7 +308,7 @@ impl State<'_> {
                 continue;
             }
             let r = self.recs.len() as u32;
-            let mut rec = PlaneRecognizer::new(self.num, self.den);
+            let mut rec = SurfelPlaneRecognizer::new(self.num, self.den);
             if !rec.extend_many(&[points[seed as usize]])? {
                 return Err(CoreError::Internal("a single surfel is not a plane".into()));
             }
@@ -407,7 +407,7 @@ impl State<'_> {
         }
         let nseg = self.recs.len();
         let mut new_labels = vec![NONE; n];
-        let mut core_rec: Vec<Option<PlaneRecognizer>> = vec![None; nseg];
+        let mut core_rec: Vec<Option<SurfelPlaneRecognizer>> = vec![None; nseg];
         // Per competing segment: integer normal, its unit vector, and the estimated
         // half-space `N . v <= c` of the inner voxels (`c` half a unit above the top).
         let mut planes: Vec<Option<CorePlane>> = vec![None; nseg];
@@ -663,7 +663,7 @@ impl State<'_> {
     fn dissolve(&mut self, g: u32) -> CoreResult<bool> {
         let nb = &self.surfels.neighbours;
         let around = self.neighbours_of(g);
-        let saved: Vec<(u32, PlaneRecognizer)> = around
+        let saved: Vec<(u32, SurfelPlaneRecognizer)> = around
             .iter()
             .map(|&b| (b, self.recs[b as usize].clone().expect("live neighbour")))
             .collect();

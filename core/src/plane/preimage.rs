@@ -1,4 +1,4 @@
-//! Exact incremental naive-plane recognition (first version; issue 3 brings COBA).
+//! Surfel-aware exact incremental plane recognition on the preimage polygon (segmentation's recogniser).
 //!
 //! A *point* is an integer voxel `p` given with a surfel direction `d` (the unit step
 //! from the inner voxel to the empty outer voxel, an index into
@@ -10,7 +10,7 @@
 //! 1. thickness: `max f - min f < t` over the voxels, `f(p) = alpha x + beta y + s z`;
 //! 2. orientation: `n . d > 0` for every surfel direction `d` (the normal points out).
 //!
-//! [`PlaneRecognizer`] keeps, for every orientation still feasible, the exact *preimage*:
+//! [`SurfelPlaneRecognizer`] keeps, for every orientation still feasible, the exact *preimage*:
 //! the convex polygon of the feasible `(alpha, beta)`. It starts as the closed square
 //! `[-1, 1]^2`; every constraint (1) is a strict strip `den |alpha dx + beta dy + s dz| <
 //! num` for a pair of voxels, every constraint (2) a strict half-plane through the origin
@@ -32,9 +32,9 @@
 //!   is violated is the polygon clipped by the strip of the offending pair, and only the new
 //!   vertices are evaluated against all stored voxels (O(n) each, rare).
 //!
-//! The contract is the one of DGtal's plane recognisers: [`PlaneRecognizer::extend`] adds a
+//! The contract is the one of DGtal's plane recognisers: [`SurfelPlaneRecognizer::extend`] adds a
 //! point iff the set stays a digital plane and otherwise leaves the recogniser *exactly*
-//! unchanged; [`PlaneRecognizer::is_extendable`] answers the same question without
+//! unchanged; [`SurfelPlaneRecognizer::is_extendable`] answers the same question without
 //! mutating. Recognition is exact: the answer does not depend on the insertion order.
 //!
 //! Complexity: `extend` is O(#vertices) amortised (the polygon has a handful of vertices in
@@ -51,7 +51,7 @@ use crate::error::{CoreError, CoreResult};
 use crate::surface::DIRECTIONS as DIRS;
 
 /// Largest denominator (dominant normal component) tried by
-/// [`PlaneRecognizer::simplest_normal`] before it falls back to an interior rational point.
+/// [`SurfelPlaneRecognizer::simplest_normal`] before it falls back to an interior rational point.
 pub const SIMPLEST_NORMAL_MAX_DENOMINATOR: i64 = 1 << 20;
 
 /// Stored voxels are scanned by runs of this many, skipping a run whose bounding box
@@ -319,7 +319,7 @@ impl Points<'_> {
 /// Exact incremental recogniser of digital planes of thickness `num / den` on voxels with
 /// surfel directions (see the module documentation for the definition and the contract).
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct PlaneRecognizer {
+pub struct SurfelPlaneRecognizer {
     num: u32,
     den: u32,
     voxels: Vec<[i64; 3]>,
@@ -333,7 +333,7 @@ pub struct PlaneRecognizer {
     columns: [Option<ColumnMap>; 3],
 }
 
-impl PlaneRecognizer {
+impl SurfelPlaneRecognizer {
     /// An empty recogniser of thickness `num / den` (`1 / 1` is the naive plane).
     ///
     /// # Panics
@@ -343,7 +343,7 @@ impl PlaneRecognizer {
             num > 0 && den > 0,
             "plane thickness num/den must be positive"
         );
-        PlaneRecognizer {
+        SurfelPlaneRecognizer {
             num,
             den,
             voxels: Vec::new(),
@@ -1000,7 +1000,7 @@ mod tests {
         (n, pts)
     }
 
-    fn check_digital(rec: &PlaneRecognizer, pts: &[([i64; 3], u8)]) {
+    fn check_digital(rec: &SurfelPlaneRecognizer, pts: &[([i64; 3], u8)]) {
         let ([a, b, c, mu], bound) = rec.digital_plane().expect("a digital plane");
         let big = a.abs().max(b.abs()).max(c.abs());
         let t = (rec.num as i64 * big + rec.den as i64 - 1) / rec.den as i64;
@@ -1027,7 +1027,7 @@ mod tests {
         for _ in 0..150 {
             let (n, mut pts) = random_plane(&mut rng, 10);
             rng.shuffle(&mut pts);
-            let mut rec = PlaneRecognizer::new(1, 1);
+            let mut rec = SurfelPlaneRecognizer::new(1, 1);
             for (e, &(p, d)) in pts.iter().enumerate() {
                 assert!(
                     rec.extend(p, d).unwrap(),
@@ -1045,7 +1045,7 @@ mod tests {
             let big = |v: &[i64; 3]| v.iter().map(|c| c.abs()).max().unwrap();
             assert!(big(&s) <= big(&n), "{s:?} is not simpler than {n:?}");
             // All at once gives the same answer.
-            let mut many = PlaneRecognizer::new(1, 1);
+            let mut many = SurfelPlaneRecognizer::new(1, 1);
             assert!(many.extend_many(&pts).unwrap());
             many.check_invariants().unwrap();
             assert_eq!(many.simplest_normal(), Some(s));
@@ -1060,7 +1060,7 @@ mod tests {
             let k = (0..3).max_by_key(|&a| n[a].abs()).unwrap();
             // An interior voxel of the patch.
             let pick = 12 * rng.range(2, 9) as usize + rng.range(2, 9) as usize;
-            let mut rec = PlaneRecognizer::new(1, 1);
+            let mut rec = SurfelPlaneRecognizer::new(1, 1);
             let rest: Vec<_> = (0..pts.len())
                 .filter(|&e| e != pick)
                 .map(|e| pts[e])
@@ -1206,7 +1206,7 @@ mod tests {
             let n = [rng.range(-3, 3), rng.range(-3, 3), rng.range(-3, 3)];
             let n = if n == [0, 0, 0] { [0, 0, 1] } else { n };
             let out = outward_dirs(&n);
-            let mut rec = PlaneRecognizer::new(num, den);
+            let mut rec = SurfelPlaneRecognizer::new(num, den);
             let mut set: Vec<([i64; 3], u8)> = Vec::new();
             for _ in 0..7 {
                 let p = [rng.range(0, 3), rng.range(0, 3), rng.range(0, 3)];
@@ -1285,7 +1285,7 @@ mod tests {
     }
 
     fn normal_of(pts: &[([i64; 3], u8)], num: u32, den: u32) -> Option<[i64; 3]> {
-        let mut rec = PlaneRecognizer::new(num, den);
+        let mut rec = SurfelPlaneRecognizer::new(num, den);
         for &(p, d) in pts {
             if !rec.extend(p, d).unwrap() {
                 return None;
@@ -1361,14 +1361,14 @@ mod tests {
 
     #[test]
     fn contradicting_directions_are_rejected() {
-        let mut rec = PlaneRecognizer::new(1, 1);
+        let mut rec = SurfelPlaneRecognizer::new(1, 1);
         assert!(rec.extend([0, 0, 0], 4).unwrap());
         let before = rec.clone();
         assert!(!rec.extend([3, 0, 0], 5).unwrap());
         assert_eq!(rec, before);
         assert!(!rec.extend([0, 0, 0], 5).unwrap());
         // +x then -x on a flat +z patch: the second one contradicts the first.
-        let mut rec = PlaneRecognizer::new(1, 1);
+        let mut rec = SurfelPlaneRecognizer::new(1, 1);
         assert!(rec.extend_many(&patch(|u, v| [u, v, 0], &[4])).unwrap());
         assert!(rec.extend([8, 3, 0], 0).unwrap());
         assert_eq!(rec.simplest_normal().map(|n| n[0] > 0), Some(true));
@@ -1383,7 +1383,7 @@ mod tests {
 
     #[test]
     fn huge_coordinates_report_overflow_instead_of_wrapping() {
-        let mut rec = PlaneRecognizer::new(1, 1);
+        let mut rec = SurfelPlaneRecognizer::new(1, 1);
         assert!(rec.extend([i64::MAX - 5, 0, 0], 4).unwrap());
         let before = rec.clone();
         let r = rec.extend([i64::MIN + 5, 1, 0], 4);
