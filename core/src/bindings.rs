@@ -4,10 +4,14 @@
 
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use crate::error::CoreError;
 use crate::grid::VoxelGrid;
+use crate::plane::chord::ChordRecognizer;
+use crate::plane::coba::CobaRecognizer;
+use crate::plane::{Axis, DigitalPlane, PlaneKind, PlaneRecognizer as _};
 use crate::surface::Surfels;
 
 pyo3::import_exception!(facetize.errors, InputError);
@@ -194,5 +198,153 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(surfels, m)?)?;
     m.add_function(wrap_pyfunction!(segment_planes, m)?)?;
     m.add_function(wrap_pyfunction!(build_facets, m)?)?;
+    m.add_class::<PyPlaneRecognizer>()?;
+    m.add_function(wrap_pyfunction!(is_digital_plane, m)?)?;
+    m.add_function(wrap_pyfunction!(best_rational, m)?)?;
+    m.add_function(wrap_pyfunction!(lattice_width, m)?)?;
     Ok(())
+}
+
+// ------------------------------------------------------------------ plane recognition
+
+fn kind_of(kind: &str) -> PyResult<PlaneKind> {
+    match kind {
+        "naive" => Ok(PlaneKind::Naive),
+        "standard" => Ok(PlaneKind::Standard),
+        other => Err(PyValueError::new_err(format!(
+            "kind must be 'naive' or 'standard', got {other:?}"
+        ))),
+    }
+}
+
+fn axis_of(axis: Option<usize>) -> PyResult<Option<Axis>> {
+    match axis {
+        None => Ok(None),
+        Some(0) => Ok(Some(Axis::X)),
+        Some(1) => Ok(Some(Axis::Y)),
+        Some(2) => Ok(Some(Axis::Z)),
+        Some(other) => Err(PyValueError::new_err(format!(
+            "axis must be 0, 1, 2 or None, got {other}"
+        ))),
+    }
+}
+
+/// Borrow an (n, 3) int64 array as points without a Python loop.
+fn points_of(points: &PyReadonlyArray2<'_, i64>) -> PyResult<Vec<[i64; 3]>> {
+    let view = points.as_array();
+    if view.ncols() != 3 {
+        return Err(PyValueError::new_err(format!(
+            "points must be an (n, 3) array, got {} columns",
+            view.ncols()
+        )));
+    }
+    Ok(view
+        .rows()
+        .into_iter()
+        .map(|r| [r[0], r[1], r[2]])
+        .collect())
+}
+
+type PlaneTuple = (i64, i64, i64, i64, i64);
+
+fn plane_tuple(plane: DigitalPlane) -> PlaneTuple {
+    let [a, b, c] = plane.normal;
+    (a, b, c, plane.mu, plane.bound)
+}
+
+#[derive(Clone)]
+enum AnyRecognizer {
+    Coba(CobaRecognizer),
+    Chord(ChordRecognizer),
+}
+
+macro_rules! dispatch {
+    ($self:expr, $r:ident => $body:expr) => {
+        match $self {
+            AnyRecognizer::Coba($r) => $body,
+            AnyRecognizer::Chord($r) => $body,
+        }
+    };
+}
+
+/// PlaneRecognizer(kind, axis, num, den, algorithm): an exact incremental recogniser.
+#[pyclass(name = "PlaneRecognizer", module = "facetize._core")]
+#[derive(Clone)]
+struct PyPlaneRecognizer {
+    inner: AnyRecognizer,
+}
+
+#[pymethods]
+impl PyPlaneRecognizer {
+    #[new]
+    fn new(kind: &str, axis: Option<usize>, num: u32, den: u32, algorithm: &str) -> PyResult<Self> {
+        let (kind, axis) = (kind_of(kind)?, axis_of(axis)?);
+        let inner = match algorithm {
+            "coba" => AnyRecognizer::Coba(CobaRecognizer::new(kind, axis, num, den)?),
+            "chord" => AnyRecognizer::Chord(ChordRecognizer::new(kind, axis, num, den)?),
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "algorithm must be 'coba' or 'chord', got {other:?}"
+                )))
+            }
+        };
+        Ok(PyPlaneRecognizer { inner })
+    }
+
+    fn extend(&mut self, x: i64, y: i64, z: i64) -> PyResult<bool> {
+        Ok(dispatch!(&mut self.inner, r => r.extend([x, y, z]))?)
+    }
+
+    fn extend_many(&mut self, py: Python<'_>, points: PyReadonlyArray2<'_, i64>) -> PyResult<bool> {
+        let points = points_of(&points)?;
+        let inner = &mut self.inner;
+        Ok(py.detach(|| dispatch!(inner, r => r.extend_many(&points)))?)
+    }
+
+    fn is_extendable(&self, x: i64, y: i64, z: i64) -> PyResult<bool> {
+        Ok(dispatch!(&self.inner, r => r.is_extendable([x, y, z]))?)
+    }
+
+    fn plane(&self) -> Option<PlaneTuple> {
+        dispatch!(&self.inner, r => r.plane()).map(plane_tuple)
+    }
+
+    fn copy(&self) -> Self {
+        self.clone()
+    }
+
+    fn __len__(&self) -> usize {
+        dispatch!(&self.inner, r => r.len())
+    }
+}
+
+/// is_digital_plane(points (n, 3) int64, kind, axis, num, den) -> bool (COBA, batch).
+#[pyfunction]
+fn is_digital_plane(
+    py: Python<'_>,
+    points: PyReadonlyArray2<'_, i64>,
+    kind: &str,
+    axis: Option<usize>,
+    num: u32,
+    den: u32,
+) -> PyResult<bool> {
+    let points = points_of(&points)?;
+    let (kind, axis) = (kind_of(kind)?, axis_of(axis)?);
+    let found =
+        py.detach(|| crate::plane::coba::is_digital_plane(&points, kind, axis, num, den))?;
+    Ok(points.is_empty() || found.is_some())
+}
+
+/// best_rational(num, den, max_den) -> (num, den) of the closest fraction, exact.
+#[pyfunction]
+fn best_rational(num: i64, den: i64, max_den: i64) -> PyResult<(i64, i64)> {
+    let (_, _, best) = crate::lattice::best_rational(num, den, max_den)?;
+    Ok((best.num, best.den))
+}
+
+/// lattice_width(points (n, 3) int64) -> (width, direction).
+#[pyfunction]
+fn lattice_width(points: PyReadonlyArray2<'_, i64>) -> PyResult<(i64, [i64; 3])> {
+    let points = points_of(&points)?;
+    Ok(crate::lattice::lattice_width_3d(&points)?)
 }

@@ -12,3 +12,5 @@ pub mod voxel;
 
 #[cfg(feature = "python")]
 mod bindings;
+
+pub mod lattice;

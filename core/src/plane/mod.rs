@@ -83,3 +83,114 @@ pub trait PlaneRecognizer: Clone {
         self.len() == 0
     }
 }
+
+pub mod chord;
+pub mod coba;
+
+#[cfg(test)]
+mod tests {
+    //! COBA and the chords recogniser are independent implementations: on random small
+    //! sets (planes, perturbed planes, arbitrary points) they must give the same answer,
+    //! batch and incremental alike, and their planes must hold every point.
+    use super::chord::ChordRecognizer;
+    use super::coba::{is_digital_plane, CobaRecognizer};
+    use super::*;
+
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            self.0 >> 33
+        }
+        fn range(&mut self, lo: i64, hi: i64) -> i64 {
+            lo + (self.next() % (hi - lo + 1) as u64) as i64
+        }
+    }
+
+    fn random_set(rng: &mut Rng) -> Vec<[i64; 3]> {
+        let n = rng.range(1, 8) as usize;
+        if rng.next().is_multiple_of(2) {
+            return (0..n).map(|_| [0; 3].map(|_| rng.range(-2, 2))).collect();
+        }
+        // A piece of a random naive plane, maybe with one point moved.
+        let c = rng.range(1, 6);
+        let (a, b, mu) = (rng.range(-c, c), rng.range(-c, c), rng.range(-9, 9));
+        let mut points: Vec<[i64; 3]> = (0..n)
+            .map(|_| {
+                let (x, y) = (rng.range(-3, 3), rng.range(-3, 3));
+                [x, y, -(a * x + b * y + mu).div_euclid(c)]
+            })
+            .collect();
+        if rng.next().is_multiple_of(2) {
+            let k = rng.range(0, n as i64 - 1) as usize;
+            points[k][rng.range(0, 2) as usize] += rng.range(-2, 2);
+        }
+        let axis = rng.range(0, 2) as usize;
+        points.iter_mut().for_each(|p| p.swap(axis, 2));
+        points
+    }
+
+    fn incremental<R: PlaneRecognizer>(mut r: R, points: &[[i64; 3]]) -> bool {
+        let mut all = true;
+        for &p in points {
+            all &= r.extend(p).unwrap();
+        }
+        if all {
+            let plane = r.plane().unwrap();
+            assert!(points.iter().all(|&p| plane.contains(p) == Some(true)));
+        }
+        all
+    }
+
+    fn cross_check(cases: usize, seed: u64) {
+        let mut rng = Rng(seed);
+        let setups = [
+            (PlaneKind::Naive, 1, 1),
+            (PlaneKind::Naive, 3, 2),
+            (PlaneKind::Standard, 1, 1),
+        ];
+        let mut planes = 0;
+        for case in 0..cases {
+            let points = random_set(&mut rng);
+            let (kind, num, den) = setups[case % setups.len()];
+            let batch = is_digital_plane(&points, kind, None, num, den).unwrap();
+            let chord = ChordRecognizer::new(kind, None, num, den).unwrap();
+            let mut chord_batch = chord.clone();
+            let chord_answer = chord_batch.extend_many(&points).unwrap();
+            assert_eq!(
+                batch.is_some(),
+                chord_answer,
+                "{kind:?} {num}/{den} {points:?}"
+            );
+            if let Some(plane) = batch {
+                planes += 1;
+                assert!(points.iter().all(|&p| plane.contains(p) == Some(true)));
+            }
+            if case % 4 == 0 {
+                let coba = CobaRecognizer::new(kind, None, num, den).unwrap();
+                assert_eq!(incremental(coba, &points), chord_answer, "{points:?}");
+                assert_eq!(incremental(chord, &points), chord_answer, "{points:?}");
+            }
+        }
+        // Both answers must be exercised.
+        assert!(
+            planes > cases / 5 && planes < cases * 4 / 5,
+            "{planes} planes of {cases}"
+        );
+    }
+
+    #[test]
+    fn coba_and_chords_agree_on_100k_random_sets() {
+        cross_check(100_000, 1);
+    }
+
+    #[test]
+    #[ignore = "long run: cargo test --release -- --ignored coba_and_chords_agree_on_a_million"]
+    fn coba_and_chords_agree_on_a_million_random_sets() {
+        cross_check(1_000_000, 2);
+    }
+}
