@@ -2,8 +2,9 @@
 
 The inputs are those of Charrier's Tables 4.1-4.3: shuffled points of a naive plane whose
 (x, y) fill a D x D square, with a random normal (|a|, |b| <= c <= 3 D). For each D and
-algorithm it prints: full recognition (`is_digital_plane`), incremental recognition in
-batches of rows (`extend_many`), and the rejection of a non-plane (one point moved by 2).
+algorithm it prints: recognition of all points at once (`extend_many` on a new
+recogniser), incremental recognition in batches of rows, the rejection of a non-plane
+(one point moved by 2), and COBA's batch `is_digital_plane` (reduced initial domain).
 Compare with `cargo bench` in core/ for the Python overhead.
 
 Usage: python benchmarks/core.py [--sizes 200 500 1000] [--repeat 3]
@@ -28,8 +29,7 @@ def naive_plane(size: int, rng: random.Random) -> np.ndarray:
     x, y = np.meshgrid(np.arange(size), np.arange(size), indexing="ij")
     z = -((a * x + b * y + mu) // c)
     points = np.column_stack([x.ravel(), y.ravel(), z.ravel()]).astype(np.int64)
-    rng.shuffle(points)
-    return points
+    return points[np.random.default_rng(rng.randrange(2**32)).permutation(len(points))]
 
 
 def best_of(repeat: int, run) -> float:
@@ -53,20 +53,28 @@ def measure(size: int, algorithm: str, repeat: int, rng: random.Random) -> dict:
         for batch in batches:
             assert recognizer.extend_many(batch)
 
-    full = best_of(repeat, lambda: is_digital_plane(points))
+    def all_at_once(chosen: np.ndarray) -> bool:
+        return NaivePlaneRecognizer(algorithm=algorithm).extend_many(chosen)
+
+    full = best_of(repeat, lambda: all_at_once(points))
     batched = best_of(repeat, incremental)
-    rejected = best_of(repeat, lambda: is_digital_plane(moved))
-    assert not is_digital_plane(moved)
+    rejected = best_of(repeat, lambda: all_at_once(moved))
+    assert all_at_once(points) and not all_at_once(moved)
     n = len(points)
-    return {
+    row = {
         "D": size,
         "algorithm": algorithm,
         "points": n,
-        "full Mpt/s": n / full / 1e6,
-        "full ms": full * 1e3,
-        "batched Mpt/s": n / batched / 1e6,
+        "all at once ms": full * 1e3,
+        "all at once Mpt/s": n / full / 1e6,
+        "by rows Mpt/s": n / batched / 1e6,
         "reject ms": rejected * 1e3,
     }
+    if algorithm == "coba":
+        row["is_digital_plane ms"] = best_of(repeat, lambda: is_digital_plane(points)) * 1e3
+    else:
+        row["is_digital_plane ms"] = float("nan")
+    return row
 
 
 def main() -> None:

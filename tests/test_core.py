@@ -71,7 +71,7 @@ def test_planes_are_accepted_and_bounds_hold(algorithm: str) -> None:
     rng = random.Random(7)
     for axis in range(3):
         points = naive_plane_patch(rng, 30, axis)
-        rng.shuffle(points)
+        points = points[np.random.default_rng(axis).permutation(len(points))]
         recognizer = NaivePlaneRecognizer(algorithm=algorithm)
         assert recognizer.extend_many(points)
         a, b, c, mu = recognizer.plane()

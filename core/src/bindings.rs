@@ -318,7 +318,8 @@ impl PyPlaneRecognizer {
     }
 }
 
-/// is_digital_plane(points (n, 3) int64, kind, axis, num, den) -> bool (COBA, batch).
+/// is_digital_plane(points (n, 3) int64, kind, axis, num, den) -> bool (COBA, batch;
+/// no witness plane is computed, which would cost as much again).
 #[pyfunction]
 fn is_digital_plane(
     py: Python<'_>,

@@ -62,7 +62,7 @@ def as_points(points: PointsLike) -> np.ndarray:
             raise ValueError("points must be integers; got non-integer or non-finite floats")
     elif array.dtype.kind not in "iub":
         raise ValueError(f"points must be integers, got dtype {array.dtype}")
-    if array.size and np.abs(array).max() > COORDINATE_LIMIT:
+    if array.size and max(-array.min(), array.max()) > COORDINATE_LIMIT:
         raise ValueError(f"point coordinates must be within +-{COORDINATE_LIMIT} (2^20)")
     return np.ascontiguousarray(array, dtype=np.int64)
 
