@@ -2,12 +2,12 @@
 
     >>> from facetize.core import NaivePlaneRecognizer
     >>> r = NaivePlaneRecognizer()
-    >>> r.extend_many([[0, 0, 0], [1, 0, 0], [2, 0, 1], [3, 0, 1]])
+    >>> r.extend_many([[0, 0, 0], [1, 0, 0], [2, 0, 1], [0, 1, 0], [1, 1, 0], [2, 1, 1]])
     True
-    >>> r.extend((4, 0, 5))
+    >>> r.extend((3, 1, 5))
     False
-    >>> len(r)
-    4
+    >>> len(r), r.plane(), r.bound()
+    (6, (-1, 0, 2, 1), 2)
 
 Points are integer triples; arrays are taken as (n, 3) int64 without a Python loop.
 """
@@ -167,9 +167,10 @@ def is_digital_plane(
 
     Examples
     --------
-    >>> is_digital_plane([[0, 0, 0], [1, 0, 0], [2, 0, 1]])
+    >>> square = [[0, 0, 0], [1, 0, 0], [2, 0, 1], [0, 1, 0], [1, 1, 0], [2, 1, 1]]
+    >>> is_digital_plane(square)
     True
-    >>> is_digital_plane([[0, 0, 0], [1, 0, 0], [2, 0, 2]])
+    >>> is_digital_plane(square + [[3, 1, 5]])
     False
     """
     if kind not in ("naive", "standard"):

@@ -157,8 +157,8 @@ def voxelise(
     >>> from facetize import Mesh, voxelise
     >>> v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
     >>> t = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
-    >>> voxelise(Mesh(v, t), resolution=8).count()
-    56
+    >>> voxelise(Mesh(v, t), resolution=8).count()  # volume 1/6 in voxels of 1/512
+    84
     """
     bounds = mesh.bounds()
     step = choose_pitch(float((bounds[1] - bounds[0]).max()), pitch, resolution)
