@@ -171,3 +171,68 @@ def test_lattice_width_against_brute_force() -> None:
             continue
         values = points @ directions.T
         assert lattice_width(points) == int((values.max(axis=0) - values.min(axis=0)).min())
+
+
+def thickness_at(points: list, alpha: Fraction, beta: Fraction) -> Fraction:
+    values = [alpha * x + beta * y + z for x, y, z in points]
+    return max(values) - min(values)
+
+
+def test_preimage_is_the_exact_feasible_polygon() -> None:
+    rng = random.Random(21)
+    checked = 0
+    for _ in range(300):
+        points = small_random_set(rng)
+        recognizer = NaivePlaneRecognizer(axis="z")
+        if not recognizer.extend_many(points):
+            assert recognizer.preimage() is None or oracle(points, axis=2) is False
+            continue
+        polygon = recognizer.preimage()
+        assert polygon is not None and oracle(points, axis=2)
+        # Closure: thickness at most 1 at every vertex; inside: below 1 at the centroid.
+        assert all(thickness_at(points, a, b) <= 1 for a, b in polygon)
+        centre_a = sum(a for a, _ in polygon) / len(polygon)
+        centre_b = sum(b for _, b in polygon) / len(polygon)
+        assert thickness_at(points, centre_a, centre_b) < 1
+        # Maximal: just outside each edge's midpoint the thickness reaches 1 or the
+        # normal leaves the square.
+        for (a0, b0), (a1, b1) in zip(polygon, polygon[1:] + polygon[:1]):
+            mid_a, mid_b = (a0 + a1) / 2, (b0 + b1) / 2
+            out_a = mid_a + (b1 - b0) / 1000
+            out_b = mid_b - (a1 - a0) / 1000
+            assert abs(out_a) > 1 or abs(out_b) > 1 or thickness_at(points, out_a, out_b) >= 1
+        checked += 1
+    assert checked > 50
+
+
+def naive_thickness_ok(points: np.ndarray, normal: tuple[int, int, int]) -> bool:
+    values = points @ np.array(normal)
+    return int(values.max() - values.min()) < max(abs(c) for c in normal)
+
+
+def test_simplest_normal_has_the_smallest_dominant_component() -> None:
+    rng = random.Random(4)
+    for _ in range(60):
+        points = naive_plane_patch(rng, 4)
+        recognizer = NaivePlaneRecognizer(axis="z")
+        assert recognizer.extend_many(points)
+        normal = recognizer.simplest_normal()
+        size = max(abs(c) for c in normal)
+        assert naive_thickness_ok(points, normal)
+        # No integer normal with a smaller largest component holds the points.
+        for smaller in itertools.product(range(-size + 1, size), repeat=3):
+            if any(smaller):
+                assert not naive_thickness_ok(points, smaller), (normal, smaller)
+
+
+def test_simplest_normal_snaps_axis_faces_and_chamfers() -> None:
+    flat = NaivePlaneRecognizer()
+    flat.extend_many([[x, y, 7] for x in range(9) for y in range(5)])
+    assert flat.simplest_normal() == (0, 0, 1)
+    chamfer = NaivePlaneRecognizer()
+    chamfer.extend_many([[x, y, 10 - x] for x in range(9) for y in range(5)])
+    assert chamfer.simplest_normal() in {(1, 0, 1), (-1, 0, -1)}
+    with pytest.raises(ValueError, match="dominant axis"):
+        flat.preimage()
+    with pytest.raises(ValueError, match="naive"):
+        StandardPlaneRecognizer().preimage("z")

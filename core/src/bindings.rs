@@ -12,6 +12,7 @@ use crate::grid::VoxelGrid;
 use crate::plane::chord::ChordRecognizer;
 use crate::plane::coba::CobaRecognizer;
 use crate::plane::{Axis, DigitalPlane, PlaneKind, PlaneRecognizer as _};
+use crate::plane::{SurfelPlaneRecognizer, NO_DIRECTION};
 use crate::surface::Surfels;
 
 pyo3::import_exception!(facetize.errors, InputError);
@@ -272,6 +273,9 @@ macro_rules! dispatch {
 #[derive(Clone)]
 struct PyPlaneRecognizer {
     inner: AnyRecognizer,
+    kind: PlaneKind,
+    num: u32,
+    den: u32,
 }
 
 #[pymethods]
@@ -288,7 +292,12 @@ impl PyPlaneRecognizer {
                 )))
             }
         };
-        Ok(PyPlaneRecognizer { inner })
+        Ok(PyPlaneRecognizer {
+            inner,
+            kind,
+            num,
+            den,
+        })
     }
 
     fn extend(&mut self, x: i64, y: i64, z: i64) -> PyResult<bool> {
@@ -313,8 +322,50 @@ impl PyPlaneRecognizer {
         self.clone()
     }
 
+    /// The stored points, in insertion order.
+    fn points(&self) -> Vec<[i64; 3]> {
+        match &self.inner {
+            AnyRecognizer::Coba(r) => r.points(),
+            AnyRecognizer::Chord(r) => r.points(),
+        }
+    }
+
+    /// The exact closed preimage for dominant `axis` (naive planes): CCW vertices
+    /// `[a, b, d]` of the feasible `(alpha, beta) = (a / d, b / d)`, or None.
+    fn preimage(&self, py: Python<'_>, axis: usize) -> PyResult<Option<Vec<[i128; 3]>>> {
+        let preimage = py.detach(|| self.point_preimage())?;
+        Ok(preimage.preimage(axis))
+    }
+
+    /// The normal of the preimage with the smallest dominant component (naive planes).
+    fn simplest_normal(&self, py: Python<'_>) -> PyResult<Option<[i64; 3]>> {
+        let preimage = py.detach(|| self.point_preimage())?;
+        Ok(preimage.simplest_normal())
+    }
+
     fn __len__(&self) -> usize {
         dispatch!(&self.inner, r => r.len())
+    }
+}
+
+impl PyPlaneRecognizer {
+    /// The exact preimage of the stored points, rebuilt on demand (O(n) extends).
+    fn point_preimage(&self) -> PyResult<SurfelPlaneRecognizer> {
+        if self.kind != PlaneKind::Naive {
+            return Err(PyValueError::new_err(
+                "the preimage and the simplest normal are computed for naive planes only",
+            ));
+        }
+        let mut preimage = SurfelPlaneRecognizer::new(self.num, self.den);
+        let points: Vec<([i64; 3], u8)> = self
+            .points()
+            .into_iter()
+            .map(|p| (p, NO_DIRECTION))
+            .collect();
+        if !preimage.extend_many(&points)? {
+            return Err(CoreError::Internal("the preimage rejects accepted points".into()).into());
+        }
+        Ok(preimage)
     }
 }
 

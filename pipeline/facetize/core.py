@@ -112,6 +112,43 @@ class _Recognizer:
         found = self._inner.plane()
         return None if found is None else int(found[4])
 
+    def preimage(self, axis: AxisLike = None) -> list[tuple[Fraction, Fraction]] | None:
+        """Return the exact preimage for a dominant axis, as a convex polygon (naive planes).
+
+        Parameters
+        ----------
+        axis : {None, 0, 1, 2, 'x', 'y', 'z'}
+            The dominant axis; defaults to the recogniser's own.
+
+        Returns
+        -------
+        list of (Fraction, Fraction) or None
+            Counter-clockwise vertices ``(alpha, beta)`` of the closure of the set of
+            normals ``(alpha, beta, 1)`` (the coefficients of the other two axes in
+            increasing order, then 1 on `axis`) consistent with every point; None when no
+            plane with that dominant axis holds the points.
+        """
+        chosen = self.axis if axis is None else _axis(axis)
+        if chosen is None:
+            raise ValueError("preimage needs a dominant axis: pass axis='x', 'y' or 'z'")
+        vertices = self._inner.preimage(chosen)
+        if vertices is None:
+            return None
+        return [(Fraction(a, d), Fraction(b, d)) for a, b, d in vertices]
+
+    def simplest_normal(self) -> tuple[int, int, int] | None:
+        """Return the consistent normal with the smallest dominant component (naive planes).
+
+        This is the normal design-intent snapping uses: an axis-aligned face gives
+        ``(0, 0, 1)``, a 45-degree chamfer ``(1, 0, 1)``.
+        """
+        found = self._inner.simplest_normal()
+        if found is None:
+            return None
+        # A point set gives a normal up to sign: report the dominant component positive.
+        sign = 1 if max(found, key=abs) > 0 else -1
+        return tuple(sign * int(c) for c in found)  # type: ignore[return-value]
+
     def copy(self) -> _Recognizer:
         """Return an independent copy (cheap: the state is small)."""
         twin = object.__new__(type(self))

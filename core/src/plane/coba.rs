@@ -678,6 +678,14 @@ impl CobaRecognizer {
         self.iterations
     }
 
+    /// The stored points, in insertion order (original coordinates).
+    pub fn points(&self) -> Vec<[i64; 3]> {
+        let [ox, oy, oz] = self.origin;
+        (0..self.xs.len())
+            .map(|n| [self.xs[n] + ox, self.ys[n] + oy, self.zs[n] + oz])
+            .collect()
+    }
+
     /// The dominant axis of the current certificate.
     pub fn dominant_axis(&self) -> Option<Axis> {
         self.active.map(|q| match self.subs[q.sub].perm[2] {

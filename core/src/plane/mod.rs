@@ -16,7 +16,7 @@
 
 pub mod preimage;
 
-pub use preimage::{SurfelPlaneRecognizer, SIMPLEST_NORMAL_MAX_DENOMINATOR};
+pub use preimage::{SurfelPlaneRecognizer, NO_DIRECTION, SIMPLEST_NORMAL_MAX_DENOMINATOR};
 
 use crate::error::CoreResult;
 

@@ -54,6 +54,10 @@ use crate::surface::DIRECTIONS as DIRS;
 /// [`SurfelPlaneRecognizer::simplest_normal`] before it falls back to an interior rational point.
 pub const SIMPLEST_NORMAL_MAX_DENOMINATOR: i64 = 1 << 20;
 
+/// A direction value that adds no orientation constraint: with it the recogniser decides
+/// plain point sets (both signs of every axis stay feasible).
+pub const NO_DIRECTION: u8 = 6;
+
 /// Stored voxels are scanned by runs of this many, skipping a run whose bounding box
 /// cannot beat the current extremes.
 const BLOCK: usize = 64;
@@ -640,6 +644,16 @@ impl SurfelPlaneRecognizer {
         }
     }
 
+    /// The closed preimage for dominant `axis` (0, 1, 2) with a positive dominant
+    /// component: the CCW vertices `[a, b, d]` of the polygon of the feasible
+    /// `(alpha, beta) = (a / d, b / d)`, `alpha` and `beta` the coefficients of the two
+    /// other axes in increasing order, `d > 0`; `None` when that orientation is infeasible
+    /// or `axis > 2`. The open preimage is this polygon less its data edges.
+    pub fn preimage(&self, axis: usize) -> Option<Vec<[i128; 3]>> {
+        let pre = self.pre.get(2 * axis)?.as_ref()?;
+        Some(pre.verts.iter().map(|v| [v.a, v.b, v.d]).collect())
+    }
+
     /// Number of orientations (dominant axis and sign) still feasible.
     pub fn orientations(&self) -> usize {
         self.pre.iter().flatten().count()
@@ -872,6 +886,9 @@ impl SurfelPlaneRecognizer {
 fn dir_mask(points: &[([i64; 3], u8)]) -> CoreResult<u8> {
     let mut mask = 0u8;
     for &(_, d) in points {
+        if d == NO_DIRECTION {
+            continue;
+        }
         if d >= 6 {
             return Err(CoreError::InvalidInput(format!(
                 "surfel direction {d} is not in 0..6"
