@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import colorsys
 import logging
+import os
 from pathlib import Path
 from typing import Any
 
@@ -174,6 +175,16 @@ def _draw_facets(plotter: Any, facets: FacetModel, title: str) -> None:
     plotter.add_text(f"{title}: {len(facets)} faces", font_size=14, color="black")
 
 
+def _prefer_headless_egl() -> None:
+    """Without a display, ask VTK for an EGL window before it tries X and warns.
+
+    VTK reads the variable when it makes its first render window; a value the user set
+    is kept.
+    """
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+
+
 def render_comparison(
     mesh: Mesh,
     facets: FacetModel,
@@ -200,6 +211,7 @@ def render_comparison(
     OutputError
         When the picture cannot be written.
     """
+    _prefer_headless_egl()
     import pyvista as pv
 
     plotter = pv.Plotter(off_screen=True, shape=(1, 2), window_size=list(WINDOW_SIZE))
