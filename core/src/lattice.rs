@@ -39,22 +39,7 @@ pub struct Fraction {
 
 const OV: &str = "lattice";
 
-#[inline]
-fn add(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_add(b).ok_or(CoreError::Overflow(OV))
-}
-#[inline]
-fn sub(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_sub(b).ok_or(CoreError::Overflow(OV))
-}
-#[inline]
-fn mul(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_mul(b).ok_or(CoreError::Overflow(OV))
-}
-#[inline]
-fn to_i64(a: i128) -> CoreResult<i64> {
-    i64::try_from(a).map_err(|_| CoreError::Overflow(OV))
-}
+crate::exact::checked_i128!(, OV);
 
 /// `floor(a / b)` for `b != 0`.
 #[inline]

@@ -3,6 +3,7 @@
 //! declares the modules and, behind the `python` feature, the PyO3 bindings.
 
 pub mod error;
+pub mod exact;
 pub mod facet;
 pub mod grid;
 pub mod plane;

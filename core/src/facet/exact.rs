@@ -12,20 +12,7 @@ use crate::error::{CoreError, CoreResult};
 
 const OVERFLOW: CoreError = CoreError::Overflow("facet arrangement");
 
-#[inline]
-pub(super) fn mul(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_mul(b).ok_or(OVERFLOW)
-}
-
-#[inline]
-pub(super) fn add(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_add(b).ok_or(OVERFLOW)
-}
-
-#[inline]
-pub(super) fn sub(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_sub(b).ok_or(OVERFLOW)
-}
+crate::exact::checked_i128!(pub(super), "facet arrangement");
 
 pub(super) fn gcd(mut a: u128, mut b: u128) -> u128 {
     while b != 0 {

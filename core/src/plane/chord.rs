@@ -50,26 +50,8 @@ const MAX_WORK: usize = 12;
 /// After this many LP iterations in one solve, stop pruning (guards against cycling).
 const PRUNE_LIMIT: usize = 200;
 
-#[inline]
-fn add(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_add(b).ok_or(CoreError::Overflow(OV))
-}
-#[inline]
-fn sub(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_sub(b).ok_or(CoreError::Overflow(OV))
-}
-#[inline]
-fn mul(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_mul(b).ok_or(CoreError::Overflow(OV))
-}
-
-fn gcd(a: i128, b: i128) -> i128 {
-    let (mut a, mut b) = (a.unsigned_abs(), b.unsigned_abs());
-    while b != 0 {
-        (a, b) = (b, a % b);
-    }
-    a as i128
-}
+crate::exact::checked_i128!(, OV);
+use crate::exact::gcd;
 
 /// One search domain of normals: `g . N = 1` (so `base(N) = g . N` on it) and `r . N >= 0`
 /// for every row `r` of `cons`.

@@ -72,26 +72,14 @@ use crate::error::{CoreError, CoreResult};
 
 type Pt = [i128; 2];
 
+const OV: &str = "COBA plane recognition";
+
 fn ovf() -> CoreError {
-    CoreError::Overflow("COBA plane recognition")
+    CoreError::Overflow(OV)
 }
 
-#[inline]
-fn add(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_add(b).ok_or_else(ovf)
-}
-#[inline]
-fn sub(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_sub(b).ok_or_else(ovf)
-}
-#[inline]
-fn mul(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_mul(b).ok_or_else(ovf)
-}
-#[inline]
-fn neg(a: i128) -> CoreResult<i128> {
-    a.checked_neg().ok_or_else(ovf)
-}
+crate::exact::checked_i128!(, OV);
+use crate::exact::gcd;
 fn dot(a: Pt, b: Pt) -> CoreResult<i128> {
     add(mul(a[0], b[0])?, mul(a[1], b[1])?)
 }
@@ -129,16 +117,6 @@ fn cdiv(a: i128, b: i128) -> CoreResult<i128> {
     } else {
         q
     })
-}
-fn gcd(mut a: i128, mut b: i128) -> i128 {
-    a = a.abs();
-    b = b.abs();
-    while b != 0 {
-        let t = a % b;
-        a = b;
-        b = t;
-    }
-    a
 }
 /// `(g, x, y)` with `a x + b y = g = gcd(a, b) >= 0`.
 fn ext_gcd(a: i128, b: i128) -> (i128, i128, i128) {

@@ -62,37 +62,10 @@ pub const NO_DIRECTION: u8 = 6;
 /// cannot beat the current extremes.
 const BLOCK: usize = 64;
 
-fn overflow() -> CoreError {
-    CoreError::Overflow("digital plane recognition")
-}
+const OV: &str = "digital plane recognition";
 
-#[inline]
-fn mul(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_mul(b).ok_or_else(overflow)
-}
-
-#[inline]
-fn add(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_add(b).ok_or_else(overflow)
-}
-
-#[inline]
-fn sub(a: i128, b: i128) -> CoreResult<i128> {
-    a.checked_sub(b).ok_or_else(overflow)
-}
-
-fn to_i64(a: i128) -> CoreResult<i64> {
-    i64::try_from(a).map_err(|_| overflow())
-}
-
-fn gcd(mut a: i128, mut b: i128) -> i128 {
-    a = a.abs();
-    b = b.abs();
-    while b != 0 {
-        (a, b) = (b, a % b);
-    }
-    a
-}
+crate::exact::checked_i128!(, OV);
+use crate::exact::gcd;
 
 /// An orientation: dominant axis `k` with sign `s`; `(alpha, beta)` are the normal
 /// components on the other axes `i < j`.
