@@ -105,11 +105,7 @@ impl ChordRecognizer {
     ///
     /// `InvalidInput` if `den = 0` or `num < den`.
     pub fn new(kind: PlaneKind, axis: Option<Axis>, num: u32, den: u32) -> CoreResult<Self> {
-        if den == 0 || num < den {
-            return Err(CoreError::InvalidInput(format!(
-                "ChordRecognizer: thickness {num}/{den} must be >= 1"
-            )));
-        }
+        super::check_thickness("chords recogniser", num, den)?;
         let axes: Vec<usize> = match axis {
             Some(a) => vec![a as usize],
             None => vec![0, 1, 2],

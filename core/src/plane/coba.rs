@@ -591,11 +591,7 @@ impl CobaRecognizer {
     /// A recogniser of `kind` planes of thickness `num/den >= 1` (times the base thickness),
     /// with dominant axis `axis` (`None`: any of the three).
     pub fn new(kind: PlaneKind, axis: Option<Axis>, num: u32, den: u32) -> CoreResult<Self> {
-        if den == 0 || num < den {
-            return Err(CoreError::InvalidInput(format!(
-                "COBA thickness {num}/{den} must be a fraction >= 1"
-            )));
-        }
+        super::check_thickness("COBA", num, den)?;
         let axes: Vec<Axis> = match axis {
             Some(a) => vec![a],
             None => vec![Axis::Z, Axis::X, Axis::Y],

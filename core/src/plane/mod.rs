@@ -37,6 +37,17 @@ pub enum Axis {
     Z = 2,
 }
 
+/// Check a recogniser's thickness `num / den` (a multiple of the base thickness): it must
+/// be a fraction at least 1. `who` names the recogniser in the error.
+pub fn check_thickness(who: &str, num: u32, den: u32) -> CoreResult<()> {
+    if den == 0 || num < den {
+        return Err(crate::error::CoreError::InvalidInput(format!(
+            "{who}: thickness {num}/{den} must be a fraction >= 1"
+        )));
+    }
+    Ok(())
+}
+
 /// An exact digital plane: every point `p` of it has `0 <= normal . p + mu < bound`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct DigitalPlane {
