@@ -1004,19 +1004,7 @@ fn flat_width<const D: usize>(pts: &[[i128; D]], idx: &[usize]) -> CoreResult<(i
 mod tests {
     use super::*;
 
-    /// Small deterministic PRNG (xorshift64*).
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-        }
-        fn range(&mut self, lo: i64, hi: i64) -> i64 {
-            lo + (self.next() % ((hi - lo + 1) as u64)) as i64
-        }
-    }
+    use crate::testing::Rng;
 
     fn fr(num: i64, den: i64) -> Fraction {
         Fraction { num, den }

@@ -11,6 +11,9 @@ pub mod segment;
 pub mod surface;
 pub mod voxel;
 
+#[cfg(test)]
+mod testing;
+
 #[cfg(feature = "python")]
 mod bindings;
 

@@ -8,6 +8,7 @@ use super::arrangement::{bits, build_cells, count_centres};
 use super::boundary::facet_loop;
 use super::exact::{eval, Vertices};
 use super::*;
+use crate::testing::Rng;
 
 /// A grid whose voxel `(i, j, k)` is set iff `inside(2i+1, 2j+1, 2k+1)`.
 fn voxelise(shape: [usize; 3], inside: impl Fn(i64, i64, i64) -> bool) -> VoxelGrid {
@@ -289,21 +290,6 @@ fn hexagonal_prism_with_sixty_degree_normals() {
     assert!((volume(f) - grid.count() as f64 * 8.0).abs() < 0.05 * exact);
 }
 
-/// A small deterministic generator (xorshift64*).
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn range(&mut self, lo: i64, hi: i64) -> i64 {
-        lo + (self.next() % (hi - lo) as u64) as i64
-    }
-}
-
 /// Whether some lattice edge has its four voxels in a checkerboard (a non-manifold edge).
 fn has_checkerboard_edge(g: &VoxelGrid) -> bool {
     let [nx, ny, nz] = g.shape.map(|n| n as i64);
@@ -336,14 +322,14 @@ fn random_unions_of_boxes() {
     let shape = [14, 13, 12];
     let (mut built, mut non_manifold) = (0, 0);
     for _ in 0..150 {
-        let n = rng.range(2, 5) as usize;
+        let n = rng.below(2, 5) as usize;
         let boxes: Vec<([i64; 3], [i64; 3])> = (0..n)
             .map(|_| {
-                let lo = [rng.range(1, 10), rng.range(1, 9), rng.range(1, 8)];
+                let lo = [rng.below(1, 10), rng.below(1, 9), rng.below(1, 8)];
                 let hi = [
-                    rng.range(lo[0] + 1, 13),
-                    rng.range(lo[1] + 1, 12),
-                    rng.range(lo[2] + 1, 11),
+                    rng.below(lo[0] + 1, 13),
+                    rng.below(lo[1] + 1, 12),
+                    rng.below(lo[2] + 1, 11),
                 ];
                 (lo, hi)
             })

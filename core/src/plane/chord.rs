@@ -575,24 +575,7 @@ impl PlaneRecognizer for ChordRecognizer {
 mod tests {
     use super::*;
 
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-        }
-        fn range(&mut self, lo: i64, hi: i64) -> i64 {
-            lo + (self.next() % ((hi - lo + 1) as u64)) as i64
-        }
-        fn shuffle<T>(&mut self, v: &mut [T]) {
-            for i in (1..v.len()).rev() {
-                let j = (self.next() % (i as u64 + 1)) as usize;
-                v.swap(i, j);
-            }
-        }
-    }
+    use crate::testing::Rng;
 
     const AXES: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
 
