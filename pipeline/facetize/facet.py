@@ -5,13 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _core
-from .types import FacetModel, Segmentation
-
-
-def _newell_normal(points: np.ndarray) -> np.ndarray:
-    """Return the area vector of a closed polygon (Newell's method)."""
-    nxt = np.roll(points, -1, axis=0)
-    return np.cross(points, nxt).sum(axis=0) / 2.0
+from .types import FacetModel, Segmentation, area_vector
 
 
 def build_facets(segmentation: Segmentation) -> FacetModel:
@@ -50,6 +44,6 @@ def build_facets(segmentation: Segmentation) -> FacetModel:
     model_planes = segmentation.planes()[face_plane.astype(np.int64)]
     for f, face in enumerate(faces):
         # The core orients loops counter-clockwise from outside; the plane follows them.
-        if _newell_normal(xyz[face[0]]) @ model_planes[f, :3] < 0:
+        if area_vector(xyz[face[0]]) @ model_planes[f, :3] < 0:
             model_planes[f] = -model_planes[f]
     return FacetModel(xyz, faces, model_planes, face_plane.astype(np.int64))

@@ -100,11 +100,7 @@ def _read_source(source: Source, threshold: float | None) -> tuple[str, Any]:
 
 
 def _name_of(source: Source) -> str:
-    if _is_path(source):
-        return str(source)
-    if isinstance(source, (Mesh, VoxelGrid)):
-        return type(source).__name__
-    return type(source).__name__
+    return str(source) if _is_path(source) else type(source).__name__
 
 
 def simplify(

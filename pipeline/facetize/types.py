@@ -235,6 +235,14 @@ class Segmentation:
         return np.column_stack([n * (2.0 / grid.pitch), d]) / scale[:, None]
 
 
+def area_vector(points: np.ndarray) -> np.ndarray:
+    """Return the (3,) float64 area vector of a closed planar polygon (Newell's method).
+
+    It points to where the loop turns counter-clockwise, and its length is the area.
+    """
+    return np.cross(points, np.roll(points, -1, axis=0)).sum(axis=0) / 2.0
+
+
 @dataclass(frozen=True)
 class FacetModel:
     """A watertight polyhedral model: one planar polygon (with holes) per face.

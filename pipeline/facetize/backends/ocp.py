@@ -60,7 +60,7 @@ from OCP.TopTools import TopTools_IndexedMapOfShape
 
 from ..errors import InputError, InternalError, OutputError
 from ..io import merge_coincident
-from ..types import FacetModel, Mesh
+from ..types import FacetModel, Mesh, area_vector
 
 log = logging.getLogger(__name__)
 
@@ -371,17 +371,12 @@ class _Topology:
         return wire
 
 
-def _newell(points: np.ndarray) -> np.ndarray:
-    """Return the (3,) float64 area vector of a closed polygon (Newell's method)."""
-    return 0.5 * np.cross(points, np.roll(points, -1, axis=0)).sum(axis=0)
-
-
 def _plane(facets: FacetModel, index: int) -> gp_Pln:
     """Return the face's plane, through the projected outer-loop centroid, normal outward."""
     normal = facets.planes[index, :3] / np.linalg.norm(facets.planes[index, :3])
     offset = facets.planes[index, 3] / np.linalg.norm(facets.planes[index, :3])
     outer = facets.vertices[facets.faces[index][0]]
-    if _newell(outer) @ normal < 0:
+    if area_vector(outer) @ normal < 0:
         log.warning("face %d: plane normal opposes its outer loop; following the loop", index)
         normal, offset = -normal, -offset
     centre = outer.mean(axis=0)
@@ -568,7 +563,7 @@ def _facet_face(
         TopoDS.Wire_s(wire) for wire in _explore(face, TopAbs_WIRE) if not wire.IsSame(outer)
     ]
     loops = [_loop(wire, face, vertices) for wire in wires]
-    if _newell(points[loops[0]]) @ normal < 0:
+    if area_vector(points[loops[0]]) @ normal < 0:
         loops = [loop[::-1] for loop in loops]
     anchor = points[loops[0]].mean(axis=0)
     return loops, np.append(normal, -normal @ anchor)
