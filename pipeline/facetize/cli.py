@@ -7,7 +7,6 @@ import logging
 import re
 import sys
 from collections.abc import Sequence
-from contextlib import ExitStack
 from pathlib import Path
 from typing import NoReturn
 
@@ -175,35 +174,8 @@ def summary_table(report: dict) -> str:
     return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
 
 
-def _write_outputs(
-    result: object, output: Path, report_path: Path | None, picture_path: Path | None
-) -> None:
-    """Write every requested file; all of them appear, or none."""
-    from .backends import ocp
-    from .export import staged
-    from .picture import render_comparison
-
-    with ExitStack() as stack:
-        temporary = stack.enter_context(staged(output))
-        ocp.write_shape(result.shape, temporary)  # type: ignore[attr-defined]
-        if report_path is not None:
-            import json
-
-            stack.enter_context(staged(report_path)).write_text(
-                json.dumps(result.report, indent=2) + "\n"  # type: ignore[attr-defined]
-            )
-        if picture_path is not None:
-            if result.mesh is None:  # type: ignore[attr-defined]
-                raise InputError(f"{picture_path}: pictures need a mesh or B-rep input")
-            render_comparison(
-                result.mesh,
-                result.facets,  # type: ignore[attr-defined]
-                stack.enter_context(staged(picture_path)),
-            )
-
-
 def _simplify(args: argparse.Namespace) -> int:
-    from .export import check_output_path
+    from .export import check_output_path, write_result
     from .simplify import simplify
 
     output = check_output_path(args.output)
@@ -226,7 +198,7 @@ def _simplify(args: argparse.Namespace) -> int:
         threshold=args.threshold,
         progress=not args.quiet,
     )
-    _write_outputs(result, output, report_path, picture_path)
+    write_result(result, output, report_path=report_path, picture_path=picture_path)
     if not args.quiet:
         print(summary_table(result.report))
     return 0

@@ -102,12 +102,8 @@ def run_demo(directory: Path, *, resolution: int | None = None, progress: bool =
     dict
         The run's report.
     """
-    import json
-    from contextlib import ExitStack
-
     from .backends import ocp
-    from .export import staged
-    from .picture import render_comparison
+    from .export import write_result
     from .simplify import simplify
 
     directory.mkdir(parents=True, exist_ok=True)
@@ -115,10 +111,11 @@ def run_demo(directory: Path, *, resolution: int | None = None, progress: bool =
     result = simplify(part, resolution=resolution, progress=progress)
     result.report["input"] = "demo bracket (facetize demo)"
     paths = [directory / name for name in DEMO_FILES]
-    with ExitStack() as stack:
-        staging = [stack.enter_context(staged(path)) for path in paths]
-        ocp.write_shape(ocp.as_topods(part), staging[0])
-        ocp.write_shape(result.shape, staging[1])
-        staging[2].write_text(json.dumps(result.report, indent=2) + "\n")
-        render_comparison(result.mesh, result.facets, staging[3])
+    write_result(
+        result,
+        paths[1],
+        report_path=paths[2],
+        picture_path=paths[3],
+        extra_shapes=[(paths[0], ocp.as_topods(part))],
+    )
     return result.report

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any, Callable
 
@@ -88,11 +88,42 @@ def export(shape_or_facets: Any, path: str | Path) -> Path:
     return write_atomically(target, lambda temporary: ocp.write_shape(shape, temporary))
 
 
-def write_json(data: dict, path: str | Path) -> Path:
-    """Write `data` as indented JSON to `path`, atomically."""
-    target = check_output_path(path, (".json",))
+def write_result(
+    result: Any,
+    shape_path: Path,
+    *,
+    report_path: Path | None = None,
+    picture_path: Path | None = None,
+    extra_shapes: Sequence[tuple[Path, Any]] = (),
+) -> None:
+    """Write a run's files: all of them appear, or none (each staged, renamed at the end).
 
-    def writer(temporary: Path) -> None:
-        temporary.write_text(json.dumps(data, indent=2) + "\n")
+    Parameters
+    ----------
+    result : Result
+        What `simplify` returned.
+    shape_path : Path
+        Where the solid goes (by its suffix).
+    report_path : Path, optional
+        Where the report goes, as indented JSON.
+    picture_path : Path, optional
+        Where the input/result picture goes (PNG); needs a mesh or B-rep input.
+    extra_shapes : sequence of (Path, shape)
+        More solids to write in the same all-or-nothing step (the demo's input).
+    """
+    from .backends import ocp
+    from .picture import render_comparison
 
-    return write_atomically(target, writer)
+    if picture_path is not None and result.mesh is None:
+        raise InputError(f"{picture_path}: pictures need a mesh or B-rep input")
+    with ExitStack() as stack:
+        for path, shape in extra_shapes:
+            ocp.write_shape(shape, stack.enter_context(staged(path)))
+        ocp.write_shape(result.shape, stack.enter_context(staged(shape_path)))
+        if report_path is not None:
+            report = json.dumps(result.report, indent=2) + "\n"
+            stack.enter_context(staged(report_path)).write_text(report)
+        if picture_path is not None:
+            render_comparison(
+                result.mesh, result.facets, stack.enter_context(staged(picture_path))
+            )
