@@ -109,12 +109,19 @@ def test_thickness_option_is_reported(stl_file: Path, tmp_path: Path) -> None:
     assert report["distance_bound"] >= 2.5 * report["pitch"]
 
 
-def test_info_describes_step_and_stl(step_file: Path, stl_file: Path) -> None:
-    run = facetize("info", step_file)
+def info_fields(path: Path) -> dict[str, str]:
+    run = facetize("info", path)
     assert run.returncode == 0, run.stderr
-    assert "brep" in run.stdout and "8" in run.stdout
-    run = facetize("info", stl_file)
-    assert run.returncode == 0 and "mesh" in run.stdout and "True" in run.stdout
+    return dict(line.split(None, 1) for line in run.stdout.strip().splitlines())
+
+
+def test_info_describes_step_and_stl(step_file: Path, stl_file: Path) -> None:
+    step = info_fields(step_file)
+    assert step["kind"] == "brep" and step["faces"] == "8" and step["valid"] == "True"
+    assert float(step["volume"]) == pytest.approx(12800)
+    stl = info_fields(stl_file)
+    assert stl["kind"] == "mesh" and stl["closed"] == "True" and stl["triangles"] == "12"
+    assert float(stl["volume"]) == pytest.approx(24000)
 
 
 def write_binary_stl(path: Path, triangles: list, declared: int | None = None) -> Path:
