@@ -6,6 +6,7 @@ use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use std::borrow::Cow;
 
 use crate::error::CoreError;
 use crate::grid::VoxelGrid;
@@ -110,6 +111,60 @@ fn surfels<'py>(
     ))
 }
 
+/// The core's `Surfels` from the three arrays of `facetize.Surfels`.
+fn surfels_from(
+    voxel: &PyReadonlyArray2<'_, i32>,
+    dir: &PyReadonlyArray1<'_, u8>,
+    neighbours: &PyReadonlyArray2<'_, u32>,
+) -> PyResult<Surfels> {
+    let s = Surfels {
+        voxel: rows::<3, i32>(voxel)?,
+        dir: dir.as_slice()?.to_vec(),
+        neighbours: rows::<4, u32>(neighbours)?,
+    };
+    let n = s.voxel.len();
+    if s.dir.len() != n || s.neighbours.len() != n {
+        return Err(CoreError::InvalidInput("surfel arrays differ in length".into()).into());
+    }
+    if s.neighbours.iter().flatten().any(|&k| k as usize >= n) {
+        return Err(CoreError::InvalidInput("surfel neighbour index out of range".into()).into());
+    }
+    Ok(s)
+}
+
+type ComponentArrays<'py> = (Bound<'py, PyArray1<u32>>, Bound<'py, PyArray2<i64>>);
+
+/// surface_components(voxel, dir, neighbours) -> (component per surfel (n,) uint32,
+/// table (c, 7) int64 of [surfels, vertices, edges, euler, genus, volume, inner]).
+#[pyfunction]
+fn surface_components<'py>(
+    py: Python<'py>,
+    voxel: PyReadonlyArray2<'py, i32>,
+    dir: PyReadonlyArray1<'py, u8>,
+    neighbours: PyReadonlyArray2<'py, u32>,
+) -> PyResult<ComponentArrays<'py>> {
+    let s = surfels_from(&voxel, &dir, &neighbours)?;
+    let (labels, comps) = py.detach(|| crate::topology::components(&s));
+    let table: Vec<[i64; 7]> = comps
+        .iter()
+        .map(|c| {
+            [
+                c.surfels as i64,
+                c.vertices as i64,
+                c.edges as i64,
+                c.euler,
+                c.genus,
+                c.volume,
+                c.inner as i64,
+            ]
+        })
+        .collect();
+    Ok((
+        Array1::from_vec(labels).into_pyarray(py),
+        to_array2(py, &table),
+    ))
+}
+
 type SegmentArrays<'py> = (
     Bound<'py, PyArray1<u32>>,
     Bound<'py, PyArray2<i64>>,
@@ -130,14 +185,7 @@ fn segment_planes<'py>(
     num: u32,
     den: u32,
 ) -> PyResult<SegmentArrays<'py>> {
-    let s = Surfels {
-        voxel: rows::<3, i32>(&voxel)?,
-        dir: dir.as_slice()?.to_vec(),
-        neighbours: rows::<4, u32>(&neighbours)?,
-    };
-    if s.dir.len() != s.voxel.len() || s.neighbours.len() != s.voxel.len() {
-        return Err(CoreError::InvalidInput("surfel arrays differ in length".into()).into());
-    }
+    let s = surfels_from(&voxel, &dir, &neighbours)?;
     let seg = py.detach(|| crate::segment::segment_planes(&s, num, den))?;
     let normals: Vec<[i64; 3]> = seg.planes.iter().map(|p| p.normal).collect();
     let digital: Vec<[i64; 4]> = seg.planes.iter().map(|p| p.digital).collect();
@@ -197,6 +245,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(voxelise, m)?)?;
     m.add_function(wrap_pyfunction!(surfels, m)?)?;
+    m.add_function(wrap_pyfunction!(surface_components, m)?)?;
     m.add_function(wrap_pyfunction!(segment_planes, m)?)?;
     m.add_function(wrap_pyfunction!(build_facets, m)?)?;
     m.add_class::<PyPlaneRecognizer>()?;
@@ -230,8 +279,9 @@ fn axis_of(axis: Option<usize>) -> PyResult<Option<Axis>> {
     }
 }
 
-/// Borrow an (n, 3) int64 array as points without a Python loop.
-fn points_of(points: &PyReadonlyArray2<'_, i64>) -> PyResult<Vec<[i64; 3]>> {
+/// An (n, 3) int64 array as points: borrowed without a copy when C-contiguous, else
+/// copied row by row (still without a Python loop).
+fn points_of<'a>(points: &'a PyReadonlyArray2<'_, i64>) -> PyResult<Cow<'a, [[i64; 3]]>> {
     let view = points.as_array();
     if view.ncols() != 3 {
         return Err(PyValueError::new_err(format!(
@@ -239,11 +289,35 @@ fn points_of(points: &PyReadonlyArray2<'_, i64>) -> PyResult<Vec<[i64; 3]>> {
             view.ncols()
         )));
     }
-    Ok(view
-        .rows()
-        .into_iter()
-        .map(|r| [r[0], r[1], r[2]])
-        .collect())
+    let rows: Cow<'a, [[i64; 3]]> = match points.as_slice().map(|flat| flat.as_chunks::<3>()) {
+        Ok((rows, [])) => Cow::Borrowed(rows),
+        _ => Cow::Owned(
+            view.rows()
+                .into_iter()
+                .map(|r| [r[0], r[1], r[2]])
+                .collect(),
+        ),
+    };
+    let largest = rows.as_flattened().iter().map(|v| v.unsigned_abs()).max();
+    check_range(largest.unwrap_or(0))?;
+    Ok(rows)
+}
+
+/// Largest absolute coordinate the recognisers take from Python (exact answers there).
+const COORDINATE_LIMIT: u64 = 1 << 20;
+
+fn check_range(largest_abs: u64) -> PyResult<()> {
+    if largest_abs > COORDINATE_LIMIT {
+        return Err(PyValueError::new_err(format!(
+            "point coordinates must be within +-{COORDINATE_LIMIT} (2^20), got {largest_abs}"
+        )));
+    }
+    Ok(())
+}
+
+fn check_point(p: [i64; 3]) -> PyResult<[i64; 3]> {
+    check_range(p.iter().map(|v| v.unsigned_abs()).max().unwrap_or(0))?;
+    Ok(p)
 }
 
 type PlaneTuple = (i64, i64, i64, i64, i64);
@@ -301,7 +375,8 @@ impl PyPlaneRecognizer {
     }
 
     fn extend(&mut self, x: i64, y: i64, z: i64) -> PyResult<bool> {
-        Ok(dispatch!(&mut self.inner, r => r.extend([x, y, z]))?)
+        let p = check_point([x, y, z])?;
+        Ok(dispatch!(&mut self.inner, r => r.extend(p))?)
     }
 
     fn extend_many(&mut self, py: Python<'_>, points: PyReadonlyArray2<'_, i64>) -> PyResult<bool> {
@@ -311,7 +386,8 @@ impl PyPlaneRecognizer {
     }
 
     fn is_extendable(&self, x: i64, y: i64, z: i64) -> PyResult<bool> {
-        Ok(dispatch!(&self.inner, r => r.is_extendable([x, y, z]))?)
+        let p = check_point([x, y, z])?;
+        Ok(dispatch!(&self.inner, r => r.is_extendable(p))?)
     }
 
     fn plane(&self) -> Option<PlaneTuple> {
@@ -346,6 +422,12 @@ impl PyPlaneRecognizer {
     fn __len__(&self) -> usize {
         dispatch!(&self.inner, r => r.len())
     }
+
+    /// (domain bytes, point bytes) held by the state; see `PlaneRecognizer::memory`.
+    fn memory(&self) -> (usize, usize) {
+        let m = dispatch!(&self.inner, r => r.memory());
+        (m.domain, m.points)
+    }
 }
 
 impl PyPlaneRecognizer {
@@ -370,7 +452,7 @@ impl PyPlaneRecognizer {
 }
 
 /// is_digital_plane(points (n, 3) int64, kind, axis, num, den) -> bool (COBA, batch;
-/// no witness plane is computed, which would cost as much again).
+/// the witness plane is not reduced, which would cost as much again).
 #[pyfunction]
 fn is_digital_plane(
     py: Python<'_>,
@@ -382,9 +464,8 @@ fn is_digital_plane(
 ) -> PyResult<bool> {
     let points = points_of(&points)?;
     let (kind, axis) = (kind_of(kind)?, axis_of(axis)?);
-    let found =
-        py.detach(|| crate::plane::coba::is_digital_plane(&points, kind, axis, num, den))?;
-    Ok(points.is_empty() || found.is_some())
+    let found = py.detach(|| CobaRecognizer::from_points(&points, kind, axis, num, den))?;
+    Ok(found.is_some())
 }
 
 /// best_rational(num, den, max_den) -> (num, den) of the closest fraction, exact.

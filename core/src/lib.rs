@@ -9,6 +9,7 @@ pub mod grid;
 pub mod plane;
 pub mod segment;
 pub mod surface;
+pub mod topology;
 pub mod voxel;
 
 #[cfg(test)]

@@ -2,9 +2,13 @@
 //!
 //! A surfel is the square between a set voxel (its *inner* voxel) and an unset
 //! 6-neighbour (its *outer* voxel). Each surfel has exactly four edge-neighbours on the
-//! surface, chosen by the rule of the 6-connected interior: across each edge, take the
-//! concave neighbour if there is one, else the flat one, else the convex one. The rule
-//! is symmetric, so the adjacency is an undirected 4-regular graph.
+//! surface: across each edge, take the concave neighbour if there is one, else the flat
+//! one, else the convex one. The rule is symmetric, so the adjacency is an undirected
+//! 4-regular graph, and every connected component of it is a closed orientable surface
+//! ([`crate::topology`]). Where the surface touches itself (two set voxels sharing only
+//! an edge) the concave-first rule joins the two sides: the surface separates an
+//! 18-connected set from a 6-connected background, the (18, 6) pair of digital topology.
+//! Voxels sharing only a vertex stay apart.
 
 use crate::grid::VoxelGrid;
 

@@ -19,7 +19,7 @@ from .facet import build_facets
 from .io import load
 from .segment import segment_planes
 from .simplify import Result, simplify
-from .surface import surfels
+from .surface import SurfaceComponent, surface_components, surfels
 from .types import FacetModel, Mesh, Segmentation, Surfels, VoxelGrid
 from .voxel import voxelise
 
@@ -34,6 +34,7 @@ __all__ = [
     "ResourceError",
     "Result",
     "Segmentation",
+    "SurfaceComponent",
     "Surfels",
     "VoxelGrid",
     "build_facets",
@@ -42,6 +43,7 @@ __all__ = [
     "mesh_of",
     "segment_planes",
     "simplify",
+    "surface_components",
     "surfels",
     "to_shape",
     "voxelise",

@@ -51,8 +51,9 @@ def _thickness(thickness: ThicknessLike) -> tuple[int, int]:
 def as_points(points: PointsLike) -> np.ndarray:
     """Return `points` as a C-contiguous (n, 3) int64 array, or raise ValueError.
 
-    Floats are accepted only when they hold integers; coordinates must stay within
-    ``COORDINATE_LIMIT`` in absolute value.
+    Floats are accepted only when they hold integers. An int64 C-contiguous array is
+    returned as is (no copy, no pass over it): the core borrows it and checks in the same
+    pass that every coordinate is within ``COORDINATE_LIMIT`` in absolute value.
     """
     array = np.asarray(points)
     if array.ndim != 2 or array.shape[1] != 3:
@@ -60,10 +61,12 @@ def as_points(points: PointsLike) -> np.ndarray:
     if array.dtype.kind == "f":
         if not np.isfinite(array).all() or not (array == np.round(array)).all():
             raise ValueError("points must be integers; got non-integer or non-finite floats")
+        if array.size and np.abs(array).max() > COORDINATE_LIMIT:
+            raise ValueError(f"point coordinates must be within +-{COORDINATE_LIMIT} (2^20)")
+    elif array.dtype.kind == "u" and array.size and array.max() > np.iinfo(np.int64).max:
+        raise ValueError(f"point coordinates must be within +-{COORDINATE_LIMIT} (2^20)")
     elif array.dtype.kind not in "iub":
         raise ValueError(f"points must be integers, got dtype {array.dtype}")
-    if array.size and max(-array.min(), array.max()) > COORDINATE_LIMIT:
-        raise ValueError(f"point coordinates must be within +-{COORDINATE_LIMIT} (2^20)")
     return np.ascontiguousarray(array, dtype=np.int64)
 
 
@@ -148,6 +151,20 @@ class _Recognizer:
         # A point set gives a normal up to sign: report the dominant component positive.
         sign = 1 if max(found, key=abs) > 0 else -1
         return tuple(sign * int(c) for c in found)  # type: ignore[return-value]
+
+    def memory(self) -> dict[str, int]:
+        """Return the bytes held by the state.
+
+        Returns
+        -------
+        dict
+            ``domain``: the search domains and the certificate, independent of the
+            number of points (a few kB); ``points``: the stored points (24 bytes each,
+            allocated capacity), which an incremental recogniser must keep to re-check
+            them after a cut.
+        """
+        domain, points = self._inner.memory()
+        return {"domain": domain, "points": points}
 
     def copy(self) -> _Recognizer:
         """Return an independent copy (cheap: the state is small)."""

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
+
 from . import _core
 from .types import Surfels, VoxelGrid
 
@@ -29,3 +33,61 @@ def surfels(grid: VoxelGrid) -> Surfels:
     """
     voxel, direction, neighbours = _core.surfels(grid.flat_x_fastest(), grid.shape)
     return Surfels(grid, voxel, direction, neighbours)
+
+
+@dataclass(frozen=True)
+class SurfaceComponent:
+    """One connected component of a digital surface (a closed orientable surface).
+
+    Attributes
+    ----------
+    surfels : int
+        Number of surfels (faces of the surfel complex).
+    euler : int
+        Euler characteristic ``V - E + F`` of the surfel complex (2 for a sphere).
+    genus : int
+        ``(2 - euler) / 2``: 0 for a sphere, 1 for a torus, 2 for a bracket with two holes.
+    volume : int
+        Signed volume it encloses, in voxels: positive for the outside of a solid,
+        negative for the wall of a cavity.
+    cavity : bool
+        Whether it bounds a cavity (an inner shell).
+    """
+
+    surfels: int
+    euler: int
+    genus: int
+    volume: int
+    cavity: bool
+
+
+def surface_components(surface: Surfels) -> tuple[np.ndarray, list[SurfaceComponent]]:
+    """Split a digital surface into connected components with their topology.
+
+    Parameters
+    ----------
+    surface : Surfels
+        Surfels with their bel adjacency (from `surfels`).
+
+    Returns
+    -------
+    labels : (n,) uint32
+        Component index of each surfel.
+    components : list of SurfaceComponent
+        Ordered by their first surfel (z, y, x order), so the first one is the lowest.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from facetize import VoxelGrid, surfels
+    >>> ring = np.zeros((5, 5, 3), bool); ring[1:4, 1:4, 1] = True; ring[2, 2, 1] = False
+    >>> _, (torus,) = surface_components(surfels(VoxelGrid(np.zeros(3), 1.0, ring)))
+    >>> torus.genus, torus.volume, torus.cavity
+    (1, 8, False)
+    """
+    labels, table = _core.surface_components(surface.voxel, surface.direction, surface.neighbours)
+    components = [
+        SurfaceComponent(int(f), int(chi), int(g), int(vol), bool(inner))
+        for f, _v, _e, chi, g, vol, inner in table
+    ]
+    return labels, components

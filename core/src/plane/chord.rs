@@ -40,7 +40,7 @@
 //! `i64` as long as the differences fit.
 
 use crate::error::{CoreError, CoreResult};
-use crate::plane::{Axis, DigitalPlane, PlaneKind, PlaneRecognizer};
+use crate::plane::{Axis, DigitalPlane, PlaneKind, PlaneRecognizer, StateMemory};
 
 const OV: &str = "chord recogniser";
 /// Largest extent (coordinate difference to the first point) accepted.
@@ -568,6 +568,22 @@ impl PlaneRecognizer for ChordRecognizer {
 
     fn len(&self) -> usize {
         self.points.len()
+    }
+
+    fn memory(&self) -> StateMemory {
+        use std::mem::size_of;
+        let domains: usize = self
+            .domains
+            .iter()
+            .map(|d| {
+                size_of::<Domain>()
+                    + (d.cons.capacity() + d.work.capacity()) * size_of::<[i64; 3]>()
+            })
+            .sum();
+        StateMemory {
+            domain: size_of::<Self>() + domains,
+            points: self.points.capacity() * size_of::<[i64; 3]>(),
+        }
     }
 }
 

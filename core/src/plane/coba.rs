@@ -67,10 +67,9 @@
 
 #![allow(clippy::needless_range_loop)] // 3-vectors indexed by axis read best as loops
 
-use super::{Axis, DigitalPlane, PlaneKind, PlaneRecognizer};
+use super::polygon::{self as poly, narrow, w, Pt, W};
+use super::{Axis, DigitalPlane, PlaneKind, PlaneRecognizer, StateMemory};
 use crate::error::{CoreError, CoreResult};
-
-type Pt = [i128; 2];
 
 const OV: &str = "COBA plane recognition";
 
@@ -80,24 +79,7 @@ fn ovf() -> CoreError {
 
 crate::exact::checked_i128!(, OV);
 use crate::exact::gcd;
-fn dot(a: Pt, b: Pt) -> CoreResult<i128> {
-    add(mul(a[0], b[0])?, mul(a[1], b[1])?)
-}
-fn psub(a: Pt, b: Pt) -> CoreResult<Pt> {
-    Ok([sub(a[0], b[0])?, sub(a[1], b[1])?])
-}
-fn padd(a: Pt, b: Pt) -> CoreResult<Pt> {
-    Ok([add(a[0], b[0])?, add(a[1], b[1])?])
-}
-fn pscale(k: i128, a: Pt) -> CoreResult<Pt> {
-    Ok([mul(k, a[0])?, mul(k, a[1])?])
-}
-/// `(a - o) x (b - o)`.
-fn cross(o: Pt, a: Pt, b: Pt) -> CoreResult<i128> {
-    let u = psub(a, o)?;
-    let v = psub(b, o)?;
-    sub(mul(u[0], v[1])?, mul(u[1], v[0])?)
-}
+
 /// `floor(a / b)`, `b != 0`.
 fn fdiv(a: i128, b: i128) -> CoreResult<i128> {
     let q = a.checked_div(b).ok_or_else(ovf)?;
@@ -118,277 +100,6 @@ fn cdiv(a: i128, b: i128) -> CoreResult<i128> {
         q
     })
 }
-/// `(g, x, y)` with `a x + b y = g = gcd(a, b) >= 0`.
-fn ext_gcd(a: i128, b: i128) -> (i128, i128, i128) {
-    let (mut r0, mut r1) = (a, b);
-    let (mut s0, mut s1) = (1i128, 0i128);
-    let (mut t0, mut t1) = (0i128, 1i128);
-    while r1 != 0 {
-        let q = r0 / r1;
-        (r0, r1) = (r1, r0 - q * r1);
-        (s0, s1) = (s1, s0 - q * s1);
-        (t0, t1) = (t1, t0 - q * t1);
-    }
-    if r0 < 0 {
-        (-r0, -s0, -t0)
-    } else {
-        (r0, s0, t0)
-    }
-}
-/// Primitive direction of a non-zero vector and the gcd.
-fn prim(w: Pt) -> (Pt, i128) {
-    let g = gcd(w[0], w[1]);
-    ([w[0] / g, w[1] / g], g)
-}
-
-/// Convex hull (CCW, no collinear vertices) of lattice points.
-fn hull(mut pts: Vec<Pt>) -> CoreResult<Vec<Pt>> {
-    pts.sort_unstable();
-    pts.dedup();
-    if pts.len() <= 2 {
-        return Ok(pts);
-    }
-    let mut lo: Vec<Pt> = Vec::with_capacity(pts.len());
-    for &p in &pts {
-        while lo.len() >= 2 && cross(lo[lo.len() - 2], lo[lo.len() - 1], p)? <= 0 {
-            lo.pop();
-        }
-        lo.push(p);
-    }
-    let mut up: Vec<Pt> = Vec::with_capacity(pts.len());
-    for &p in pts.iter().rev() {
-        while up.len() >= 2 && cross(up[up.len() - 2], up[up.len() - 1], p)? <= 0 {
-            up.pop();
-        }
-        up.push(p);
-    }
-    lo.pop();
-    up.pop();
-    lo.extend(up);
-    Ok(lo)
-}
-
-/// One phase of the cut rebuild (§2.5(b)): `r` CCW, edge `j -> j+1` enters
-/// `H = {g.k <= c}`, edge `i -> i+1` leaves it. Returns the lattice chain inside `H` along
-/// the cut, starting on the entering edge.
-fn phase(r: &[Pt], j: usize, i: usize, g: Pt, c: i128) -> CoreResult<Vec<Pt>> {
-    let n = r.len();
-    let f = |p: Pt| -> CoreResult<i128> { sub(dot(g, p)?, c) };
-    let p_out = r[j];
-    let p_in = r[(j + 1) % n];
-    let (u, _) = prim(psub(p_in, p_out)?);
-    let gu = dot(g, u)?; // < 0
-    let m = fdiv(sub(c, dot(g, p_in)?)?, neg(gu)?)?;
-    let mut b = psub(p_in, pscale(m, u)?)?;
-    let mut a = psub(b, u)?;
-    let mut uu = u;
-    let (gg, x, y) = ext_gcd(uu[0], -uu[1]);
-    if gg != 1 {
-        return Err(CoreError::Internal("COBA cut: non-primitive edge".into()));
-    }
-    let mut v: Pt = [y, x];
-    let kk = sub(cdiv(f(padd(a, v)?)?, neg(dot(g, uu)?)?)?, 1)?;
-    v = padd(v, pscale(kk, uu)?)?;
-    let q0 = r[i];
-    let q1 = r[(i + 1) % n];
-    let w = psub(q1, q0)?;
-    let nx: Pt = [w[1], neg(w[0])?];
-    let cx = dot(nx, q0)?;
-    let mut chain = vec![b];
-    // Each step adds a hull vertex or advances A; the number of steps is O(log D).
-    for _ in 0..100_000 {
-        let d = dot(g, v)?;
-        if d < 0 {
-            let kl = sub(cdiv(f(a)?, neg(d)?)?, 1)?;
-            let nv = dot(nx, v)?;
-            let k = if nv <= 0 {
-                kl
-            } else {
-                kl.min(fdiv(sub(cx, dot(nx, a)?)?, nv)?)
-            };
-            if k < 1 {
-                break;
-            }
-            a = padd(a, pscale(k, v)?)?;
-        } else if d > 0 {
-            let kl = fdiv(neg(f(b)?)?, d)?;
-            let nv = dot(nx, v)?;
-            let k = if nv <= 0 {
-                kl
-            } else {
-                kl.min(fdiv(sub(cx, dot(nx, b)?)?, nv)?)
-            };
-            if k < 1 {
-                break;
-            }
-            b = padd(b, pscale(k, v)?)?;
-            chain.push(b);
-        } else {
-            break;
-        }
-        uu = psub(b, a)?;
-        let fu = dot(g, uu)?;
-        let kk = sub(cdiv(f(padd(a, v)?)?, neg(fu)?)?, 1)?;
-        v = padd(v, pscale(kk, uu)?)?;
-    }
-    Ok(chain)
-}
-
-/// Integer hull of the lattice points of `conv(r)` with `g.k <= c` (`r` CCW lattice
-/// polygon, possibly a point or a segment or empty).
-fn cut(r: &[Pt], g: Pt, c: i128) -> CoreResult<Vec<Pt>> {
-    let n = r.len();
-    if n == 0 {
-        return Ok(Vec::new());
-    }
-    if g == [0, 0] {
-        return Ok(if c >= 0 { r.to_vec() } else { Vec::new() });
-    }
-    let mut vals = Vec::with_capacity(n);
-    for &p in r {
-        vals.push(sub(dot(g, p)?, c)?);
-    }
-    if vals.iter().all(|&x| x <= 0) {
-        return Ok(r.to_vec());
-    }
-    if vals.iter().all(|&x| x > 0) {
-        return Ok(Vec::new());
-    }
-    if n == 2 {
-        let (p, q) = (r[0], r[1]);
-        let (w, l) = prim(psub(q, p)?);
-        let gw = dot(g, w)?;
-        let base = vals[0];
-        let (lo, hi) = if gw > 0 {
-            (0, l.min(fdiv(neg(base)?, gw)?))
-        } else {
-            (0.max(cdiv(neg(base)?, gw)?), l)
-        };
-        if lo > hi {
-            return Ok(Vec::new());
-        }
-        let p2 = padd(p, pscale(lo, w)?)?;
-        let q2 = padd(p, pscale(hi, w)?)?;
-        return Ok(if lo == hi { vec![p2] } else { vec![p2, q2] });
-    }
-    let ins: Vec<bool> = vals.iter().map(|&x| x <= 0).collect();
-    let j = (0..n).find(|&k| !ins[k] && ins[(k + 1) % n]);
-    let i = (0..n).find(|&k| ins[k] && !ins[(k + 1) % n]);
-    let (j, i) = match (j, i) {
-        (Some(j), Some(i)) => (j, i),
-        _ => return Err(CoreError::Internal("COBA cut: polygon not convex".into())),
-    };
-    let mut pts: Vec<Pt> = (0..n).filter(|&k| ins[k]).map(|k| r[k]).collect();
-    pts.extend(phase(r, j, i, g, c)?);
-    let rm: Vec<Pt> = r.iter().rev().map(|p| [-p[0], p[1]]).collect();
-    let gm = [-g[0], g[1]];
-    let jm = (2 * n - 2 - i) % n;
-    let im = (2 * n - 2 - j) % n;
-    pts.extend(
-        phase(&rm, jm, im, gm, c)?
-            .into_iter()
-            .map(|p| [-p[0], p[1]]),
-    );
-    hull(pts)
-}
-
-/// `round(2^e * k / m)` (`m > 0`, ties up), exactly.
-fn scaled_round(k: i128, m: i128, e: u32) -> CoreResult<i128> {
-    let a = fdiv(k, m)?;
-    let mut b = sub(k, mul(a, m)?)? as u128;
-    let mu = m as u128;
-    let mut f: u128 = 0;
-    for _ in 0..e {
-        b <<= 1;
-        f <<= 1;
-        if b >= mu {
-            b -= mu;
-            f |= 1;
-        }
-    }
-    if 2 * b >= mu {
-        f += 1;
-    }
-    let f = i128::try_from(f).map_err(|_| ovf())?;
-    add(mul(a, 1i128.checked_shl(e).ok_or_else(ovf)?)?, f)
-}
-
-/// A query point `q / m` (grid units) inside `conv(poly)`; `e` is `log2` of the preferred
-/// denominator for the rounded centroid.
-fn query_point(poly: &[Pt], e: u32) -> CoreResult<(Pt, i128)> {
-    let n = poly.len();
-    if n == 1 {
-        return Ok((poly[0], 1));
-    }
-    if n == 2 {
-        return Ok((padd(poly[0], poly[1])?, 2));
-    }
-    let o = poly[0];
-    let rel: Vec<Pt> = poly
-        .iter()
-        .map(|&p| psub(p, o))
-        .collect::<CoreResult<_>>()?;
-    let big = rel
-        .iter()
-        .map(|p| p[0].abs().max(p[1].abs()))
-        .max()
-        .unwrap_or(0);
-    let bits = 128 - big.leading_zeros();
-    let mut shift = bits.saturating_sub(36);
-    let mut centroid = None;
-    while shift <= 120 && centroid.is_none() {
-        let s: Vec<Pt> = rel.iter().map(|p| [p[0] >> shift, p[1] >> shift]).collect();
-        let attempt = (|| -> CoreResult<(i128, i128, i128)> {
-            let (mut a2, mut kx, mut ky) = (0i128, 0i128, 0i128);
-            for k in 0..n {
-                let (p, q) = (s[k], s[(k + 1) % n]);
-                let c = sub(mul(p[0], q[1])?, mul(q[0], p[1])?)?;
-                a2 = add(a2, c)?;
-                kx = add(kx, mul(add(p[0], q[0])?, c)?)?;
-                ky = add(ky, mul(add(p[1], q[1])?, c)?)?;
-            }
-            Ok((kx, ky, mul(3, a2)?))
-        })();
-        match attempt {
-            Ok(v) => centroid = Some(v),
-            Err(_) => shift += 8,
-        }
-    }
-    if let Some((kx, ky, m)) = centroid {
-        if m > 0 {
-            let e_tot = e + shift;
-            let cand = (|| -> CoreResult<Pt> {
-                let mo = pscale(1i128.checked_shl(e).ok_or_else(ovf)?, o)?;
-                padd(
-                    mo,
-                    [scaled_round(kx, m, e_tot)?, scaled_round(ky, m, e_tot)?],
-                )
-            })();
-            if let Ok(q) = cand {
-                let mm = 1i128 << e;
-                let inside = (0..n).all(|k| {
-                    let (p, p2) = (poly[k], poly[(k + 1) % n]);
-                    (|| -> CoreResult<bool> {
-                        let ed = psub(p2, p)?;
-                        let d = psub(q, pscale(mm, p)?)?;
-                        Ok(sub(mul(ed[0], d[1])?, mul(ed[1], d[0])?)? >= 0)
-                    })()
-                    .unwrap_or(false)
-                });
-                if inside {
-                    return Ok((q, mm));
-                }
-            }
-        }
-    }
-    // Fallback: the vertex average, inside any convex polygon.
-    let mut s: Pt = [0, 0];
-    for &p in poly {
-        s = padd(s, p)?;
-    }
-    Ok((s, n as i128))
-}
-
 /// Axis permutations: permuted coordinate `j` is original coordinate `perm[j]`; the last
 /// one is the dominant axis.
 fn perm_of(axis: Axis) -> [usize; 3] {
@@ -679,44 +390,50 @@ impl CobaRecognizer {
     }
 
     fn initial_box(&self, g: i128, quad: [i128; 2]) -> CoreResult<Vec<Pt>> {
+        let g = w(g);
         if quad == [0, 0] {
-            hull(vec![[-g, -g], [g, -g], [g, g], [-g, g]])
+            poly::hull(vec![[-g, -g], [g, -g], [g, g], [-g, g]])
         } else {
-            let (a, b) = (mul(quad[0], g)?, mul(quad[1], g)?);
-            hull(vec![[0, 0], [a, 0], [a, b], [0, b]])
+            let (a, b) = (poly::mul(w(quad[0]), g)?, poly::mul(w(quad[1]), g)?);
+            poly::hull(vec![[W::ZERO, W::ZERO], [a, W::ZERO], [a, b], [W::ZERO, b]])
         }
     }
 
+    /// The double cut `|g.u + dz| < t b(u)` of a chord, as two integer half-planes
+    /// (module documentation), computed in 256 bits.
     fn double_cut(
         &self,
-        poly: &[Pt],
+        polygon: &[Pt],
         chord: [i64; 3],
         quad: [i128; 2],
         g: i128,
     ) -> CoreResult<Vec<Pt>> {
-        let (num, den) = (self.num, self.den);
-        let gv = [chord[0] as i128, chord[1] as i128];
-        let dz = chord[2] as i128;
+        use poly::{add, mul, sub};
+        let (num, den, g) = (w(self.num), w(self.den), w(g));
+        let gv = [w(chord[0] as i128), w(chord[1] as i128)];
+        let dz = w(chord[2] as i128);
+        let s = [w(quad[0]), w(quad[1])];
+        let one = W::ONE;
         let h1 = [
-            sub(mul(den, gv[0])?, num * quad[0])?,
-            sub(mul(den, gv[1])?, num * quad[1])?,
+            sub(mul(den, gv[0])?, mul(num, s[0])?)?,
+            sub(mul(den, gv[1])?, mul(num, s[1])?)?,
         ];
-        let c1 = sub(mul(g, sub(num, mul(den, dz)?)?)?, 1)?;
+        let c1 = sub(mul(g, sub(num, mul(den, dz)?)?)?, one)?;
         let h2 = [
-            sub(mul(-den, gv[0])?, num * quad[0])?,
-            sub(mul(-den, gv[1])?, num * quad[1])?,
+            sub(mul(-den, gv[0])?, mul(num, s[0])?)?,
+            sub(mul(-den, gv[1])?, mul(num, s[1])?)?,
         ];
-        let c2 = sub(mul(g, add(num, mul(den, dz)?)?)?, 1)?;
-        let p = cut(poly, h1, c1)?;
-        cut(&p, h2, c2)
+        let c2 = sub(mul(g, add(num, mul(den, dz)?)?)?, one)?;
+        let p = poly::cut(polygon, h1, c1)?;
+        poly::cut(&p, h2, c2)
     }
 
     fn rebuild(&self, s: &mut Sub, g: i128) -> CoreResult<()> {
-        let mut poly = self.initial_box(g, s.quad)?;
+        let mut polygon = self.initial_box(g, s.quad)?;
         for &ch in &s.chords {
-            poly = self.double_cut(&poly, ch, s.quad, g)?;
+            polygon = self.double_cut(&polygon, ch, s.quad, g)?;
         }
-        s.poly = poly;
+        s.poly = polygon;
         s.grid = g;
         Ok(())
     }
@@ -739,11 +456,12 @@ impl CobaRecognizer {
         s: &Sub,
         si: usize,
         q: Pt,
-        m: i128,
+        m: W,
         g: i128,
         pmax: i128,
     ) -> CoreResult<(Query, bool)> {
-        let wd = mul(m, g)?;
+        // The oracle runs in i128 (or i64): the weights must fit.
+        let (q, wd) = ([narrow(q[0])?, narrow(q[1])?], narrow(poly::mul(m, w(g))?)?);
         let mut w = [0i128; 3];
         w[s.perm[0]] = q[0];
         w[s.perm[1]] = q[1];
@@ -797,7 +515,7 @@ impl CobaRecognizer {
             if s.poly.is_empty() {
                 return Ok(None);
             }
-            let (q, m) = query_point(&s.poly, e)?;
+            let (q, m) = poly::query_point(&s.poly, e)?;
             let (mut query, wide) = self.make_query(s, si, q, m, g, pmax)?;
             *iters += 1;
             match evaluate(view, query.w, query.thresh, self.den, wide, self.mto) {
@@ -930,6 +648,10 @@ impl CobaRecognizer {
         if pts.is_empty() {
             return Ok(true);
         }
+        if self.xs.is_empty() && pts.len() > 256 {
+            // A first large batch is a batch recognition: reduced initial domain.
+            return self.load(pts);
+        }
         let outcome = if pts.len() > 256 {
             // Large batch: store the points first so that the oracle runs on the packed
             // arrays, and roll back on failure.
@@ -1008,8 +730,16 @@ impl CobaRecognizer {
         den: u32,
     ) -> CoreResult<Option<Self>> {
         let mut r = Self::new(kind, axis, num, den)?;
+        Ok(r.load(points)?.then_some(r))
+    }
+
+    /// Batch recognition into an empty recogniser: store `points` relative to their box
+    /// centre, cut every domain by the double cuts of the extreme pairs in its two free
+    /// coordinates, and run COBA on it. On `false` or `Err` the recogniser is left empty.
+    fn load(&mut self, points: &[[i64; 3]]) -> CoreResult<bool> {
+        debug_assert!(self.xs.is_empty());
         if points.is_empty() {
-            return Ok(Some(r));
+            return Ok(true);
         }
         let (mut lo, mut hi) = (points[0], points[0]);
         for p in points {
@@ -1018,51 +748,62 @@ impl CobaRecognizer {
                 hi[k] = hi[k].max(p[k]);
             }
         }
-        let mut origin = [0i64; 3];
-        for k in 0..3 {
-            origin[k] = ((lo[k] as i128 + hi[k] as i128).div_euclid(2)) as i64;
-        }
         // Coordinates relative to the box centre: |p_i| <= D/2, so the checks below are
         // only needed when the box itself is beyond the exact range.
+        let mut origin = [0i64; 3];
         for k in 0..3 {
             if (hi[k] as i128 - lo[k] as i128) > 1 << 61 {
                 return Err(ovf());
             }
+            origin[k] = ((lo[k] as i128 + hi[k] as i128).div_euclid(2)) as i64;
         }
-        r.origin = origin;
-        r.xs = points.iter().map(|p| p[0] - origin[0]).collect();
-        r.ys = points.iter().map(|p| p[1] - origin[1]).collect();
-        r.zs = points.iter().map(|p| p[2] - origin[2]).collect();
-        for k in 0..3 {
-            r.lo[k] = lo[k] - origin[k];
-            r.hi[k] = hi[k] - origin[k];
-        }
+        let empty = self.clone();
+        self.origin = origin;
+        self.xs = points.iter().map(|p| p[0] - origin[0]).collect();
+        self.ys = points.iter().map(|p| p[1] - origin[1]).collect();
+        self.zs = points.iter().map(|p| p[2] - origin[2]).collect();
         let mut d = 1i128;
         let mut pmax = 1i128;
         for k in 0..3 {
-            d = d.max(r.hi[k] as i128 - r.lo[k] as i128 + 1);
+            self.lo[k] = lo[k] - origin[k];
+            self.hi[k] = hi[k] - origin[k];
+            d = d.max(self.hi[k] as i128 - self.lo[k] as i128 + 1);
             pmax = pmax
-                .max((r.lo[k] as i128).abs())
-                .max((r.hi[k] as i128).abs());
+                .max((self.lo[k] as i128).abs())
+                .max((self.hi[k] as i128).abs());
         }
-        r.grid_d = d;
-        r.grid = r.grid_for(d)?;
-        let g = r.grid;
+        let found = self.solve_reduced(d.max(self.extent_hint), pmax);
+        match found {
+            Ok(true) => Ok(true),
+            other => {
+                let iterations = self.iterations;
+                *self = empty;
+                self.iterations = iterations;
+                other
+            }
+        }
+    }
+
+    /// COBA over the stored points on a grid for side `d`, each domain first reduced by
+    /// the double cuts of its extreme pairs (§2.6.3); sets the certificate on success.
+    fn solve_reduced(&mut self, d: i128, pmax: i128) -> CoreResult<bool> {
+        self.grid_d = d;
+        self.grid = self.grid_for(d)?;
+        let g = self.grid;
         let view = View {
-            xs: &r.xs,
-            ys: &r.ys,
-            zs: &r.zs,
+            xs: &self.xs,
+            ys: &self.ys,
+            zs: &self.zs,
             extra: &[],
         };
-        let mut subs = r.subs.clone();
-        let mut iters = 0;
+        let mut subs = self.subs.clone();
         let mut found = None;
+        let mut iters = 0;
         for (si, s) in subs.iter_mut().enumerate() {
-            // Reduced initial domain: double cuts of the extreme pairs in x' and y'.
             for axis in 0..2 {
                 let c = s.perm[axis];
                 let (mut imin, mut imax) = (0, 0);
-                let col = [&r.xs, &r.ys, &r.zs][c];
+                let col = [&self.xs, &self.ys, &self.zs][c];
                 for (i, &v) in col.iter().enumerate() {
                     if v < col[imin] {
                         imin = i;
@@ -1075,17 +816,15 @@ impl CobaRecognizer {
                 let dd = [pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]];
                 s.chords.push([dd[s.perm[0]], dd[s.perm[1]], dd[s.perm[2]]]);
             }
-            if let Some(q) = r.solve(s, si, &view, g, pmax, &mut iters)? {
+            if let Some(q) = self.solve(s, si, &view, g, pmax, &mut iters)? {
                 found = Some(q);
                 break;
             }
         }
-        r.subs = subs;
-        r.iterations = iters;
-        Ok(found.map(|q| {
-            r.active = Some(q);
-            r
-        }))
+        self.subs = subs;
+        self.active = found;
+        self.iterations += iters;
+        Ok(found.is_some())
     }
 
     /// Full check of an integer normal (original coordinates) over the stored points:
@@ -1335,6 +1074,24 @@ impl PlaneRecognizer for CobaRecognizer {
     fn len(&self) -> usize {
         self.xs.len()
     }
+
+    fn memory(&self) -> StateMemory {
+        use std::mem::size_of;
+        let subs: usize = self
+            .subs
+            .iter()
+            .map(|s| {
+                size_of::<Sub>()
+                    + s.poly.capacity() * size_of::<Pt>()
+                    + s.chords.capacity() * size_of::<[i64; 3]>()
+            })
+            .sum();
+        StateMemory {
+            domain: size_of::<Self>() + subs,
+            points: (self.xs.capacity() + self.ys.capacity() + self.zs.capacity())
+                * size_of::<i64>(),
+        }
+    }
 }
 
 /// Batch recognition: whether `points` are a piece of a digital plane of `kind`,
@@ -1515,65 +1272,6 @@ mod tests {
             }
         }
         false
-    }
-
-    fn brute_hull(poly: &[Pt], g: Pt, c: i128) -> Vec<Pt> {
-        let h = hull(poly.to_vec()).unwrap();
-        let (x0, x1) = (
-            h.iter().map(|p| p[0]).min().unwrap(),
-            h.iter().map(|p| p[0]).max().unwrap(),
-        );
-        let (y0, y1) = (
-            h.iter().map(|p| p[1]).min().unwrap(),
-            h.iter().map(|p| p[1]).max().unwrap(),
-        );
-        let mut pts = Vec::new();
-        for x in x0..=x1 {
-            for y in y0..=y1 {
-                let p = [x, y];
-                let inside =
-                    (0..h.len()).all(|k| cross(h[k], h[(k + 1) % h.len()], p).unwrap() >= 0);
-                if inside && dot(g, p).unwrap() <= c {
-                    pts.push(p);
-                }
-            }
-        }
-        hull(pts).unwrap()
-    }
-
-    #[test]
-    fn p5_cut_rebuild_matches_brute_force() {
-        let mut rng = Rng(3);
-        let mut tested = 0;
-        for _ in 0..4000 {
-            let k = rng.range(3, 8);
-            let pts: Vec<Pt> = (0..k)
-                .map(|_| [rng.range(-30, 30) as i128, rng.range(-30, 30) as i128])
-                .collect();
-            let poly = hull(pts).unwrap();
-            if poly.len() < 3 {
-                continue;
-            }
-            let g = [rng.range(-25, 25) as i128, rng.range(-25, 25) as i128];
-            let vals: Vec<i128> = poly.iter().map(|&p| dot(g, p).unwrap()).collect();
-            let c = rng.range(
-                *vals.iter().min().unwrap() as i64 - 3,
-                *vals.iter().max().unwrap() as i64 + 3,
-            ) as i128;
-            let mut got = cut(&poly, g, c).unwrap();
-            let mut want = brute_hull(&poly, g, c);
-            got.sort();
-            want.sort();
-            assert_eq!(got, want, "poly {poly:?} g {g:?} c {c}");
-            tested += 1;
-            // Segments and points too.
-            let seg = hull(vec![poly[0], poly[1]]).unwrap();
-            let sc = cut(&seg, g, c).unwrap();
-            for p in &sc {
-                assert!(dot(g, *p).unwrap() <= c);
-            }
-        }
-        assert!(tested > 3000);
     }
 
     #[test]
@@ -1934,8 +1632,9 @@ mod tests {
                 .unwrap()
                 .is_none());
         }
-        // Sparse sets spanning up to 2^20: exact answers (checked by the witness).
-        for span in [1i64 << 18, 1 << 19, (1 << 20) - 1] {
+        // Sparse sets spanning up to 2^21 (coordinates +-2^20): exact answers (checked
+        // by the witness); from 2^20 on, the domain needs the 256-bit polygons.
+        for span in [1i64 << 18, 1 << 19, (1 << 20) - 1, 1 << 21] {
             for _ in 0..5 {
                 let n = random_normal(&mut rng, 1000);
                 let cols: Vec<_> = (0..6)
@@ -1951,6 +1650,9 @@ mod tests {
                     .unwrap()
                     .unwrap();
                 assert!(plane_holds(&pl, &pts));
+                // A thick plane (3/2) has a finer grid (G grows with den).
+                let thick = CobaRecognizer::from_points(&pts, PlaneKind::Naive, None, 3, 2);
+                assert!(thick.unwrap().is_some());
                 let (all, r) = incremental(&pts, PlaneKind::Naive, Some(Axis::Z), 1, 1);
                 assert!(all);
                 assert!(plane_holds(&r.plane().unwrap(), &pts));
@@ -1964,7 +1666,7 @@ mod tests {
             }
         }
         // Beyond the exact range: an error or a correct answer, never a wrong one.
-        for span in [1i64 << 21, 1 << 24, 1 << 40] {
+        for span in [1i64 << 24, 1 << 32, 1 << 40] {
             let n = random_normal(&mut rng, 1000);
             let cols: Vec<_> = (0..6)
                 .map(|_| {

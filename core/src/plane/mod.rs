@@ -68,6 +68,15 @@ impl DigitalPlane {
     }
 }
 
+/// Bytes held by a recogniser's state (see [`PlaneRecognizer::memory`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StateMemory {
+    /// The struct itself plus the search domains: independent of the number of points.
+    pub domain: usize,
+    /// The stored points (allocated capacity), kept to re-check them after a cut.
+    pub points: usize,
+}
+
 /// The incremental recognition contract shared by every point recogniser.
 ///
 /// Implementations state their complexity and the coordinate range in which they are
@@ -90,6 +99,10 @@ pub trait PlaneRecognizer: Clone {
     /// Number of points added (repeated points count once or more, as stored).
     fn len(&self) -> usize;
 
+    /// Memory held by the state, in bytes: what does not grow with the number of points
+    /// (the search domains and the certificate), and the stored points.
+    fn memory(&self) -> StateMemory;
+
     fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -97,6 +110,7 @@ pub trait PlaneRecognizer: Clone {
 
 pub mod chord;
 pub mod coba;
+mod polygon;
 
 #[cfg(test)]
 mod tests {
