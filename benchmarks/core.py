@@ -7,14 +7,22 @@ recogniser), incremental recognition in batches of rows, the rejection of a non-
 (one point moved by 2), and COBA's batch `is_digital_plane` (reduced initial domain).
 Compare with `cargo bench` in core/ for the Python overhead.
 
-Usage: python benchmarks/core.py [--sizes 200 500 1000] [--repeat 3]
+With ``--compare-rust`` it also writes each input to a file, times the same points in
+Rust (``cargo bench --bench coba`` with ``COBA_POINTS``) and prints the Python overhead of
+``extend_many`` and ``is_digital_plane`` on identical inputs.
+
+Usage: python benchmarks/core.py [--sizes 200 500 1000] [--repeat 3] [--compare-rust]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import random
+import subprocess
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -71,10 +79,55 @@ def measure(size: int, algorithm: str, repeat: int, rng: random.Random) -> dict:
         "reject ms": rejected * 1e3,
     }
     if algorithm == "coba":
-        row["is_digital_plane ms"] = best_of(repeat, lambda: is_digital_plane(points)) * 1e3
+        row["is_digital_plane ms"] = best_of(repeat, lambda p=points: is_digital_plane(p)) * 1e3
     else:
         row["is_digital_plane ms"] = float("nan")
     return row
+
+
+CORE = Path(__file__).resolve().parent.parent / "core"
+
+
+def rust_times(inputs: dict[int, np.ndarray]) -> dict[int, tuple[float, float]]:
+    """Time the same point sets in Rust: {D: (extend_many ms, batch ms)}, best of 5."""
+    with tempfile.TemporaryDirectory() as folder:
+        files = {}
+        for size, points in inputs.items():
+            files[size] = str(Path(folder) / f"plane-{size}.bin")
+            points.astype("<i8").tofile(files[size])
+        env = dict(os.environ, COBA_POINTS=",".join(files.values()))
+        out = subprocess.run(
+            ["cargo", "bench", "-q", "--bench", "coba"],
+            cwd=CORE,
+            env=env,
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+    by_file = {line.split()[0]: line.split() for line in out.splitlines()[1:] if line}
+    return {size: (float(by_file[f][2]), float(by_file[f][3])) for size, f in files.items()}
+
+
+def compare_rust(sizes: list[int], repeat: int, rng: random.Random) -> None:
+    """Print Python against Rust on identical inputs (COBA, axis unknown)."""
+    inputs = {size: naive_plane(size, rng) for size in sizes}
+    rust = rust_times(inputs)
+    print(
+        "\nD | points | extend_many Python ms | Rust ms | overhead | batch Python ms | Rust ms"
+        " | overhead"
+    )
+    print("|".join("---" for _ in range(8)))
+    for size, points in inputs.items():
+        many = 1e3 * best_of(
+            max(repeat, 5), lambda p=points: NaivePlaneRecognizer().extend_many(p)
+        )
+        batch = 1e3 * best_of(max(repeat, 5), lambda p=points: is_digital_plane(p))
+        rust_many, rust_batch = rust[size]
+        print(
+            f"{size} | {len(points)} | {many:.2f} | {rust_many:.2f} | "
+            f"{100 * (many / rust_many - 1):+.1f} % | {batch:.2f} | {rust_batch:.2f} | "
+            f"{100 * (batch / rust_batch - 1):+.1f} %"
+        )
 
 
 def main() -> None:
@@ -82,6 +135,11 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="*", default=[200, 500, 1000])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--algorithms", nargs="*", default=["coba", "chord"])
+    parser.add_argument(
+        "--compare-rust",
+        action="store_true",
+        help="also time the same points in Rust (needs cargo) and print the overhead",
+    )
     args = parser.parse_args()
     rng = random.Random(2009)
     rows = [
@@ -94,6 +152,8 @@ def main() -> None:
     print("|".join("---" for _ in columns))
     for row in rows:
         print(" | ".join(f"{v:.3g}" if isinstance(v, float) else str(v) for v in row.values()))
+    if args.compare_rust:
+        compare_rust(args.sizes, args.repeat, rng)
 
 
 if __name__ == "__main__":

@@ -117,6 +117,70 @@ def test_far_coordinates_are_exact() -> None:
     assert is_digital_plane(points)
 
 
+def sparse_plane_over_the_full_range(rng: random.Random, n: int) -> list[list[int]]:
+    """`n` points of a random naive z-major plane, x and y anywhere in +-2^20."""
+    limit = COORDINATE_LIMIT
+    c = rng.randint(1, 5000)
+    a, b = rng.randint(-c, c) // 2, rng.randint(-c, c) // 2  # keeps |z| <= 2^20
+    points = []
+    for _ in range(n):
+        x, y = rng.randint(-limit, limit), rng.randint(-limit, limit)
+        if rng.random() < 0.3:  # corners of the range too
+            x, y = rng.choice([-limit, limit]), rng.choice([-limit, limit])
+        points.append([x, y, -((a * x + b * y) // c)])
+    return points
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_full_coordinate_range_against_the_oracle(algorithm: str) -> None:
+    # Sets spanning the whole +-2^20 range (COBA's search grid then needs its 256-bit
+    # polygons): same answers as the exact fraction oracle, planes moved off by 1 or 2.
+    rng = random.Random(f"range{algorithm}")
+    accepted = rejected = 0
+    for _ in range(40):
+        points = sparse_plane_over_the_full_range(rng, rng.randint(3, 7))
+        if rng.random() < 0.5:
+            points[rng.randrange(len(points))][2] += rng.choice([-2, -1, 1, 2])
+        expected = oracle([tuple(p) for p in points], "naive", Fraction(1))
+        recognizer = NaivePlaneRecognizer(algorithm=algorithm)
+        assert recognizer.extend_many(points) == expected, points
+        assert is_digital_plane(points) == expected, points
+        if expected:
+            a, b, c, mu = recognizer.plane()
+            values = np.array(points, dtype=object) @ np.array([a, b, c], dtype=object) + mu
+            assert min(values) >= 0 and max(values) < recognizer.bound()
+        accepted += expected
+        rejected += not expected
+    assert accepted >= 10 and rejected >= 10
+
+
+def test_a_rejected_first_batch_leaves_the_recogniser_empty() -> None:
+    rng = random.Random(21)
+    points = naive_plane_patch(rng, 40)  # 1600 points: the batch path
+    moved = points.copy()
+    moved[800, 2] += 2
+    recognizer = NaivePlaneRecognizer()
+    assert not recognizer.extend_many(moved)
+    assert len(recognizer) == 0 and recognizer.plane() is None
+    assert recognizer.extend_many(points) and len(recognizer) == len(points)
+    assert not recognizer.extend(moved[800])
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_state_memory_is_reported(algorithm: str) -> None:
+    rng = random.Random(5)
+    small, large = NaivePlaneRecognizer(algorithm=algorithm), NaivePlaneRecognizer(
+        algorithm=algorithm
+    )
+    assert small.extend_many(naive_plane_patch(rng, 4))
+    points = naive_plane_patch(rng, 100)
+    assert large.extend_many(points)
+    # The domain part does not grow with the points; the points take 24 bytes each.
+    assert 0 < small.memory()["domain"] <= 16_384
+    assert large.memory()["domain"] <= 4 * small.memory()["domain"]
+    assert large.memory()["points"] >= 24 * len(points)
+
+
 @pytest.mark.parametrize(
     ("points", "fragment"),
     [

@@ -6,6 +6,11 @@
 //! (`is_digital_plane`, reduced initial domain, with and without MTO), incremental point
 //! by point (shuffled order), incremental by rows (`extend_many`, row order), and the
 //! rejection of the same set with one interior point moved by 2 along z.
+//!
+//! `COBA_POINTS=a.bin,b.bin` instead times the point sets in those files (raw
+//! little-endian int64 triples, as `benchmarks/core.py --compare-rust` writes them):
+//! `extend_many` on a new recogniser and batch recognition, axis unknown, best of 5, so
+//! that the Python figures can be compared on identical inputs.
 
 use facetize_core::plane::coba::{is_digital_plane, CobaRecognizer};
 use facetize_core::plane::{Axis, PlaneKind, PlaneRecognizer};
@@ -70,7 +75,43 @@ fn best<F: FnMut() -> usize>(reps: usize, mut f: F) -> (f64, usize) {
     (t, it)
 }
 
+/// Times the point sets of the files in `COBA_POINTS` (see the module documentation).
+fn time_files(files: &str) {
+    println!(
+        "{:<40} {:>9} {:>16} {:>16}",
+        "file", "points", "extend_many ms", "batch ms"
+    );
+    for file in files.split(',').filter(|f| !f.is_empty()) {
+        let bytes = std::fs::read(file).unwrap_or_else(|e| panic!("{file}: {e}"));
+        let values: Vec<i64> = bytes
+            .chunks_exact(8)
+            .map(|c| i64::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        let pts: Vec<[i64; 3]> = values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let (many, _) = best(5, || {
+            let mut r = CobaRecognizer::new(PlaneKind::Naive, None, 1, 1).unwrap();
+            std::hint::black_box(r.extend_many(&pts).unwrap());
+            0
+        });
+        let (batch, _) = best(5, || {
+            let r = CobaRecognizer::from_points(&pts, PlaneKind::Naive, None, 1, 1).unwrap();
+            std::hint::black_box(r.is_some());
+            0
+        });
+        println!(
+            "{file:<40} {:>9} {:>16.3} {:>16.3}",
+            pts.len(),
+            many * 1e3,
+            batch * 1e3
+        );
+    }
+}
+
 fn main() {
+    if let Ok(files) = std::env::var("COBA_POINTS") {
+        time_files(&files);
+        return;
+    }
     let sizes: Vec<i64> = std::env::var("COBA_SIZES")
         .ok()
         .map(|s| s.split(',').filter_map(|x| x.trim().parse().ok()).collect())

@@ -57,13 +57,20 @@
 //! a polygon of `O(log D)` vertices and its `O(log D)` cut chords.
 //!
 //! # Exact range
-//! All arithmetic is exact integer arithmetic (`i64` oracle when it fits, else `i128`;
-//! checked `i128` everywhere in the geometry). Coordinates may be anywhere in `i64` as
-//! long as differences fit; what matters is the bounding-box side `D - 1`: for `den = 1`
-//! every set with `D <= 2^20` (so coordinates spanning up to `2^20`, e.g. any patch near
-//! `+-2^20`) is handled exactly (tested); beyond that, once the domain's cross products
-//! (`~ 32 G^2`) exceed `i128` (from about `D ~ 1.2 * 2^20` for `den = 1`, earlier for large
-//! `den`), the recogniser returns [`CoreError::Overflow`], never a wrong answer or a panic.
+//! All arithmetic is exact, checked integer arithmetic: the oracle in `i64` when it fits,
+//! else `i128`; the domain polygons in 256-bit integers (module `plane::polygon`), since their
+//! cross products (`~ 32 G^2`, `G ~ 2 den D^3`) leave `i128` from `D ~ 2^20`. What matters
+//! is the bounding-box side `D - 1`: every set whose coordinates fit `+-2^20` (`D` up to
+//! `2^21 + 1`) is recognised exactly (tested against the chords recogniser and a fraction
+//! oracle), and so are much larger boxes while the oracle weights `M G` fit `i128` (about
+//! `D <= 2^30` for `den = 1`). Beyond, the recogniser returns [`CoreError::Overflow`],
+//! never a wrong answer or a panic. `plane()` reports `i64` coefficients; a certificate
+//! that cannot be reduced into `i64` gives `None` (and [`is_digital_plane`] `Overflow`).
+//!
+//! # Memory
+//! [`PlaneRecognizer::memory`]: the domains (a few kB: per axis and quadrant a polygon of
+//! `O(log D)` 64-byte vertices and its cut chords) do not grow with the points; the points
+//! themselves take 24 bytes each (three `i64` columns), kept to re-check them after a cut.
 
 #![allow(clippy::needless_range_loop)] // 3-vectors indexed by axis read best as loops
 
@@ -262,8 +269,8 @@ fn evaluate(view: &View, w: [i128; 3], thresh: i128, den: i128, wide: bool, mto:
 /// points plus it are still a piece of a digital plane of the given kind, thickness
 /// `num/den` (times the base thickness) and dominant axis (or any axis when `None`); on
 /// `false` (and on `Err`) the state is exactly as before. See the module documentation for
-/// the algorithm, the `O(n log D)` complexity, the state size and the exact range
-/// (`D <= 2^20` for `den = 1`; beyond, [`CoreError::Overflow`]).
+/// the algorithm, the `O(n log D)` complexity, the state size and the exact range (every
+/// set within `+-2^20`; beyond what fits, [`CoreError::Overflow`]).
 #[derive(Debug, Clone)]
 pub struct CobaRecognizer {
     kind: PlaneKind,
