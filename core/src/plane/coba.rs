@@ -1128,26 +1128,7 @@ pub fn is_digital_plane(
 mod tests {
     use super::*;
 
-    /// SplitMix64: a small deterministic generator for the tests.
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
-        }
-        fn range(&mut self, lo: i64, hi: i64) -> i64 {
-            lo + (self.next() % ((hi - lo + 1) as u64)) as i64
-        }
-        fn shuffle<T>(&mut self, v: &mut [T]) {
-            for i in (1..v.len()).rev() {
-                let j = (self.next() % (i as u64 + 1)) as usize;
-                v.swap(i, j);
-            }
-        }
-    }
+    use crate::testing::Rng;
 
     const AXES: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
 

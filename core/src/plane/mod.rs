@@ -121,20 +121,7 @@ mod tests {
     use super::coba::{is_digital_plane, CobaRecognizer};
     use super::*;
 
-    struct Rng(u64);
-
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            self.0 >> 33
-        }
-        fn range(&mut self, lo: i64, hi: i64) -> i64 {
-            lo + (self.next() % (hi - lo + 1) as u64) as i64
-        }
-    }
+    use crate::testing::Rng;
 
     fn random_set(rng: &mut Rng) -> Vec<[i64; 3]> {
         let n = rng.range(1, 8) as usize;
