@@ -33,18 +33,17 @@ impl From<CoreError> for PyErr {
     }
 }
 
-fn grid_from(occupancy: &PyReadonlyArray1<'_, bool>, shape: [usize; 3]) -> PyResult<VoxelGrid> {
-    let values = occupancy.as_slice()?;
-    if values.len() != shape[0] * shape[1] * shape[2] {
-        return Err(CoreError::InvalidInput(format!(
-            "occupancy has {} values, shape {:?} needs {}",
-            values.len(),
-            shape,
-            shape[0] * shape[1] * shape[2]
+/// The core's grid from `facetize.VoxelGrid.words` (bit-packed, x fastest).
+fn grid_from(words: &PyReadonlyArray1<'_, u64>, shape: [usize; 3]) -> PyResult<VoxelGrid> {
+    let words = words.as_slice()?.to_vec();
+    let found = words.len();
+    VoxelGrid::from_words(shape, words).ok_or_else(|| {
+        CoreError::InvalidInput(format!(
+            "{found} occupancy words do not hold a grid of shape {shape:?} (or bits are set \
+             past its last voxel)"
         ))
-        .into());
-    }
-    Ok(VoxelGrid::from_bools(shape, values))
+        .into()
+    })
 }
 
 fn rows<const N: usize, T: Copy + numpy::Element>(
@@ -73,7 +72,8 @@ fn to_array2<'py, const N: usize, T: Copy + numpy::Element>(
         .into_pyarray(py)
 }
 
-/// voxelise(vertices, triangles, origin, pitch, shape) -> flat bool occupancy, x fastest.
+/// voxelise(vertices, triangles, origin, pitch, shape) -> occupancy words (bit-packed,
+/// x fastest: voxel n is bit n % 64 of word n / 64).
 #[pyfunction]
 fn voxelise<'py>(
     py: Python<'py>,
@@ -82,11 +82,21 @@ fn voxelise<'py>(
     origin: [f64; 3],
     pitch: f64,
     shape: [usize; 3],
-) -> PyResult<Bound<'py, PyArray1<bool>>> {
+) -> PyResult<Bound<'py, PyArray1<u64>>> {
     let vertices = rows::<3, f64>(&vertices)?;
     let triangles = rows::<3, u32>(&triangles)?;
     let grid = py.detach(|| crate::voxel::voxelise(&vertices, &triangles, origin, pitch, shape))?;
-    Ok(Array1::from_vec(grid.to_bools()).into_pyarray(py))
+    Ok(Array1::from_vec(grid.into_words()).into_pyarray(py))
+}
+
+/// count_set(words) -> number of set bits (set voxels of a grid's words).
+#[pyfunction]
+fn count_set(words: PyReadonlyArray1<'_, u64>) -> PyResult<u64> {
+    Ok(words
+        .as_slice()?
+        .iter()
+        .map(|w| w.count_ones() as u64)
+        .sum())
 }
 
 type SurfelArrays<'py> = (
@@ -95,14 +105,14 @@ type SurfelArrays<'py> = (
     Bound<'py, PyArray2<u32>>,
 );
 
-/// surfels(occupancy, shape) -> (voxel (n, 3) int32, dir (n,) uint8, neighbours (n, 4) uint32).
+/// surfels(words, shape) -> (voxel (n, 3) int32, dir (n,) uint8, neighbours (n, 4) uint32).
 #[pyfunction]
 fn surfels<'py>(
     py: Python<'py>,
-    occupancy: PyReadonlyArray1<'py, bool>,
+    words: PyReadonlyArray1<'py, u64>,
     shape: [usize; 3],
 ) -> PyResult<SurfelArrays<'py>> {
-    let grid = grid_from(&occupancy, shape)?;
+    let grid = grid_from(&words, shape)?;
     let s = py.detach(|| crate::surface::surfels(&grid));
     Ok((
         to_array2(py, &s.voxel),
@@ -207,18 +217,18 @@ type FacetArrays<'py> = (
     Bound<'py, PyArray1<u32>>,
 );
 
-/// build_facets(occupancy, shape, planes (p, 4) int64) ->
+/// build_facets(words, shape, planes (p, 4) int64) ->
 /// (vertices (v, 3), loop_vertices, loop_starts, face_loop_starts, face_plane).
 /// Loop `l` is `loop_vertices[loop_starts[l]:loop_starts[l + 1]]`; face `f` owns loops
 /// `face_loop_starts[f]:face_loop_starts[f + 1]`.
 #[pyfunction]
 fn build_facets<'py>(
     py: Python<'py>,
-    occupancy: PyReadonlyArray1<'py, bool>,
+    words: PyReadonlyArray1<'py, u64>,
     shape: [usize; 3],
     planes: PyReadonlyArray2<'py, i64>,
 ) -> PyResult<FacetArrays<'py>> {
-    let grid = grid_from(&occupancy, shape)?;
+    let grid = grid_from(&words, shape)?;
     let planes = rows::<4, i64>(&planes)?;
     let facets = py.detach(|| crate::facet::build_facets(&grid, &planes))?;
     let mut loop_vertices = Vec::new();
@@ -244,6 +254,7 @@ fn build_facets<'py>(
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(voxelise, m)?)?;
+    m.add_function(wrap_pyfunction!(count_set, m)?)?;
     m.add_function(wrap_pyfunction!(surfels, m)?)?;
     m.add_function(wrap_pyfunction!(surface_components, m)?)?;
     m.add_function(wrap_pyfunction!(segment_planes, m)?)?;

@@ -3,6 +3,8 @@
 //! Voxel `(i, j, k)` is bit `i + nx * (j + ny * k)` (x fastest). Indices outside the
 //! grid read as empty, so stages can look at neighbours without bounds checks.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 /// A bit-packed boolean grid of shape `(nx, ny, nz)`, x fastest.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct VoxelGrid {
@@ -18,6 +20,20 @@ impl VoxelGrid {
             shape,
             words: vec![0; n.div_ceil(64)],
         }
+    }
+
+    /// A grid from its raw words (the layout of [`VoxelGrid::words`]): `None` unless
+    /// there are exactly `ceil(nx ny nz / 64)` words and the bits past the last voxel are
+    /// clear.
+    pub fn from_words(shape: [usize; 3], words: Vec<u64>) -> Option<Self> {
+        let n = shape[0].checked_mul(shape[1])?.checked_mul(shape[2])?;
+        if words.len() != n.div_ceil(64) {
+            return None;
+        }
+        if n % 64 != 0 && words.last().is_some_and(|w| w >> (n % 64) != 0) {
+            return None;
+        }
+        Some(VoxelGrid { shape, words })
     }
 
     /// A grid from booleans laid out x fastest (`values.len() == nx * ny * nz`).
@@ -89,9 +105,55 @@ impl VoxelGrid {
         &self.words
     }
 
+    /// The raw words, by value (see [`VoxelGrid::words`]).
+    pub fn into_words(self) -> Vec<u64> {
+        self.words
+    }
+
     /// Mutable access to the raw words, for stages that fill whole runs at once.
     pub fn words_mut(&mut self) -> &mut [u64] {
         &mut self.words
+    }
+}
+
+/// A grid's words under construction by several threads at once: each writer ORs whole
+/// runs of bits in; words shared by two writers (at the ends of their runs) stay exact
+/// because every write is an atomic OR.
+pub struct SharedWords {
+    shape: [usize; 3],
+    words: Vec<AtomicU64>,
+}
+
+impl SharedWords {
+    pub fn new(shape: [usize; 3]) -> Self {
+        let n = shape[0] * shape[1] * shape[2];
+        SharedWords {
+            shape,
+            words: (0..n.div_ceil(64)).map(|_| AtomicU64::new(0)).collect(),
+        }
+    }
+
+    /// OR the first `len` bits of `bits` (bit `m` is bit `m % 64` of `bits[m / 64]`; the
+    /// bits past `len` must be clear) into the grid from linear bit `start` on.
+    pub fn or_run(&self, start: usize, bits: &[u64], len: usize) {
+        debug_assert!(start + len <= self.shape[0] * self.shape[1] * self.shape[2]);
+        let (first, shift) = (start / 64, start % 64);
+        for (m, &b) in bits[..len.div_ceil(64)].iter().enumerate() {
+            if b == 0 {
+                continue;
+            }
+            self.words[first + m].fetch_or(b << shift, Ordering::Relaxed);
+            if shift != 0 && b >> (64 - shift) != 0 {
+                self.words[first + m + 1].fetch_or(b >> (64 - shift), Ordering::Relaxed);
+            }
+        }
+    }
+
+    pub fn into_grid(self) -> VoxelGrid {
+        VoxelGrid {
+            shape: self.shape,
+            words: self.words.into_iter().map(AtomicU64::into_inner).collect(),
+        }
     }
 }
 
@@ -110,6 +172,32 @@ mod tests {
         assert_eq!(grid.get(1, 0, 0), values[1]);
         assert_eq!(grid.get(0, 1, 0), values[3]);
         assert_eq!(grid.get(0, 0, 1), values[12]);
+    }
+
+    #[test]
+    fn words_round_trip_and_runs_at_any_offset() {
+        let shape = [5, 7, 3];
+        let mut want = VoxelGrid::new(shape);
+        let shared = SharedWords::new(shape);
+        // Runs of every length at every offset, overlapping word boundaries.
+        for (start, len) in [(0usize, 5usize), (3, 64), (60, 9), (70, 35), (104, 1)] {
+            let mut bits = vec![0u64; len.div_ceil(64)];
+            for m in 0..len {
+                if (m * 7 + start) % 3 != 0 {
+                    bits[m / 64] |= 1 << (m % 64);
+                    let n = (start + m) as i64;
+                    let (i, j, k) = (n % 5, n / 5 % 7, n / 35);
+                    want.set(i, j, k, true);
+                }
+            }
+            shared.or_run(start, &bits, len);
+        }
+        let got = shared.into_grid();
+        assert_eq!(got, want);
+        let again = VoxelGrid::from_words(shape, got.words().to_vec()).unwrap();
+        assert_eq!(again, want);
+        assert!(VoxelGrid::from_words(shape, vec![0; 1]).is_none());
+        assert!(VoxelGrid::from_words(shape, vec![0, u64::MAX]).is_none());
     }
 
     #[test]

@@ -8,7 +8,8 @@
 //! consistently (see [`voxelise`]).
 
 use crate::error::{CoreError, CoreResult};
-use crate::grid::VoxelGrid;
+use crate::grid::{SharedWords, VoxelGrid};
+use rayon::prelude::*;
 use robust::{orient2d, orient3d, Coord, Coord3D};
 
 /// Voxelise a closed, outward-oriented triangle mesh.
@@ -60,27 +61,140 @@ pub fn voxelise(
     pitch: f64,
     shape: [usize; 3],
 ) -> CoreResult<VoxelGrid> {
+    Ok(column_runs(vertices, triangles, origin, pitch, shape)?.grid())
+}
+
+/// The inside runs of every column of centres: what [`voxelise`] computes before it
+/// fills a grid. The runs take memory in proportion to the surface (one run per column
+/// and shell), so a consumer can ask for the grid slab by slab ([`ColumnRuns::slab`])
+/// and never hold the whole volume.
+///
+/// Same rule, tie-break, preconditions and errors as [`voxelise`]. The rows of the grid
+/// are computed in parallel (rayon); the result does not depend on the thread count.
+pub fn column_runs(
+    vertices: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    origin: [f64; 3],
+    pitch: f64,
+    shape: [usize; 3],
+) -> CoreResult<ColumnRuns> {
     let frame = Frame::new(origin, pitch, shape)?;
     validate_mesh(vertices, triangles)?;
-    let tris = prepare(vertices, triangles, &frame);
-    let rows = RowBins::new(&tris, &frame);
-
-    let mut grid = VoxelGrid::new(shape);
-    let [nx, ny, _] = shape;
-    let plane = nx * ny;
-    let words = grid.words_mut();
-    let mut crossings = Vec::new();
-    for j in 0..ny {
-        row_crossings(&tris, rows.row(j), j, &frame, &mut crossings);
-        for_each_run(&crossings, |i, k0, k1| {
-            let mut n = i + nx * j + plane * k0;
-            for _ in k0..k1 {
-                words[n >> 6] |= 1u64 << (n & 63);
-                n += plane;
-            }
-        });
+    if shape[0] > u32::MAX as usize || shape[2] > u32::MAX as usize {
+        return Err(invalid(format!("shape {shape:?} is too large")));
     }
-    Ok(grid)
+    let tris = prepare(vertices, triangles, &frame);
+    let bins = RowBins::new(&tris, &frame);
+    let per_row: Vec<Vec<Run>> = (0..shape[1])
+        .into_par_iter()
+        .map_init(Vec::new, |crossings, j| {
+            row_crossings(&tris, bins.row(j), j, &frame, crossings);
+            let mut runs = Vec::new();
+            for_each_run(crossings, |i, k0, k1| {
+                runs.push(Run {
+                    i: i as u32,
+                    k0: k0 as u32,
+                    k1: k1 as u32,
+                })
+            });
+            runs
+        })
+        .collect();
+    let mut row_start = Vec::with_capacity(shape[1] + 1);
+    row_start.push(0);
+    for runs in &per_row {
+        row_start.push(row_start.last().unwrap() + runs.len());
+    }
+    Ok(ColumnRuns {
+        shape,
+        row_start,
+        runs: per_row.concat(),
+    })
+}
+
+/// A maximal run `k0..k1` of inside centres in column `i` of some row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Run {
+    i: u32,
+    k0: u32,
+    k1: u32,
+}
+
+/// The inside runs of every column (see [`column_runs`]), rows in CSR layout.
+#[derive(Debug, Clone)]
+pub struct ColumnRuns {
+    shape: [usize; 3],
+    row_start: Vec<usize>,
+    /// Runs of row `j`: `runs[row_start[j]..row_start[j + 1]]`, by column then height.
+    runs: Vec<Run>,
+}
+
+impl ColumnRuns {
+    /// Shape `(nx, ny, nz)` of the full grid.
+    pub fn shape(&self) -> [usize; 3] {
+        self.shape
+    }
+
+    /// Number of set voxels of the full grid.
+    pub fn count(&self) -> u64 {
+        self.runs.iter().map(|r| (r.k1 - r.k0) as u64).sum()
+    }
+
+    /// Bytes held (the runs and their row index).
+    pub fn memory_bytes(&self) -> usize {
+        self.runs.capacity() * std::mem::size_of::<Run>()
+            + self.row_start.capacity() * std::mem::size_of::<usize>()
+    }
+
+    /// The whole grid.
+    pub fn grid(&self) -> VoxelGrid {
+        self.slab(0, self.shape[2])
+    }
+
+    /// Layers `k0..k1` of the grid, as a grid of shape `(nx, ny, k1 - k0)` (layer `k0`
+    /// first). Rows are filled in parallel: per row, the runs toggle bits of a small
+    /// row-local buffer at their ends, a prefix XOR along z turns the toggles into the
+    /// row's layers, and each layer's `nx` bits are ORed into the slab in whole words.
+    /// `O(runs + (k1 - k0) ny nx / 64)`.
+    pub fn slab(&self, k0: usize, k1: usize) -> VoxelGrid {
+        let [nx, ny, nz] = self.shape;
+        let (k0, k1) = (k0.min(nz), k1.min(nz).max(k0.min(nz)));
+        let layers = k1 - k0;
+        let out = SharedWords::new([nx, ny, layers.max(1)]);
+        if layers == 0 {
+            return VoxelGrid::new([nx, ny, 0]);
+        }
+        let width = nx.div_ceil(64);
+        (0..ny)
+            .into_par_iter()
+            .for_each_init(Vec::new, |toggles: &mut Vec<u64>, j| {
+                let runs = &self.runs[self.row_start[j]..self.row_start[j + 1]];
+                if runs.is_empty() {
+                    return;
+                }
+                // toggles[(k - k0) * width + i / 64]: parity flips at layer k; one spare
+                // layer for the flips at k1.
+                toggles.clear();
+                toggles.resize((layers + 1) * width, 0);
+                for r in runs {
+                    let (a, b) = ((r.k0 as usize).max(k0), (r.k1 as usize).min(k1));
+                    if a < b {
+                        let (w, bit) = (r.i as usize / 64, 1u64 << (r.i % 64));
+                        toggles[(a - k0) * width + w] ^= bit;
+                        toggles[(b - k0) * width + w] ^= bit;
+                    }
+                }
+                for layer in 0..layers {
+                    let (done, rest) = toggles.split_at_mut((layer + 1) * width);
+                    let row = &mut done[layer * width..];
+                    out.or_run(nx * (j + ny * layer), row, nx);
+                    for (next, &cur) in rest[..width].iter_mut().zip(row.iter()) {
+                        *next ^= cur;
+                    }
+                }
+            });
+        out.into_grid()
+    }
 }
 
 fn invalid(message: String) -> CoreError {
@@ -1130,6 +1244,49 @@ mod tests {
     }
 
     /// `cargo test --release -- --ignored --nocapture voxelise_timing`
+    #[test]
+    fn slabs_are_the_layers_of_the_grid() {
+        let sphere = uv_sphere([0.1, -0.2, 0.05], 1.0, 20, 40);
+        let cavity = flipped(uv_sphere([0.1, -0.2, 0.05], 0.5, 10, 20));
+        let (v, t) = merge(&[sphere, cavity]);
+        // nx = 70 is not a multiple of 64: rows share words.
+        let (origin, pitch, shape) = ([-1.2, -1.3, -1.1], 0.035, [70, 75, 66]);
+        let runs = column_runs(&v, &t, origin, pitch, shape).unwrap();
+        let full = runs.grid();
+        assert_eq!(runs.count(), full.count());
+        assert!(runs.memory_bytes() < full.words().len() * 8);
+        for (k0, k1) in [
+            (0, 66),
+            (0, 1),
+            (5, 17),
+            (30, 31),
+            (40, 66),
+            (65, 66),
+            (10, 10),
+        ] {
+            let slab = runs.slab(k0, k1);
+            assert_eq!(slab.shape, [70, 75, k1 - k0]);
+            for k in k0..k1 {
+                for j in 0..75 {
+                    for i in 0..70 {
+                        assert_eq!(
+                            slab.get(i, j, (k - k0) as i64),
+                            full.get(i, j, k as i64),
+                            "slab {k0}..{k1} voxel ({i}, {j}, {k})"
+                        );
+                    }
+                }
+            }
+        }
+        // The same grid with one thread: no dependence on the scheduling.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let serial = pool.install(|| voxelise(&v, &t, origin, pitch, shape).unwrap());
+        assert_eq!(serial, full);
+    }
+
     #[test]
     #[ignore]
     fn voxelise_timing() {

@@ -33,7 +33,7 @@ def build_facets(segmentation: Segmentation) -> FacetModel:
     grid = segmentation.surfels.grid
     rows = np.column_stack([segmentation.normals, segmentation.offsets]).astype(np.int64)
     vertices, loop_vertices, loop_starts, face_loop_starts, face_plane = _core.build_facets(
-        grid.flat_x_fastest(), grid.shape, np.ascontiguousarray(rows)
+        grid.words, grid.shape, np.ascontiguousarray(rows)
     )
     xyz = grid.to_model(vertices)
     loops = [

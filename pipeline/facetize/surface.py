@@ -31,7 +31,7 @@ def surfels(grid: VoxelGrid) -> Surfels:
     >>> len(surfels(VoxelGrid(np.zeros(3), 1.0, occupancy)))
     6
     """
-    voxel, direction, neighbours = _core.surfels(grid.flat_x_fastest(), grid.shape)
+    voxel, direction, neighbours = _core.surfels(grid.words, grid.shape)
     return Surfels(grid, voxel, direction, neighbours)
 
 

@@ -1,7 +1,8 @@
-"""The neutral types between stages: plain numpy arrays in frozen dataclasses.
+"""The neutral types between stages: plain, read-only numpy arrays.
 
 `Mesh` -> `VoxelGrid` -> `Surfels` -> `Segmentation` -> `FacetModel`. Every type checks
-its arrays once, in ``__post_init__``, so a stage can trust what it is given.
+its arrays once, when it is made, so a stage can trust what it is given. All but
+`VoxelGrid` (bit-packed, see there) are frozen dataclasses.
 """
 
 from __future__ import annotations
@@ -9,7 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from . import _core
 from .errors import InputError
 
 #: Unit step from a surfel's inner voxel to its outer voxel, by direction index.
@@ -86,11 +89,14 @@ class Mesh:
         return self.boundary_edge_count() == 0
 
 
-@dataclass(frozen=True)
 class VoxelGrid:
     """A voxel model: voxel ``(i, j, k)`` is set iff its centre is inside the solid.
 
-    Attributes
+    The occupancy is stored bit-packed, as the core makes and reads it (one bit per voxel,
+    x fastest), so a 1024³ grid takes 128 MiB; `occupancy` unpacks it to booleans on
+    first use.
+
+    Parameters
     ----------
     origin : (3,) float64
         Corner of voxel ``(0, 0, 0)``; voxel centres are ``origin + (index + 0.5) * pitch``.
@@ -98,56 +104,121 @@ class VoxelGrid:
         Edge length of a voxel, in model units.
     occupancy : (nx, ny, nz) bool
         Which voxels are set.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> cube = np.zeros((4, 4, 4), bool); cube[1:3, 1:3, 1:3] = True
+    >>> grid = VoxelGrid(np.zeros(3), 0.5, cube)
+    >>> grid.shape, grid.count(), grid.words.dtype.name
+    ((4, 4, 4), 8, 'uint64')
     """
+
+    __slots__ = ("_occupancy", "_words", "origin", "pitch", "shape")
 
     origin: np.ndarray
     pitch: float
-    occupancy: np.ndarray
+    shape: tuple[int, int, int]
 
-    def __post_init__(self) -> None:
-        origin = _array(self.origin, np.float64, 1, 3, "grid origin")
-        occupancy = np.asarray(self.occupancy)
-        if occupancy.ndim != 3:
-            raise InputError(f"occupancy must be 3-dimensional, got shape {occupancy.shape}")
-        occupancy = occupancy.astype(bool, copy=False)
-        occupancy.setflags(write=False)
-        pitch = float(self.pitch)
+    def __init__(self, origin: ArrayLike, pitch: float, occupancy: ArrayLike) -> None:
+        array = np.asarray(occupancy)
+        if array.ndim != 3:
+            raise InputError(f"occupancy must be 3-dimensional, got shape {array.shape}")
+        array = array.astype(bool, copy=True)
+        array.setflags(write=False)
+        shape = tuple(int(n) for n in array.shape)
+        self._init(origin, pitch, shape, _pack_bits(array))
+        self._occupancy = array
+
+    @classmethod
+    def from_words(
+        cls, words: np.ndarray, shape: tuple[int, int, int], origin: ArrayLike, pitch: float
+    ) -> VoxelGrid:
+        """Build a grid from the core's bit-packed words.
+
+        Voxel ``n = i + nx (j + ny k)`` is bit ``n % 64`` of word ``n // 64``.
+        """
+        grid = cls.__new__(cls)
+        shape = tuple(int(n) for n in shape)
+        if len(shape) != 3 or min(shape) < 0:
+            raise InputError(f"grid shape must be three sizes, got {shape}")
+        words = np.ascontiguousarray(words, dtype=np.uint64)
+        needed = -(-(shape[0] * shape[1] * shape[2]) // 64)
+        if words.shape != (needed,):
+            raise InputError(f"a grid of shape {shape} needs {needed} words, got {words.shape}")
+        grid._init(origin, pitch, shape, words)  # type: ignore[arg-type]
+        grid._occupancy = None
+        return grid
+
+    def _init(
+        self, origin: ArrayLike, pitch: float, shape: tuple[int, int, int], words: np.ndarray
+    ) -> None:
+        origin = _array(origin, np.float64, 1, 3, "grid origin")
+        pitch = float(pitch)
         if not np.isfinite(pitch) or pitch <= 0:
-            raise InputError(f"pitch must be a positive finite number, got {self.pitch}")
+            raise InputError(f"pitch must be a positive finite number, got {pitch}")
         if not np.isfinite(origin).all():
             raise InputError("grid origin has a NaN or infinite coordinate")
-        object.__setattr__(self, "origin", origin)
-        object.__setattr__(self, "pitch", pitch)
-        object.__setattr__(self, "occupancy", occupancy)
+        origin.setflags(write=False)
+        words.setflags(write=False)
+        self.origin, self.pitch, self.shape, self._words = origin, pitch, shape, words
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if hasattr(self, "_words") and name != "_occupancy":
+            raise AttributeError(f"VoxelGrid is immutable: cannot set {name}")
+        object.__setattr__(self, name, value)
+
+    def __repr__(self) -> str:
+        return (
+            f"VoxelGrid(shape={self.shape}, pitch={self.pitch:g}, "
+            f"origin={self.origin.tolist()}, count={self.count()})"
+        )
 
     @property
-    def shape(self) -> tuple[int, int, int]:
-        """Grid size ``(nx, ny, nz)`` in voxels."""
-        nx, ny, nz = self.occupancy.shape
-        return (int(nx), int(ny), int(nz))
+    def words(self) -> np.ndarray:
+        """The bit-packed occupancy (uint64, read-only), the core's layout."""
+        return self._words
+
+    @property
+    def occupancy(self) -> np.ndarray:
+        """The occupancy as a read-only (nx, ny, nz) bool array (unpacked on first use)."""
+        if self._occupancy is None:
+            self._occupancy = _unpack_bits(self._words, self.shape)
+        return self._occupancy
 
     def count(self) -> int:
         """Return the number of set voxels."""
-        return int(np.count_nonzero(self.occupancy))
+        return int(_core.count_set(self._words))
 
     def volume(self) -> float:
         """Return the volume of the set voxels, in model units cubed."""
         return self.count() * self.pitch**3
 
-    def flat_x_fastest(self) -> np.ndarray:
-        """Return the occupancy as a flat bool array, x fastest (the core's layout)."""
-        return np.ascontiguousarray(self.occupancy.ravel(order="F"))
-
-    @classmethod
-    def from_flat_x_fastest(
-        cls, flat: np.ndarray, shape: tuple[int, int, int], origin: np.ndarray, pitch: float
-    ) -> VoxelGrid:
-        """Build a grid from the core's flat x-fastest layout."""
-        return cls(origin, pitch, np.asarray(flat, dtype=bool).reshape(shape, order="F"))
+    def memory_bytes(self) -> int:
+        """Return the bytes the packed occupancy takes (1 bit per voxel)."""
+        return int(self._words.nbytes)
 
     def to_model(self, doubled: np.ndarray) -> np.ndarray:
         """Map doubled grid coordinates (voxel corner ``i`` at ``2 i``) to model space."""
         return self.origin + np.asarray(doubled, dtype=np.float64) * (self.pitch / 2.0)
+
+
+def _pack_bits(occupancy: np.ndarray) -> np.ndarray:
+    """Bit-pack a bool (nx, ny, nz) array into the core's uint64 words, x fastest."""
+    flat = np.packbits(occupancy.ravel(order="F"), bitorder="little")
+    padded = np.zeros(-(-flat.size // 8) * 8, dtype=np.uint8)
+    padded[: flat.size] = flat
+    return padded.view("<u8").astype(np.uint64, copy=False)
+
+
+def _unpack_bits(words: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
+    """Unpack the words of `_pack_bits` into a read-only bool array of `shape`."""
+    count = shape[0] * shape[1] * shape[2]
+    raw = np.ascontiguousarray(words, dtype="<u8").view(np.uint8)
+    bits = np.unpackbits(raw, count=count, bitorder="little").view(bool)
+    array = bits.reshape(shape, order="F")
+    array.setflags(write=False)
+    return array
 
 
 @dataclass(frozen=True)

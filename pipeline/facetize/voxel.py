@@ -15,8 +15,9 @@ from .types import Mesh, VoxelGrid
 DEFAULT_RESOLUTION = 128
 #: Memory allowed for one grid when the caller sets no limit, in bytes.
 DEFAULT_MAX_MEMORY = 2 * 1024**3
-#: Bytes per voxel at the peak of the stage (core bits, its bool copy, numpy's copy).
-BYTES_PER_VOXEL = 3.2
+#: Bytes per voxel of a grid at its peak: the packed words held by Python (1 bit) plus
+#: the core's copy of them while a stage reads the grid (1 bit).
+BYTES_PER_VOXEL = 0.25
 
 
 @dataclass(frozen=True)
@@ -164,7 +165,7 @@ def voxelise(
     step = choose_pitch(float((bounds[1] - bounds[0]).max()), pitch, resolution)
     frame = grid_frame(bounds, step)
     check_memory(frame, max_memory)
-    flat = _core.voxelise(
+    words = _core.voxelise(
         mesh.vertices, mesh.triangles.astype(np.uint32), tuple(frame.origin), step, frame.shape
     )
-    return VoxelGrid.from_flat_x_fastest(flat, frame.shape, frame.origin, step)
+    return VoxelGrid.from_words(words, frame.shape, frame.origin, step)
