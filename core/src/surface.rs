@@ -11,6 +11,7 @@
 //! Voxels sharing only a vertex stay apart.
 
 use crate::grid::VoxelGrid;
+use rayon::prelude::*;
 
 /// Direction of a surfel: the unit step from its inner (set) voxel to its outer voxel.
 /// 0: +x, 1: -x, 2: +y, 3: -y, 4: +z, 5: -z.
@@ -71,38 +72,137 @@ fn key(grid: &VoxelGrid, v: [i64; 3], dir: u8) -> u64 {
     linear * 6 + dir as u64
 }
 
-/// All surfels of `grid`, in increasing (z, y, x, direction) order, with their adjacency.
-///
-/// Complexity: O(V) to scan the grid plus O(S log S) for the adjacency, S surfels.
-pub fn surfels(grid: &VoxelGrid) -> Surfels {
+/// 64 bits of the grid from linear bit `start` on (bit `m` of the result is voxel
+/// `start + m`); bits before the first or past the last word read as 0.
+#[inline]
+fn bits_at(words: &[u64], start: i64) -> u64 {
+    let (w, shift) = (start.div_euclid(64), start.rem_euclid(64) as u32);
+    let word = |n: i64| {
+        if n >= 0 && (n as usize) < words.len() {
+            words[n as usize]
+        } else {
+            0
+        }
+    };
+    if shift == 0 {
+        word(w)
+    } else {
+        (word(w) >> shift) | (word(w + 1) << (64 - shift))
+    }
+}
+
+/// The surfels of layer `k`, in (y, x, direction) order: per row, 64 voxels at a time,
+/// the voxels that have an unset 6-neighbour are found by word operations and only
+/// those are visited.
+fn layer_surfels(grid: &VoxelGrid, k: usize) -> (Vec<[i32; 3]>, Vec<u8>) {
     let [nx, ny, nz] = grid.shape;
-    let mut out = Surfels::default();
-    let mut keys = Vec::new();
-    for k in 0..nz as i64 {
-        for j in 0..ny as i64 {
-            for i in 0..nx as i64 {
-                if !grid.get(i, j, k) {
-                    continue;
-                }
-                for dir in 0..6u8 {
-                    let o = step([i, j, k], dir);
-                    if !grid.get(o[0], o[1], o[2]) {
-                        out.voxel.push([i as i32, j as i32, k as i32]);
-                        out.dir.push(dir);
-                        keys.push(key(grid, [i, j, k], dir));
+    let words = grid.words();
+    let plane = (nx * ny) as i64;
+    let (mut voxel, mut dir) = (Vec::new(), Vec::new());
+    for j in 0..ny {
+        for start in (0..nx).step_by(64) {
+            let len = (nx - start).min(64);
+            let valid = if len == 64 {
+                u64::MAX
+            } else {
+                (1u64 << len) - 1
+            };
+            let n = (start + nx * (j + ny * k)) as i64;
+            let here = bits_at(words, n) & valid;
+            if here == 0 {
+                continue;
+            }
+            // Neighbour bits in direction order +x, -x, +y, -y, +z, -z, with the voxels
+            // beyond the grid's faces (in x, y and z) read as unset.
+            let mut xp = bits_at(words, n + 1);
+            if start + len == nx {
+                xp &= !(1u64 << (len - 1));
+            }
+            let mut xm = bits_at(words, n - 1);
+            if start == 0 {
+                xm &= !1;
+            }
+            let yp = if j + 1 < ny {
+                bits_at(words, n + nx as i64)
+            } else {
+                0
+            };
+            let ym = if j > 0 {
+                bits_at(words, n - nx as i64)
+            } else {
+                0
+            };
+            let zp = if k + 1 < nz {
+                bits_at(words, n + plane)
+            } else {
+                0
+            };
+            let zm = if k > 0 { bits_at(words, n - plane) } else { 0 };
+            let outward = [xp, xm, yp, ym, zp, zm];
+            let mut boundary = here & !(xp & xm & yp & ym & zp & zm);
+            while boundary != 0 {
+                let b = boundary.trailing_zeros();
+                boundary &= boundary - 1;
+                for (d, bits) in outward.iter().enumerate() {
+                    if bits >> b & 1 == 0 {
+                        voxel.push([(start + b as usize) as i32, j as i32, k as i32]);
+                        dir.push(d as u8);
                     }
                 }
             }
         }
     }
+    (voxel, dir)
+}
+
+/// All surfels of `grid`, in increasing (z, y, x, direction) order, with their adjacency.
+///
+/// Complexity: `O(V / 64)` word operations to find the boundary voxels, then
+/// `O(S log r)` for the adjacency (`S` surfels, `r` the most surfels in one row); layers and surfels are processed in
+/// parallel (rayon), and the result does not depend on the thread count.
+pub fn surfels(grid: &VoxelGrid) -> Surfels {
+    let layers: Vec<(Vec<[i32; 3]>, Vec<u8>)> = (0..grid.shape[2])
+        .into_par_iter()
+        .map(|k| layer_surfels(grid, k))
+        .collect();
+    let mut out = Surfels::default();
+    let total = layers.iter().map(|l| l.0.len()).sum();
+    out.voxel.reserve_exact(total);
+    out.dir.reserve_exact(total);
+    for (voxel, dir) in layers {
+        out.voxel.extend(voxel);
+        out.dir.extend(dir);
+    }
+    let keys: Vec<u64> = out
+        .voxel
+        .par_iter()
+        .zip(&out.dir)
+        .map(|(v, &d)| key(grid, v.map(|c| c as i64), d))
+        .collect();
+    // Surfels are sorted by row (y, z) first: index the rows, and search only the few
+    // surfels of the row a neighbour lies in.
+    let [_, ny, nz] = grid.shape;
+    let mut row_start = vec![0usize; ny * nz + 1];
+    for v in &out.voxel {
+        row_start[v[1] as usize + ny * v[2] as usize + 1] += 1;
+    }
+    for r in 0..ny * nz {
+        row_start[r + 1] += row_start[r];
+    }
     let find = |v: [i64; 3], dir: u8| -> u32 {
-        keys.binary_search(&key(grid, v, dir))
-            .expect("bel adjacency points at an existing surfel") as u32
+        let row = v[1] as usize + ny * v[2] as usize;
+        let (lo, hi) = (row_start[row], row_start[row + 1]);
+        let at = keys[lo..hi]
+            .binary_search(&key(grid, v, dir))
+            .expect("bel adjacency points at an existing surfel");
+        (lo + at) as u32
     };
-    out.neighbours = (0..out.voxel.len())
-        .map(|s| {
-            let v = out.voxel[s].map(|c| c as i64);
-            let d = out.dir[s];
+    out.neighbours = out
+        .voxel
+        .par_iter()
+        .zip(&out.dir)
+        .map(|(v, &d)| {
+            let v = v.map(|c| c as i64);
             tangents(d).map(|t| {
                 let concave = step(step(v, t), d);
                 let flat = step(v, t);
@@ -171,6 +271,51 @@ mod tests {
         // 2 (5*4 + 5*3 + 4*3) unit squares.
         assert_eq!(s.len(), 2 * (20 + 15 + 12));
         check_symmetric_4_regular(&s);
+    }
+
+    #[test]
+    fn word_scan_finds_exactly_the_boundary_faces() {
+        // Brute force over every voxel and direction, on shapes whose rows straddle
+        // words, with voxels on every face of the grid.
+        let mut rng = crate::testing::Rng(99);
+        for shape in [
+            [70, 5, 4],
+            [64, 3, 3],
+            [130, 2, 3],
+            [1, 1, 1],
+            [3, 1, 2],
+            [129, 1, 1],
+        ] {
+            for density in [2, 5, 9] {
+                let mut grid = VoxelGrid::new(shape);
+                for k in 0..shape[2] as i64 {
+                    for j in 0..shape[1] as i64 {
+                        for i in 0..shape[0] as i64 {
+                            if rng.below(0, 10) < density {
+                                grid.set(i, j, k, true);
+                            }
+                        }
+                    }
+                }
+                let (mut voxel, mut dir) = (Vec::new(), Vec::new());
+                for k in 0..shape[2] as i64 {
+                    for j in 0..shape[1] as i64 {
+                        for i in 0..shape[0] as i64 {
+                            for d in 0..6u8 {
+                                let o = step([i, j, k], d);
+                                if grid.get(i, j, k) && !grid.get(o[0], o[1], o[2]) {
+                                    voxel.push([i as i32, j as i32, k as i32]);
+                                    dir.push(d);
+                                }
+                            }
+                        }
+                    }
+                }
+                let s = surfels(&grid);
+                assert_eq!((&s.voxel, &s.dir), (&voxel, &dir), "shape {shape:?}");
+                check_symmetric_4_regular(&s);
+            }
+        }
     }
 
     #[test]
