@@ -22,7 +22,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DGTAL = ROOT.parent / "shared" / "data" / "dgtal-samples"
 STAGES = ("tessellate", "voxelise", "surfels", "segment", "facets", "brep")
-THRESHOLDS = {"lobster.vol": 40.0}
+#: Inside iff value >= threshold: 41 keeps the voxels of the earlier "> 40" runs.
+THRESHOLDS = {"lobster.vol": 41.0}
 
 
 def measure(kind: str, argument: str, resolution: int | None) -> dict:

@@ -169,8 +169,9 @@ def test_a_rejected_first_batch_leaves_the_recogniser_empty() -> None:
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_state_memory_is_reported(algorithm: str) -> None:
     rng = random.Random(5)
-    small, large = NaivePlaneRecognizer(algorithm=algorithm), NaivePlaneRecognizer(
-        algorithm=algorithm
+    small, large = (
+        NaivePlaneRecognizer(algorithm=algorithm),
+        NaivePlaneRecognizer(algorithm=algorithm),
     )
     assert small.extend_many(naive_plane_patch(rng, 4))
     points = naive_plane_patch(rng, 100)

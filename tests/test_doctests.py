@@ -7,7 +7,13 @@ import importlib
 
 import pytest
 
-MODULES = ["facetize.core", "facetize.voxel", "facetize.surface", "facetize.segment"]
+MODULES = [
+    "facetize.core",
+    "facetize.voxel",
+    "facetize.surface",
+    "facetize.segment",
+    "facetize.io",
+]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -78,3 +78,29 @@ def test_export_refuses_a_missing_directory(tmp_path: Path) -> None:
 def _tetra() -> tuple[np.ndarray, np.ndarray]:
     v = np.array([[0, 0, 0], [4, 0, 0], [0, 4, 0], [0, 0, 4]], dtype=float)
     return v, np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+
+
+def test_report_says_how_the_voxels_were_made(tmp_path: Path) -> None:
+    mask = np.zeros((12, 10, 8), dtype=bool)
+    mask[2:10, 2:8, 2:6] = True
+    np.save(tmp_path / "grey.npy", np.where(mask, 180.0, 20.0))
+    report = facetize.simplify(tmp_path / "grey.npy", pitch=0.5, progress=False).report
+    assert report["threshold"] == 180.0 and report["threshold_method"] == "otsu"
+    assert report["pitch"] == 0.5 and report["pitch_source"] == "option"
+    assert report["voxels"] == mask.sum() and report["faces"] == 6
+    given = facetize.simplify(tmp_path / "grey.npy", threshold=20, progress=False).report
+    assert given["threshold_method"] == "given" and given["voxels"] == mask.size
+    assert given["pitch_source"] == "default"
+    grid = VoxelGrid(np.zeros(3), 1.0, mask)
+    from_grid = facetize.simplify(grid, progress=False).report
+    assert from_grid["threshold"] is None and from_grid["threshold_method"] is None
+    assert from_grid["pitch_source"] == "grid"
+    from_mesh = facetize.simplify(box(), resolution=16, progress=False).report
+    assert from_mesh["threshold_method"] is None and from_mesh["pitch_source"] == "resolution"
+
+
+def test_volume_options_are_refused_for_other_sources() -> None:
+    with pytest.raises(InputError, match="^Workplane: threshold applies to volume files only"):
+        facetize.simplify(box(), threshold=3, progress=False)
+    with pytest.raises(InputError, match="^Mesh: shape and dtype apply to volume files only"):
+        facetize.simplify(Mesh(*_tetra()), raw_shape=(2, 2, 2), raw_dtype="u1", progress=False)

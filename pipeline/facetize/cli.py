@@ -51,6 +51,27 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"facetize: error: {message}\n")
 
 
+def _volume_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options that apply to voxel volume files only."""
+    parser.add_argument(
+        "--threshold",
+        metavar="T",
+        help="volumes: a voxel is inside iff its value is >= T (default: 1 for 0/1 "
+        "and bool volumes, Otsu's threshold otherwise)",
+    )
+    parser.add_argument(
+        "--shape",
+        metavar="NX,NY,NZ",
+        help=".raw volumes (required): the size in voxels; the file holds x fastest, then y, z",
+    )
+    parser.add_argument(
+        "--dtype",
+        metavar="TYPE",
+        help=".raw volumes: numpy voxel type, e.g. uint8 (default), uint16, int16, float32; "
+        "little-endian unless it starts with '>' (e.g. >u2)",
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="facetize",
@@ -68,7 +89,8 @@ def _parser() -> argparse.ArgumentParser:
     simplify.add_argument(
         "input",
         metavar="IN",
-        help="part: .step .stp .iges .igs .brep .stl .obj .ply .off, or voxels: .npy .vol",
+        help="part: .step .stp .iges .igs .brep .stl .obj .ply .off, "
+        "or voxels: .npy .vol .raw .nrrd .nhdr",
     )
     simplify.add_argument(
         "-o", "--output", metavar="OUT", required=True, help="result: .step .stp .brep .stl .obj"
@@ -76,7 +98,8 @@ def _parser() -> argparse.ArgumentParser:
     simplify.add_argument(
         "--pitch",
         metavar="P",
-        help="voxel edge length, in model units (exclusive with --resolution)",
+        help="voxel edge length, in model units (exclusive with --resolution); for "
+        "volumes, the voxel size when the file gives none (default 1)",
     )
     simplify.add_argument(
         "--resolution", metavar="N", help="voxels along the largest extent (default 128)"
@@ -88,12 +111,7 @@ def _parser() -> argparse.ArgumentParser:
         help="plane thickness as a multiple of the naive one: 1, 2, 3/2 "
         "(thicker for noisy input; default 1)",
     )
-    simplify.add_argument(
-        "--threshold",
-        type=float,
-        metavar="T",
-        help="voxel volumes: a voxel is set where its value exceeds T (default 0)",
-    )
+    _volume_arguments(simplify)
     simplify.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
     simplify.add_argument(
         "--picture", metavar="FILE.png", help="render input and result side by side"
@@ -133,9 +151,14 @@ def _parser() -> argparse.ArgumentParser:
         "info",
         help="describe a part or voxel file",
         description="Print what IN is: kind, bounding box, faces or "
-        "triangles, volume, closed or not.",
+        "triangles, volume, closed or not; for voxel volumes also the shape, dtype, value "
+        "range, threshold and how it was chosen, pitch and where it came from.",
     )
     info.add_argument("input", metavar="IN")
+    info.add_argument(
+        "--pitch", metavar="P", help="volumes: the voxel size when the file gives none"
+    )
+    _volume_arguments(info)
     return parser
 
 
@@ -157,6 +180,25 @@ def _pitch(text: str | None) -> float | None:
         raise InputError(f"pitch must be a positive finite number, got {text!r}") from None
 
 
+def _threshold(text: str | None) -> float | None:
+    if text is None:
+        return None
+    from .io import check_threshold
+
+    return check_threshold(text)
+
+
+def _volume_options(args: argparse.Namespace) -> dict[str, object]:
+    """Return the volume keyword arguments of `args`, checked."""
+    from .io import parse_raw_shape
+
+    return {
+        "threshold": _threshold(args.threshold),
+        "raw_shape": None if args.shape is None else parse_raw_shape(args.shape),
+        "raw_dtype": args.dtype,
+    }
+
+
 def summary_table(report: dict) -> str:
     """Return a short, human-readable table of a run's report."""
     rows = [
@@ -165,6 +207,7 @@ def summary_table(report: dict) -> str:
         ("faces out", str(report["faces"])),
         ("segments", str(report["segments"])),
         ("grid", " x ".join(map(str, report["grid_shape"])) + f" (pitch {report['pitch']:.4g})"),
+        *_threshold_rows(report),
         ("volume error", f"{100 * report['volume_error']:.3f} %"),
         ("distance bound", f"{report['distance_bound']:.4g} model units"),
         ("valid, closed", f"{report['valid']}, {report['closed']}"),
@@ -172,6 +215,12 @@ def summary_table(report: dict) -> str:
     ]
     width = max(len(name) for name, _ in rows)
     return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
+
+
+def _threshold_rows(report: dict) -> list[tuple[str, str]]:
+    if report.get("threshold_method") is None:
+        return []
+    return [("threshold", f">= {report['threshold']:.6g} ({report['threshold_method']})")]
 
 
 def _simplify(args: argparse.Namespace) -> int:
@@ -187,6 +236,7 @@ def _simplify(args: argparse.Namespace) -> int:
         pitch = _pitch(args.pitch)
         resolution = _resolution(args.resolution)
         max_memory = parse_size(args.max_memory)
+        volume_options = _volume_options(args)
     except InputError as err:
         raise InputError(f"{args.input}: {err}") from None
     result = simplify(
@@ -195,8 +245,8 @@ def _simplify(args: argparse.Namespace) -> int:
         resolution=resolution,
         thickness=args.thickness,
         max_memory=max_memory,
-        threshold=args.threshold,
         progress=not args.quiet,
+        **volume_options,
     )
     write_result(result, output, report_path=report_path, picture_path=picture_path)
     if not args.quiet:
@@ -218,8 +268,14 @@ def _demo(args: argparse.Namespace) -> int:
 def _info(args: argparse.Namespace) -> int:
     from .io import describe
 
-    for key, value in describe(args.input).items():
-        print(f"{key:<10} {value}")
+    try:
+        options = {"pitch": _pitch(args.pitch), **_volume_options(args)}
+    except InputError as err:
+        raise InputError(f"{args.input}: {err}") from None
+    info = describe(args.input, **options)
+    width = max(len(key) for key in info)
+    for key, value in info.items():
+        print(f"{key:<{width}} {value}")
     return 0
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,24 +78,51 @@ def _is_path(source: object) -> bool:
     return isinstance(source, (str, Path))
 
 
-def _read_source(source: Source, threshold: float | None) -> tuple[str, Any]:
-    """Return ``(kind, value)``: ('mesh', Mesh), ('grid', VoxelGrid) or ('shape', shape)."""
+@dataclass(frozen=True)
+class _VolumeOptions:
+    """The options that apply to voxel volume files only."""
+
+    threshold: float | None = None
+    raw_shape: str | Sequence[int] | None = None
+    raw_dtype: str | np.dtype | None = None
+
+
+def _read_source(source: Source, pitch: float | None, options: _VolumeOptions) -> tuple[str, Any]:
+    """Return ``(kind, value)``.
+
+    The kinds: ('volume', `io.Volume`), ('grid', VoxelGrid), ('mesh', Mesh) or
+    ('shape', shape).
+    """
+    from . import io
+
+    if _is_path(source):
+        path = io.check_input_path(source)
+        suffix = path.suffix.lower()
+        if suffix in io.VOLUME_SUFFIXES:
+            volume = io.open_volume(
+                path,
+                threshold=options.threshold,
+                pitch=pitch,
+                raw_shape=options.raw_shape,
+                raw_dtype=options.raw_dtype,
+            )
+            return "volume", volume
+    io.reject_volume_options(
+        _name_of(source),
+        threshold=options.threshold,
+        raw_shape=options.raw_shape,
+        raw_dtype=options.raw_dtype,
+    )
+    if _is_path(source):
+        if path.suffix.lower() in io.BREP_SUFFIXES:
+            from .backends import ocp
+
+            return "shape", ocp.read_shape(path)
+        return "mesh", io.read_mesh(path)
     if isinstance(source, Mesh):
         return "mesh", source
     if isinstance(source, VoxelGrid):
         return "grid", source
-    if _is_path(source):
-        from . import io
-
-        path = io.check_input_path(source)
-        suffix = path.suffix.lower()
-        if suffix in io.BREP_SUFFIXES:
-            from .backends import ocp
-
-            return "shape", ocp.read_shape(path)
-        if suffix in io.VOLUME_SUFFIXES:
-            return "grid", io.read_volume(path, threshold=threshold)
-        return "mesh", io.read_mesh(path)
     return "shape", source
 
 
@@ -111,6 +138,8 @@ def simplify(
     thickness: ThicknessLike = (1, 1),
     max_memory: int | None = None,
     threshold: float | None = None,
+    raw_shape: str | Sequence[int] | None = None,
+    raw_dtype: str | np.dtype | None = None,
     progress: bool = True,
 ) -> Result:
     """Turn a solid into a planar solid: voxelise, segment into digital planes, rebuild.
@@ -118,12 +147,13 @@ def simplify(
     Parameters
     ----------
     source : str or Path or Mesh or VoxelGrid or shape
-        A file (.step .stp .iges .igs .brep .stl .obj .ply .off .npy .vol), a cadquery
-        Workplane or Shape, a build123d shape, an OCP ``TopoDS_Shape``, a `Mesh` or a
-        `VoxelGrid`.
+        A file (.step .stp .iges .igs .brep .stl .obj .ply .off, or the voxel volumes
+        .npy .vol .raw .nrrd .nhdr), a cadquery Workplane or Shape, a build123d shape, an
+        OCP ``TopoDS_Shape``, a `Mesh` or a `VoxelGrid`.
     pitch : float, optional
-        Voxel edge length in model units. Exclusive with `resolution`. For voxel input it
-        sets the voxel size.
+        Voxel edge length in model units. Exclusive with `resolution`. For a volume file
+        it is the voxel size when the file carries none (a pitch that disagrees with the
+        file's is refused); for a `VoxelGrid` it replaces the grid's pitch.
     resolution : int, optional
         Voxels along the largest extent (default 128). Ignored for voxel input.
     thickness : (int, int) or int or str, default (1, 1)
@@ -131,7 +161,13 @@ def simplify(
     max_memory : int, optional
         Memory allowed for the voxel grid, in bytes (default 2 GiB).
     threshold : float, optional
-        For non-binary voxel volumes: a voxel is set where its value exceeds it (default 0).
+        Volume files only: a voxel is inside iff its value is ``>= threshold``. Default:
+        1 for binary volumes (bool, or integers all 0 or 1), Otsu's threshold otherwise.
+    raw_shape : str or sequence of int, optional
+        ``.raw`` files only, and required for them: ``(nx, ny, nz)``, x fastest.
+    raw_dtype : str or numpy dtype, optional
+        ``.raw`` files only: the voxel type (default ``uint8``; little-endian unless the
+        name starts with ``>``).
     progress : bool, default True
         Show a progress bar on stderr (only when stderr is a terminal).
 
@@ -148,10 +184,9 @@ def simplify(
         The grid would exceed `max_memory`, or too many planes for the facet stage.
     """
     name = _name_of(source)
+    options = _VolumeOptions(threshold, raw_shape, raw_dtype)
     try:
-        return _simplify(
-            source, name, pitch, resolution, thickness, max_memory, threshold, progress
-        )
+        return _simplify(source, name, pitch, resolution, thickness, max_memory, options, progress)
     except FacetizeError as err:
         raise named(name, err) from err
 
@@ -163,7 +198,7 @@ def _simplify(
     resolution: int | None,
     thickness: ThicknessLike,
     max_memory: int | None,
-    threshold: float | None,
+    options: _VolumeOptions,
     progress: bool,
 ) -> Result:
     from .backends import ocp
@@ -172,15 +207,27 @@ def _simplify(
     timer = _Timer(StageProgress(enabled=progress))
     mesh: Mesh | None = None
     faces_in: int | None = None
+    made: dict[str, Any] = {"threshold": None, "threshold_method": None}
     with timer.progress:
         with timer.stage("load"):
-            kind, value = _read_source(source, threshold)
-        if kind == "grid":
-            grid = value if pitch is None else VoxelGrid(value.origin, pitch, value.occupancy)
+            kind, value = _read_source(source, pitch, options)
+        if kind in ("grid", "volume"):
             if resolution is not None:
                 raise InputError("resolution does not apply to voxel input; use pitch")
+        if kind == "volume":
+            grid = value.grid
+            made.update(
+                threshold=value.threshold,
+                threshold_method=value.threshold_method,
+                pitch_source=value.pitch_source,
+            )
+            volume_in = grid.volume()
+        elif kind == "grid":
+            grid = value if pitch is None else VoxelGrid(value.origin, pitch, value.occupancy)
+            made["pitch_source"] = "grid" if pitch is None else "option"
             volume_in = grid.volume()
         else:
+            made["pitch_source"] = "resolution" if pitch is None else "option"
             if kind == "shape":
                 info = ocp.shape_report(ocp.as_topods(value))
                 faces_in, volume_in = info["faces"], info["volume"]
@@ -205,7 +252,7 @@ def _simplify(
             shape = ocp.to_shape(facets)
             info_out = ocp.shape_report(shape)
     report = _report(
-        name, grid, segmentation, facets, info_out, volume_in, faces_in, timer.seconds
+        name, grid, segmentation, facets, info_out, volume_in, faces_in, timer.seconds, made
     )
     return Result(facets, shape, report, mesh, segmentation)
 
@@ -240,6 +287,7 @@ def _report(
     volume_in: float,
     faces_in: int | None,
     timings: dict[str, float],
+    made: dict[str, Any],
 ) -> dict:
     bound, checked = distance_bound(segmentation, facets)
     volume_out = float(info_out["volume"])
@@ -247,6 +295,9 @@ def _report(
         "input": name,
         "units": "model units (lengths), model units^3 (volumes), seconds (timings)",
         "pitch": grid.pitch,
+        "pitch_source": made["pitch_source"],
+        "threshold": made["threshold"],
+        "threshold_method": made["threshold_method"],
         "grid_shape": list(grid.shape),
         "voxels": grid.count(),
         "surfels": len(segmentation.surfels),
