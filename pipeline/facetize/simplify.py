@@ -223,7 +223,9 @@ def _simplify(
             )
             volume_in = grid.volume()
         elif kind == "grid":
-            grid = value if pitch is None else VoxelGrid(value.origin, pitch, value.occupancy)
+            grid = value
+            if pitch is not None:
+                grid = VoxelGrid.from_words(value.words, value.shape, value.origin, pitch)
             made["pitch_source"] = "grid" if pitch is None else "option"
             volume_in = grid.volume()
         else:
