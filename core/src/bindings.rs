@@ -89,6 +89,31 @@ fn voxelise<'py>(
     Ok(Array1::from_vec(grid.into_words()).into_pyarray(py))
 }
 
+/// voxelise_winding(vertices, triangles, origin, pitch, shape) -> occupancy words, by
+/// generalised winding number >= 1/2 (meshes that are not closed).
+#[pyfunction]
+fn voxelise_winding<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    triangles: PyReadonlyArray2<'py, u32>,
+    origin: [f64; 3],
+    pitch: f64,
+    shape: [usize; 3],
+) -> PyResult<Bound<'py, PyArray1<u64>>> {
+    let vertices = rows::<3, f64>(&vertices)?;
+    let triangles = rows::<3, u32>(&triangles)?;
+    let grid = py
+        .detach(|| crate::winding::voxelise_winding(&vertices, &triangles, origin, pitch, shape))?;
+    Ok(Array1::from_vec(grid.into_words()).into_pyarray(py))
+}
+
+/// mesh_is_closed(triangles) -> every edge used once in each direction.
+#[pyfunction]
+fn mesh_is_closed(py: Python<'_>, triangles: PyReadonlyArray2<'_, u32>) -> PyResult<bool> {
+    let triangles = rows::<3, u32>(&triangles)?;
+    Ok(py.detach(|| crate::winding::mesh_is_closed(&triangles)))
+}
+
 /// count_set(words) -> number of set bits (set voxels of a grid's words).
 #[pyfunction]
 fn count_set(words: PyReadonlyArray1<'_, u64>) -> PyResult<u64> {
@@ -255,6 +280,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(voxelise, m)?)?;
     m.add_function(wrap_pyfunction!(count_set, m)?)?;
+    m.add_function(wrap_pyfunction!(voxelise_winding, m)?)?;
+    m.add_function(wrap_pyfunction!(mesh_is_closed, m)?)?;
     m.add_function(wrap_pyfunction!(surfels, m)?)?;
     m.add_function(wrap_pyfunction!(surface_components, m)?)?;
     m.add_function(wrap_pyfunction!(segment_planes, m)?)?;

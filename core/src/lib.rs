@@ -11,6 +11,7 @@ pub mod segment;
 pub mod surface;
 pub mod topology;
 pub mod voxel;
+pub mod winding;
 
 #[cfg(test)]
 mod testing;

@@ -201,15 +201,16 @@ fn invalid(message: String) -> CoreError {
     CoreError::InvalidInput(message)
 }
 
-/// The grid geometry: where the voxel centres are.
-struct Frame {
+/// The grid geometry: where the voxel centres are (shared with the winding voxeliser,
+/// so both check their arguments alike and see the same f64 centres).
+pub(crate) struct Frame {
     origin: [f64; 3],
     pitch: f64,
     shape: [usize; 3],
 }
 
 impl Frame {
-    fn new(origin: [f64; 3], pitch: f64, shape: [usize; 3]) -> CoreResult<Frame> {
+    pub(crate) fn new(origin: [f64; 3], pitch: f64, shape: [usize; 3]) -> CoreResult<Frame> {
         if !(pitch.is_finite() && pitch > 0.0) {
             return Err(invalid(format!(
                 "pitch must be positive and finite (got {pitch})"
@@ -242,8 +243,14 @@ impl Frame {
     /// Coordinate of the centre of voxel index `n` along `axis` (the one formula used
     /// everywhere, so every predicate sees the same f64 centre).
     #[inline]
-    fn centre(&self, axis: usize, n: usize) -> f64 {
+    pub(crate) fn centre(&self, axis: usize, n: usize) -> f64 {
         self.origin[axis] + (n as f64 + 0.5) * self.pitch
+    }
+
+    /// The centre of voxel `idx`.
+    #[inline]
+    pub(crate) fn point(&self, idx: [usize; 3]) -> [f64; 3] {
+        [0, 1, 2].map(|a| self.centre(a, idx[a]))
     }
 
     /// A conservative inclusive index range of the centres along `axis` lying in
@@ -267,7 +274,7 @@ impl Frame {
     }
 }
 
-fn validate_mesh(vertices: &[[f64; 3]], triangles: &[[u32; 3]]) -> CoreResult<()> {
+pub(crate) fn validate_mesh(vertices: &[[f64; 3]], triangles: &[[u32; 3]]) -> CoreResult<()> {
     if let Some(v) = vertices
         .iter()
         .position(|v| v.iter().any(|x| !x.is_finite()))

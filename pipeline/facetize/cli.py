@@ -12,6 +12,7 @@ from typing import NoReturn
 
 from ._version import __version__
 from .errors import FacetizeError, InputError
+from .voxel import FILL_MODES
 
 log = logging.getLogger("facetize")
 
@@ -111,6 +112,14 @@ def _parser() -> argparse.ArgumentParser:
         help="plane thickness as a multiple of the naive one: 1, 2, 3/2 "
         "(thicker for noisy input; default 1)",
     )
+    simplify.add_argument(
+        "--fill",
+        choices=FILL_MODES,
+        default="auto",
+        help="meshes and B-reps: 'parity' (closed meshes, exact), 'winding' (generalised "
+        "winding number >= 1/2: scans with holes, soups, overlapping shells) or 'auto' "
+        "(parity if the mesh is closed, else winding; default)",
+    )
     _volume_arguments(simplify)
     simplify.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
     simplify.add_argument(
@@ -208,6 +217,7 @@ def summary_table(report: dict) -> str:
         ("segments", str(report["segments"])),
         ("grid", " x ".join(map(str, report["grid_shape"])) + f" (pitch {report['pitch']:.4g})"),
         *_threshold_rows(report),
+        *([("fill", report["fill"])] if report.get("fill") else []),
         ("volume error", f"{100 * report['volume_error']:.3f} %"),
         ("distance bound", f"{report['distance_bound']:.4g} model units"),
         ("valid, closed", f"{report['valid']}, {report['closed']}"),
@@ -245,6 +255,7 @@ def _simplify(args: argparse.Namespace) -> int:
         resolution=resolution,
         thickness=args.thickness,
         max_memory=max_memory,
+        fill=args.fill,
         progress=not args.quiet,
         **volume_options,
     )

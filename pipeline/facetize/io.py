@@ -999,6 +999,7 @@ def _describe_brep(path: Path) -> dict[str, Any]:
         "area": report["area"],
         "closed": report["closed"],
         "valid": report["valid"],
+        "fill": "parity" if report["closed"] else "winding",
     }
 
 
@@ -1012,6 +1013,8 @@ def _describe_mesh(path: Path) -> dict[str, Any]:
         "volume": mesh.volume(),
         "area": mesh.area(),
         "closed": mesh.is_closed(),
+        # What `--fill auto` will use: parity needs a closed, consistently oriented mesh.
+        "fill": "parity" if mesh.is_closed() else "winding",
     }
 
 

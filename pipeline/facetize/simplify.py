@@ -19,7 +19,7 @@ from .progress import StageProgress
 from .segment import ThicknessLike, parse_thickness, segment_planes
 from .surface import surfels
 from .types import FacetModel, Mesh, Segmentation, VoxelGrid
-from .voxel import choose_pitch, voxelise
+from .voxel import choose_fill, choose_pitch, voxelise
 
 Source = Union[str, Path, Mesh, VoxelGrid, Any]
 
@@ -140,6 +140,7 @@ def simplify(
     threshold: float | None = None,
     raw_shape: str | Sequence[int] | None = None,
     raw_dtype: str | np.dtype | None = None,
+    fill: str = "auto",
     progress: bool = True,
 ) -> Result:
     """Turn a solid into a planar solid: voxelise, segment into digital planes, rebuild.
@@ -168,6 +169,9 @@ def simplify(
     raw_dtype : str or numpy dtype, optional
         ``.raw`` files only: the voxel type (default ``uint8``; little-endian unless the
         name starts with ``>``).
+    fill : {"auto", "parity", "winding"}
+        Meshes and B-reps only: how the mesh is filled (see `voxelise`); "auto" uses
+        parity for closed meshes and the generalised winding number otherwise.
     progress : bool, default True
         Show a progress bar on stderr (only when stderr is a terminal).
 
@@ -186,7 +190,9 @@ def simplify(
     name = _name_of(source)
     options = _VolumeOptions(threshold, raw_shape, raw_dtype)
     try:
-        return _simplify(source, name, pitch, resolution, thickness, max_memory, options, progress)
+        return _simplify(
+            source, name, pitch, resolution, thickness, max_memory, options, fill, progress
+        )
     except FacetizeError as err:
         raise named(name, err) from err
 
@@ -199,6 +205,7 @@ def _simplify(
     thickness: ThicknessLike,
     max_memory: int | None,
     options: _VolumeOptions,
+    fill: str,
     progress: bool,
 ) -> Result:
     from .backends import ocp
@@ -207,11 +214,13 @@ def _simplify(
     timer = _Timer(StageProgress(enabled=progress))
     mesh: Mesh | None = None
     faces_in: int | None = None
-    made: dict[str, Any] = {"threshold": None, "threshold_method": None}
+    made: dict[str, Any] = {"threshold": None, "threshold_method": None, "fill": None}
     with timer.progress:
         with timer.stage("load"):
             kind, value = _read_source(source, pitch, options)
         if kind in ("grid", "volume"):
+            if fill != "auto":
+                raise InputError("fill applies to meshes and B-reps, not to voxel input")
             if resolution is not None:
                 raise InputError("resolution does not apply to voxel input; use pitch")
         if kind == "volume":
@@ -240,8 +249,15 @@ def _simplify(
             else:
                 mesh = value
                 volume_in = mesh.volume()
+            made["fill"] = choose_fill(mesh, fill)
             with timer.stage("voxelise"):
-                grid = voxelise(mesh, pitch=pitch, resolution=resolution, max_memory=max_memory)
+                grid = voxelise(
+                    mesh,
+                    pitch=pitch,
+                    resolution=resolution,
+                    max_memory=max_memory,
+                    fill=made["fill"],
+                )
         with timer.stage("surfels"):
             surface = surfels(grid)
         if len(surface) == 0:
@@ -300,6 +316,7 @@ def _report(
         "pitch_source": made["pitch_source"],
         "threshold": made["threshold"],
         "threshold_method": made["threshold_method"],
+        "fill": made["fill"],
         "grid_shape": list(grid.shape),
         "voxels": grid.count(),
         "surfels": len(segmentation.surfels),

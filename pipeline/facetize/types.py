@@ -77,16 +77,13 @@ class Mesh:
         a, b, c = (self.vertices[self.triangles[:, n]] for n in range(3))
         return float(np.linalg.norm(np.cross(b - a, c - a), axis=1).sum() / 2.0)
 
-    def boundary_edge_count(self) -> int:
-        """Return how many directed edges have no opposite twin (0 for a closed mesh)."""
-        t = self.triangles
-        edges = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
-        forward = {tuple(e) for e in edges.tolist()}
-        return sum((b, a) not in forward for a, b in forward)
-
     def is_closed(self) -> bool:
-        """Whether every edge is shared by two triangles of opposite orientation."""
-        return self.boundary_edge_count() == 0
+        """Whether every edge is used once in each direction.
+
+        That is, closed and consistently oriented, judged on the vertex indices: what
+        parity filling needs.
+        """
+        return bool(_core.mesh_is_closed(self.triangles.astype(np.uint32)))
 
 
 class VoxelGrid:

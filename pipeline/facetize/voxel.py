@@ -13,6 +13,8 @@ from .types import Mesh, VoxelGrid
 
 #: Voxels along the largest extent when neither pitch nor resolution is given.
 DEFAULT_RESOLUTION = 128
+#: How a mesh is filled (see `voxelise`).
+FILL_MODES = ("auto", "parity", "winding")
 #: Memory allowed for one grid when the caller sets no limit, in bytes.
 DEFAULT_MAX_MEMORY = 2 * 1024**3
 #: Bytes per voxel of a grid at its peak: the packed words held by Python (1 bit) plus
@@ -120,25 +122,57 @@ def check_memory(frame: GridFrame, max_memory: int | None) -> None:
         )
 
 
+def choose_fill(mesh: Mesh, fill: str = "auto") -> str:
+    """Return the filling rule for `mesh`.
+
+    `fill` itself, or for "auto": parity when the mesh is closed, winding otherwise.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh to voxelise.
+    fill : {"auto", "parity", "winding"}
+        The rule asked for.
+
+    Returns
+    -------
+    str
+        "parity" or "winding".
+    """
+    if fill not in FILL_MODES:
+        raise InputError(f"fill must be one of {', '.join(FILL_MODES)}, got {fill!r}")
+    if fill != "auto":
+        return fill
+    return "parity" if mesh.is_closed() else "winding"
+
+
 def voxelise(
     mesh: Mesh,
     *,
     pitch: float | None = None,
     resolution: int | None = None,
     max_memory: int | None = None,
+    fill: str = "auto",
 ) -> VoxelGrid:
-    """Voxelise a closed, outward-oriented mesh: a voxel is set iff its centre is inside.
+    """Voxelise a mesh: a voxel is set iff its centre is inside.
 
     Parameters
     ----------
     mesh : Mesh
-        Closed triangle mesh, outward oriented.
+        Triangle mesh, outward oriented: closed for parity filling, or anything (scans
+        with holes, soups, overlapping shells) for winding filling.
     pitch : float, optional
         Voxel edge length, in model units. Exclusive with `resolution`.
     resolution : int, optional
         Voxels along the largest extent of the mesh (default 128).
     max_memory : int, optional
         Largest memory the grid may take, in bytes (default 2 GiB).
+    fill : {"auto", "parity", "winding"}
+        "parity": exact scanline parity with a symbolic-perturbation tie-break (closed
+        meshes; inside where the winding number is non-zero). "winding": generalised
+        winding number at least 1/2 (fast winding numbers), for meshes that are not
+        closed: a few missing triangles do not change the grid. "auto" (default): parity
+        if the mesh is closed, else winding.
 
     Returns
     -------
@@ -165,7 +199,8 @@ def voxelise(
     step = choose_pitch(float((bounds[1] - bounds[0]).max()), pitch, resolution)
     frame = grid_frame(bounds, step)
     check_memory(frame, max_memory)
-    words = _core.voxelise(
+    voxeliser = _core.voxelise if choose_fill(mesh, fill) == "parity" else _core.voxelise_winding
+    words = voxeliser(
         mesh.vertices, mesh.triangles.astype(np.uint32), tuple(frame.origin), step, frame.shape
     )
     return VoxelGrid.from_words(words, frame.shape, frame.origin, step)
