@@ -361,12 +361,78 @@ class FacetModel:
 
     def volume(self) -> float:
         """Return the enclosed volume (divergence theorem over fan triangles)."""
+        return sum(self._face_volume(f) for f in range(len(self.faces)))
+
+    def _face_volume(self, index: int) -> float:
         total = 0.0
-        for face in self.faces:
-            for loop in face:
-                p = self.vertices[loop]
-                total += float((np.cross(p[1:-1], p[2:]) @ p[0]).sum())
+        for loop in self.faces[index]:
+            p = self.vertices[loop]
+            total += float((np.cross(p[1:-1], p[2:]) @ p[0]).sum())
         return total / 6.0
+
+    def shells(self) -> list[list[int]]:
+        """Return the faces of each shell: the classes of faces joined through shared edges.
+
+        Returns
+        -------
+        list of list of int
+            Face indices per shell, shells ordered by their first face.
+        """
+        parent = list(range(len(self.faces)))
+
+        def root(f: int) -> int:
+            while parent[f] != f:
+                parent[f] = parent[parent[f]]
+                f = parent[f]
+            return f
+
+        owner: dict[tuple[int, int], int] = {}
+        for f, face in enumerate(self.faces):
+            for loop in face:
+                for a, b in zip(loop.tolist(), np.roll(loop, -1).tolist()):
+                    other = owner.setdefault((min(a, b), max(a, b)), f)
+                    parent[root(other)] = root(f)
+        groups: dict[int, list[int]] = {}
+        for f in range(len(self.faces)):
+            groups.setdefault(root(f), []).append(f)
+        return sorted(groups.values(), key=lambda faces: faces[0])
+
+    def solids(self) -> list[tuple[list[int], list[list[int]]]]:
+        """Group the shells into solids: each outer shell with the cavities it encloses.
+
+        An outer shell encloses a positive volume, a cavity's wall a negative one (faces
+        are oriented outward from the material). A cavity goes to the smallest outer shell
+        whose bounding box holds it (a solid is not nested in another's bounding box
+        without being inside it, for the voxel-built models here).
+
+        Returns
+        -------
+        list of (faces, cavities)
+            The faces of each outer shell and the faces of each of its cavity shells,
+            largest solid first; empty when no shell encloses a positive volume (an
+            inside-out model).
+        """
+        shells = self.shells()
+        volumes = [sum(self._face_volume(f) for f in shell) for shell in shells]
+        boxes = []
+        for shell in shells:
+            points = self.vertices[np.concatenate([np.concatenate(self.faces[f]) for f in shell])]
+            boxes.append((points.min(axis=0), points.max(axis=0)))
+        outer = sorted((n for n, v in enumerate(volumes) if v > 0), key=lambda n: -volumes[n])
+        if not outer:
+            return []
+        cavities: dict[int, list[list[int]]] = {n: [] for n in outer}
+        for n, volume in enumerate(volumes):
+            if volume > 0:
+                continue
+            (lo, hi), holders = boxes[n], []
+            for m in outer:
+                if (boxes[m][0] <= lo).all() and (hi <= boxes[m][1]).all():
+                    holders.append(m)
+            if not holders:
+                raise InputError("a cavity of the facet model lies in no solid")
+            cavities[min(holders, key=lambda m: volumes[m])].append(shells[n])
+        return [(shells[n], cavities[n]) for n in outer]
 
     def max_plane_distance(self) -> float:
         """Return the largest distance of a face vertex from its face's plane."""

@@ -422,8 +422,8 @@ def _volume(shape: TopoDS_Shape) -> float:
     return float(props.Mass())
 
 
-def to_shape(facets: FacetModel) -> TopoDS_Solid:
-    """Rebuild a facet model as one planar B-rep solid with shared topology.
+def to_shape(facets: FacetModel) -> TopoDS_Shape:
+    """Rebuild a facet model as planar B-rep solids with shared topology.
 
     Parameters
     ----------
@@ -432,9 +432,11 @@ def to_shape(facets: FacetModel) -> TopoDS_Solid:
 
     Returns
     -------
-    TopoDS_Solid
+    TopoDS_Solid or TopoDS_Compound
         One vertex per used model vertex, one edge per undirected model edge (used by
-        both its faces), one face per model face, in one closed shell.
+        both its faces), one face per model face; one closed shell per connected part of
+        the surface, grouped into one solid per outer shell with its cavities. A single
+        solid is returned as such, several as a compound of solids.
 
     Raises
     ------
@@ -448,14 +450,23 @@ def to_shape(facets: FacetModel) -> TopoDS_Solid:
     if not facets.is_watertight():
         raise InputError("the facet model is not watertight")
     topology = _Topology(facets, _tolerance(facets))
-    shell = _shell([_face(facets, index, topology) for index in range(len(facets))])
-    solid = _solid(shell)
-    if _volume(solid) < 0:
-        log.warning("the facet model is inside out; reversing its shell")
-        solid = _solid(shell.Reversed())
-    if not BRepCheck_Analyzer(solid).IsValid():
+    faces = [_face(facets, index, topology) for index in range(len(facets))]
+    groups = facets.solids()
+    if not groups:
+        log.warning("the facet model is inside out; reversing it")
+        return _solid(_shell(faces).Reversed())
+    solids = []
+    for outer, cavities in groups:
+        builder = BRep_Builder()
+        solid = TopoDS_Solid()
+        builder.MakeSolid(solid)
+        for shell_faces in [outer, *cavities]:
+            builder.Add(solid, _shell([faces[f] for f in shell_faces]))
+        solids.append(solid)
+    shape = solids[0] if len(solids) == 1 else _compound(solids)
+    if not BRepCheck_Analyzer(shape).IsValid():
         raise InternalError("the B-rep solid built from the facet model is not valid")
-    return solid
+    return shape
 
 
 # --------------------------------------------------------------------------- reports
