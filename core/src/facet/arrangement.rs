@@ -264,7 +264,7 @@ pub(super) fn bits(mask: u128) -> impl Iterator<Item = usize> {
     })
 }
 
-fn facet_area(lp: &[u32], vt: &Vertices) -> f64 {
+pub(super) fn facet_area(lp: &[u32], vt: &Vertices) -> f64 {
     let p0 = vt.approx[lp[0] as usize];
     let mut n = [0f64; 3];
     for w in lp[1..].windows(2) {
@@ -276,6 +276,28 @@ fn facet_area(lp: &[u32], vt: &Vertices) -> f64 {
         n[2] += u[0] * v[1] - u[1] * v[0];
     }
     (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() / 2.0
+}
+
+/// Approximate volume of a cell (f64, from its facets' areas and heights): only used to
+/// choose between cells, never to decide geometry.
+pub(super) fn cell_volume(cell: &Cell, planes: &[[i64; 4]], vt: &Vertices) -> CoreResult<f64> {
+    let n = cell.verts.len().max(1) as f64;
+    let mut c = [0f64; 3];
+    for &v in &cell.verts {
+        for (ca, xa) in c.iter_mut().zip(vt.approx[v as usize]) {
+            *ca += xa / n;
+        }
+    }
+    let mut volume = 0.0;
+    for q in bits(cell.planes) {
+        let lp = super::boundary::facet_loop(cell, q, planes, vt)?;
+        let [a, b, cz, _] = planes[q].map(|x| x as f64);
+        let len = (a * a + b * b + cz * cz).sqrt();
+        let p = vt.approx[lp[0] as usize];
+        let height = ((p[0] - c[0]) * a + (p[1] - c[1]) * b + (p[2] - c[2]) * cz).abs() / len;
+        volume += facet_area(&lp, vt) * height / 3.0;
+    }
+    Ok(volume)
 }
 
 /// Inside iff more set than unset centres (ties outside).

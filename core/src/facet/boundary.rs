@@ -292,6 +292,24 @@ pub(super) fn remove_collinear(faces: &mut [Face], nverts: usize) -> CoreResult<
     Ok(())
 }
 
+/// The undirected edges `(a, b)`, `a < b`, used more than once in each direction: where
+/// two inside cells meet only along an edge (non-manifold), in a deterministic order.
+pub(super) fn non_manifold_edges(faces: &[Face]) -> Vec<(u32, u32)> {
+    let mut count: HashMap<(u32, u32), u32> = HashMap::new();
+    for lp in faces.iter().flat_map(|f| &f.loops) {
+        for (n, &a) in lp.iter().enumerate() {
+            *count.entry((a, lp[(n + 1) % lp.len()])).or_default() += 1;
+        }
+    }
+    let mut edges: Vec<(u32, u32)> = count
+        .iter()
+        .filter(|&(&(a, b), &f)| a < b && f > 1 && count.get(&(b, a)) == Some(&f))
+        .map(|(&e, _)| e)
+        .collect();
+    edges.sort_unstable();
+    edges
+}
+
 /// Every undirected edge must be used by exactly two loops, once in each direction. An edge
 /// used `2k > 2` times, balanced, is a non-manifold edge of the labelled cells (two inside
 /// cells meeting only along an edge): reported as invalid input, not a bug.

@@ -136,6 +136,40 @@ struct Built {
     inside_cells: usize,
 }
 
+/// Rounds of non-manifold repair before the edge is reported (each round fixes every
+/// non-manifold edge found; a flip can expose a new one next to it).
+const MANIFOLD_REPAIRS: usize = 8;
+
+/// Where inside cells meet only along edge `a b`, make the solid a manifold there: fill
+/// the outside cell around the edge with the fewest voxel centres (then the smallest
+/// volume), joining the two inside cells, as the surfel adjacency joins two set voxels
+/// that share an edge (the set is 18-connected).
+fn flip_smallest_cell_around(
+    a: u32,
+    b: u32,
+    cells: &[arrangement::Cell],
+    counts: &[(u64, u64)],
+    planes: &[[i64; 4]],
+    vt: &Vertices,
+    inside: &mut [bool],
+) -> CoreResult<()> {
+    let mut best: Option<(u64, f64, usize)> = None;
+    for (ci, cell) in cells.iter().enumerate() {
+        if inside[ci] || !(cell.verts.contains(&a) && cell.verts.contains(&b)) {
+            continue;
+        }
+        let centres = counts[ci].0 + counts[ci].1;
+        let volume = arrangement::cell_volume(cell, planes, vt)?;
+        if best.is_none_or(|(c, v, _)| (centres, volume) < (c, v)) {
+            best = Some((centres, volume, ci));
+        }
+    }
+    if let Some((_, _, ci)) = best {
+        inside[ci] = true;
+    }
+    Ok(())
+}
+
 fn build(grid: &VoxelGrid, rows: &[[i64; 4]]) -> CoreResult<Built> {
     if grid.shape.contains(&0) {
         return Err(CoreError::InvalidInput(format!(
@@ -163,8 +197,18 @@ fn build(grid: &VoxelGrid, rows: &[[i64; 4]]) -> CoreResult<Built> {
     let mut vt = Vertices::default();
     let cells = arrangement::build_cells(planes, &mut vt)?;
     let counts = arrangement::count_centres(&cells, planes, &vt, grid)?;
-    let inside = arrangement::labels(&cells, &counts, planes, &vt, grid)?;
+    let mut inside = arrangement::labels(&cells, &counts, planes, &vt, grid)?;
     let mut faces = boundary::extract(&cells, &inside, planes, &vt)?;
+    for _ in 0..MANIFOLD_REPAIRS {
+        let edges = boundary::non_manifold_edges(&faces);
+        if edges.is_empty() {
+            break;
+        }
+        for (a, b) in edges {
+            flip_smallest_cell_around(a, b, &cells, &counts, planes, &vt, &mut inside)?;
+        }
+        faces = boundary::extract(&cells, &inside, planes, &vt)?;
+    }
     if faces
         .iter()
         .any(|f| set.input_row(f.plane, f.orient).is_none())

@@ -290,6 +290,19 @@ fn hexagonal_prism_with_sixty_degree_normals() {
     assert!((volume(f) - grid.count() as f64 * 8.0).abs() < 0.05 * exact);
 }
 
+/// Whether every undirected edge is used exactly once in each direction.
+fn check_manifold(f: &Facets) -> bool {
+    let mut count: HashMap<(u32, u32), u32> = HashMap::new();
+    for lp in f.faces.iter().flatten() {
+        for (a, b) in loop_edges(lp) {
+            *count.entry((a, b)).or_default() += 1;
+        }
+    }
+    count
+        .iter()
+        .all(|(&(a, b), &n)| n == 1 && count.get(&(b, a)) == Some(&1))
+}
+
 /// Whether some lattice edge has its four voxels in a checkerboard (a non-manifold edge).
 fn has_checkerboard_edge(g: &VoxelGrid) -> bool {
     let [nx, ny, nz] = g.shape.map(|n| n as i64);
@@ -345,6 +358,13 @@ fn random_unions_of_boxes() {
             .flat_map(|(lo, hi)| box_planes(*lo, *hi))
             .collect();
         match build(&grid, &rows) {
+            Ok(b) if has_checkerboard_edge(&grid) => {
+                // Repaired: the voxels plus the slivers filled to join them at the edges.
+                check(&b, &rows);
+                assert!(check_manifold(&b.facets));
+                assert!(volume(&b.facets) > grid.count() as f64 * 8.0);
+                non_manifold += 1;
+            }
             Ok(b) => {
                 built += 1;
                 check(&b, &rows);
@@ -359,16 +379,14 @@ fn random_unions_of_boxes() {
                 assert!(faces_at.iter().all(|s| s.len() >= 3));
                 assert!(!has_checkerboard_edge(&grid));
             }
-            Err(CoreError::InvalidInput(msg)) => {
-                assert!(msg.contains("non-manifold"), "{msg}");
-                assert!(has_checkerboard_edge(&grid));
-                non_manifold += 1;
-            }
             Err(e) => panic!("unexpected error {e}"),
         }
     }
-    println!("{built} built, {non_manifold} non-manifold");
-    assert!(built > 100, "{built} built, {non_manifold} non-manifold");
+    println!("{built} built, {non_manifold} repaired");
+    assert!(
+        built > 100 && non_manifold > 0,
+        "{built} built, {non_manifold} repaired"
+    );
 }
 
 #[test]
@@ -474,7 +492,7 @@ fn too_many_planes() {
 }
 
 #[test]
-fn solid_not_enclosed_and_non_manifold_edges_are_reported() {
+fn solid_not_enclosed_is_reported_and_non_manifold_edges_repaired() {
     let rows = box_planes([2, 3, 1], [10, 8, 6]);
     let grid = voxelise_planes([12, 11, 8], &rows);
     let err = build_facets(&grid, &rows[..5]).unwrap_err();
@@ -489,11 +507,11 @@ fn solid_not_enclosed_and_non_manifold_edges_are_reported() {
     }
     let mut rows = box_planes([1, 1, 1], [2, 2, 2]);
     rows.extend(box_planes([2, 2, 1], [3, 3, 2]));
-    let err = build_facets(&g, &rows).unwrap_err();
-    assert!(
-        matches!(&err, CoreError::InvalidInput(m) if m.contains("non-manifold")),
-        "{err}"
-    );
+    // The edge is repaired: the smallest cell around it (a unit cell holding one empty
+    // voxel) is filled, giving a manifold L of three cubes.
+    let b = run(&g, &rows);
+    assert_eq!(volume(&b.facets), 24.0);
+    assert!(check_manifold(&b.facets));
     // Two cubes sharing only a vertex are fine (manifold edges, a pinched vertex).
     let mut g = VoxelGrid::new([6, 6, 6]);
     g.set(1, 1, 1, true);
