@@ -44,3 +44,22 @@ def test_a_cavity_is_an_inner_shell_of_its_solid() -> None:
     assert abs(result.report["volume_error"]) < 0.02
     ((outer, cavities),) = result.facets.solids()
     assert len(outer) == 6 and [len(c) for c in cavities] == [6]
+
+
+def test_a_face_pinched_at_a_vertex_is_split_into_its_parts() -> None:
+    import numpy as np
+
+    from facetize.facet import split_pinched_faces
+
+    # Two unit squares in z = 0 meeting at vertex 2 (a figure eight), both turning CCW.
+    square_pair = np.array(
+        [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 1, 0], [2, 2, 0], [1, 2, 0]], float
+    )
+    eight = np.array([0, 1, 2, 4, 5, 6, 2, 3])
+    faces, planes = split_pinched_faces(square_pair, [[eight]], np.array([3]))
+    assert sorted(sorted(f[0].tolist()) for f in faces) == [[0, 1, 2, 3], [2, 4, 5, 6]]
+    assert planes.tolist() == [3, 3]
+    # A lobe turning the other way (a hole touching the boundary) is left alone.
+    notch = np.array([0, 1, 2, 6, 5, 4, 2, 3])
+    faces, _ = split_pinched_faces(square_pair, [[notch]], np.array([3]))
+    assert len(faces) == 1 and faces[0][0].tolist() == notch.tolist()

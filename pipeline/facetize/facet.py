@@ -41,9 +41,64 @@ def build_facets(segmentation: Segmentation) -> FacetModel:
         for n in range(len(loop_starts) - 1)
     ]
     faces = [loops[face_loop_starts[f] : face_loop_starts[f + 1]] for f in range(len(face_plane))]
+    faces, face_plane = split_pinched_faces(xyz, faces, face_plane.astype(np.int64))
     model_planes = segmentation.planes()[face_plane.astype(np.int64)]
     for f, face in enumerate(faces):
         # The core orients loops counter-clockwise from outside; the plane follows them.
         if area_vector(xyz[face[0]]) @ model_planes[f, :3] < 0:
             model_planes[f] = -model_planes[f]
     return FacetModel(xyz, faces, model_planes, face_plane.astype(np.int64))
+
+
+def _split_at_repeats(loop: np.ndarray) -> list[np.ndarray]:
+    """Split a closed loop that visits a vertex twice into loops that visit each once."""
+    seen: dict[int, int] = {}
+    for position, vertex in enumerate(loop.tolist()):
+        if vertex in seen:
+            start = seen[vertex]
+            inner = loop[start:position]
+            outer = np.concatenate([loop[:start], loop[position:]])
+            return _split_at_repeats(inner) + _split_at_repeats(outer)
+        seen[vertex] = position
+    return [loop]
+
+
+def split_pinched_faces(
+    vertices: np.ndarray, faces: list[list[np.ndarray]], face_plane: np.ndarray
+) -> tuple[list[list[np.ndarray]], np.ndarray]:
+    """Split every hole-free face whose outer loop touches itself at a vertex.
+
+    A planar region of the arrangement can pinch at a vertex (two parts of a face meeting
+    at one point); a B-rep wire may not visit a vertex twice, so such a face becomes one
+    face per part, on the same plane, when every part turns the same way as the whole.
+    Faces with holes, and loops whose parts turn both ways (a hole touching the outer
+    boundary), are left as they are.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float64
+        The model's vertices.
+    faces : list of list of (k,) int64
+        Loops per face (outer first).
+    face_plane : (f,) int64
+        Plane index of each face.
+
+    Returns
+    -------
+    faces, face_plane
+        The faces with pinched ones split, and their plane indices.
+    """
+    out_faces, out_planes = [], []
+    for face, plane in zip(faces, face_plane.tolist()):
+        parts = _split_at_repeats(face[0]) if len(face) == 1 else [face[0]]
+        whole = area_vector(vertices[face[0]])
+        if len(parts) > 1 and any(area_vector(vertices[p]) @ whole <= 0 for p in parts):
+            parts = [face[0]]
+        if len(parts) == 1:
+            out_faces.append(face)
+            out_planes.append(plane)
+            continue
+        for part in parts:
+            out_faces.append([part])
+            out_planes.append(plane)
+    return out_faces, np.asarray(out_planes, dtype=np.int64)
