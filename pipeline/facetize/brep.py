@@ -11,8 +11,9 @@ from typing import Any, Literal
 from .errors import InputError
 from .types import FacetModel, Mesh
 
-Backend = Literal["ocp"]
-BACKENDS = ("ocp",)
+Backend = Literal["ocp", "freecad"]
+#: ``"ocp"``: cadquery-ocp's OpenCascade; ``"freecad"``: FreeCAD's ``Part`` (inside FreeCAD).
+BACKENDS = ("ocp", "freecad")
 
 
 def _check_backend(backend: str) -> None:
@@ -20,20 +21,33 @@ def _check_backend(backend: str) -> None:
         raise InputError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
 
 
-def mesh_of(shape: Any, deflection: float | None = None) -> Mesh:
-    """Tessellate a cadquery, build123d or OCP shape into a closed, outward `Mesh`.
+def _backend(backend: str) -> Any:
+    """Import and return the backend module (only now: it loads a CAD kernel)."""
+    _check_backend(backend)
+    if backend == "freecad":
+        from .backends import freecad
+
+        return freecad
+    from .backends import ocp
+
+    return ocp
+
+
+def mesh_of(shape: Any, deflection: float | None = None, backend: Backend = "ocp") -> Mesh:
+    """Tessellate a solid into a closed, outward `Mesh`.
 
     Parameters
     ----------
     shape : cadquery.Workplane or cadquery.Shape or build123d.Shape or OCP.TopoDS.TopoDS_Shape
-        The solid.
+        The solid (``"ocp"``); for ``"freecad"``, a ``Part.Shape``, a FreeCAD document
+        object with a ``Shape`` or a ``Mesh``, or a ``Mesh.Mesh``.
     deflection : float, optional
         Largest distance between the surface and its triangles, in model units (default:
         the bounding-box diagonal / 1280, a tenth of a voxel at resolution 128).
+    backend : {"ocp", "freecad"}
+        The kernel to tessellate with.
     """
-    from .backends import ocp
-
-    return ocp.mesh_of(shape, deflection=deflection)
+    return _backend(backend).mesh_of(shape, deflection=deflection)
 
 
 def to_shape(facets: FacetModel, backend: Backend = "ocp") -> Any:
@@ -43,10 +57,8 @@ def to_shape(facets: FacetModel, backend: Backend = "ocp") -> Any:
     ----------
     facets : FacetModel
         A watertight planar model.
-    backend : {"ocp"}
-        The kernel to build with (``"ocp"``: an ``OCP.TopoDS.TopoDS_Solid``).
+    backend : {"ocp", "freecad"}
+        The kernel to build with: ``"ocp"`` gives an ``OCP.TopoDS.TopoDS_Solid``,
+        ``"freecad"`` a ``Part.Solid`` (only inside FreeCAD, whose ``Part`` it uses).
     """
-    _check_backend(backend)
-    from .backends import ocp
-
-    return ocp.to_shape(facets)
+    return _backend(backend).to_shape(facets)

@@ -1,4 +1,4 @@
-"""The command line: ``facetize simplify | demo | info``."""
+"""The command line: ``facetize simplify | demo | info | freecad``."""
 
 from __future__ import annotations
 
@@ -168,6 +168,10 @@ def _parser() -> argparse.ArgumentParser:
         "--pitch", metavar="P", help="volumes: the voxel size when the file gives none"
     )
     _volume_arguments(info)
+
+    from .freecad_setup import add_parser as add_freecad_parser
+
+    add_freecad_parser(commands, _Parser)
     return parser
 
 
@@ -290,11 +294,17 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _freecad(args: argparse.Namespace) -> int:
+    from .freecad_setup import run
+
+    return run(args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status (0 ok, 2 bad input)."""
     logging.basicConfig(level=logging.WARNING, format="facetize: %(levelname)s: %(message)s")
     args = _parser().parse_args(argv)
-    handlers = {"simplify": _simplify, "demo": _demo, "info": _info}
+    handlers = {"simplify": _simplify, "demo": _demo, "info": _info, "freecad": _freecad}
     try:
         return handlers[args.command](args)
     except FacetizeError as err:
