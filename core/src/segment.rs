@@ -38,7 +38,9 @@
 //! Every segment is connected in the adjacency and is recognised as one digital plane.
 
 use std::cmp::Reverse;
-use std::collections::{BTreeSet, BinaryHeap, HashSet, VecDeque};
+use std::collections::{BTreeSet, BinaryHeap, VecDeque};
+
+use rayon::prelude::*;
 
 use crate::error::{CoreError, CoreResult};
 use crate::plane::SurfelPlaneRecognizer;
@@ -378,6 +380,27 @@ impl State<'_> {
         Ok(())
     }
 
+    /// The recogniser of the core of segment `g` and its [`CorePlane`].
+    fn core_plane(&self, g: usize, core: &[u32]) -> CoreResult<(SurfelPlaneRecognizer, CorePlane)> {
+        let pts: Vec<([i64; 3], u8)> = core.iter().map(|&s| self.points[s as usize]).collect();
+        let mut rec = self.new_rec();
+        if !rec.extend_many(&pts)? {
+            return Err(CoreError::Internal(format!(
+                "core of segment {g} is not a digital plane"
+            )));
+        }
+        let nn = rec
+            .simplest_normal()
+            .ok_or_else(|| CoreError::Internal(format!("core of {g} has no normal")))?;
+        let top = pts
+            .iter()
+            .map(|(p, _)| (0..3).map(|a| nn[a] as f64 * p[a] as f64).sum::<f64>())
+            .fold(f64::NEG_INFINITY, f64::max);
+        let nf = nn.map(|c| c as f64);
+        let len = dot3(&nf, &nf).sqrt();
+        Ok((rec, (nn, nf.map(|c| c / len), top + 0.5)))
+    }
+
     /// Reassignment: rebuild every segment with a large enough core from that core, then
     /// let the cores compete for all other surfels, best first: a surfel whose outer voxel
     /// leaves the core's estimated half-space while its inner voxel is in it comes first,
@@ -411,6 +434,7 @@ impl State<'_> {
         // Per competing segment: integer normal, its unit vector, and the estimated
         // half-space `N . v <= c` of the inner voxels (`c` half a unit above the top).
         let mut planes: Vec<Option<CorePlane>> = vec![None; nseg];
+        let mut cores: Vec<(usize, Vec<u32>)> = Vec::new();
         for g in 0..nseg {
             if self.recs[g].is_none() {
                 continue;
@@ -427,30 +451,22 @@ impl State<'_> {
                     break;
                 }
             }
-            if core.len() < CORE_MIN {
-                continue;
+            if core.len() >= CORE_MIN {
+                cores.push((g, core));
             }
-            let pts: Vec<([i64; 3], u8)> = core.iter().map(|&s| self.points[s as usize]).collect();
-            let mut rec = self.new_rec();
-            if !rec.extend_many(&pts)? {
-                return Err(CoreError::Internal(format!(
-                    "core of segment {g} is not a digital plane"
-                )));
+        }
+        // The cores' recognisers and planes are independent: build them in parallel.
+        let built: Vec<CoreResult<(SurfelPlaneRecognizer, CorePlane)>> = cores
+            .par_iter()
+            .map(|(g, core)| self.core_plane(*g, core))
+            .collect();
+        for ((g, core), b) in cores.iter().zip(built) {
+            let (rec, plane) = b?;
+            planes[*g] = Some(plane);
+            for &s in core {
+                new_labels[s as usize] = *g as u32;
             }
-            let nn = rec
-                .simplest_normal()
-                .ok_or_else(|| CoreError::Internal(format!("core of {g} has no normal")))?;
-            let top = pts
-                .iter()
-                .map(|(p, _)| (0..3).map(|a| nn[a] as f64 * p[a] as f64).sum::<f64>())
-                .fold(f64::NEG_INFINITY, f64::max);
-            let nf = nn.map(|c| c as f64);
-            let len = dot3(&nf, &nf).sqrt();
-            planes[g] = Some((nn, nf.map(|c| c / len), top + 0.5));
-            for &s in &core {
-                new_labels[s as usize] = g as u32;
-            }
-            core_rec[g] = Some(rec);
+            core_rec[*g] = Some(rec);
         }
         let points = &self.points;
         let nrm = &self.smooth;
@@ -466,11 +482,18 @@ impl State<'_> {
             let exits = nd > 0.0 && f <= c && f + nd > c;
             (u8::from(!exits), bucket(dot3(&nrm[t as usize], &unit)))
         };
-        let mut offered: HashSet<(u32, u32)> = HashSet::new();
+        // Segments `t` was offered to: only by its (at most four) neighbours' segments.
+        let mut offered: Vec<[u32; 4]> = vec![[NONE; 4]; n];
         let mut heap: BinaryHeap<Reverse<Entry>> = BinaryHeap::new();
         let mut seq = 0u64;
         let mut offer = |t: u32, g: u32, heap: &mut BinaryHeap<Reverse<Entry>>| {
-            if offered.insert((t, g)) {
+            let slots = &mut offered[t as usize];
+            if !slots.contains(&g) {
+                let free = slots
+                    .iter()
+                    .position(|&x| x == NONE)
+                    .expect("four neighbours");
+                slots[free] = g;
                 let (c, b) = key(t, g);
                 heap.push(Reverse((c, b, seq, t, g)));
                 seq += 1;
@@ -533,45 +556,55 @@ impl State<'_> {
         }
         self.labels = new_labels;
         self.grow(false, false)?;
+        let mut seen = vec![false; n];
+        let mut todo = Vec::new();
         for g in 0..self.recs.len() as u32 {
             if self.recs[g as usize].is_some() {
-                self.split_and_rebuild(g)?;
+                self.split(g, &mut seen, &mut todo);
             }
+        }
+        // The rebuilds are independent: run them in parallel.
+        let built: Vec<CoreResult<SurfelPlaneRecognizer>> =
+            todo.par_iter().map(|&l| self.rebuild(l)).collect();
+        for (&l, rec) in todo.iter().zip(built) {
+            self.recs[l as usize] = Some(rec?);
         }
         Ok(())
     }
 
-    /// Rebuild the recogniser of `seg` from its members; give each connected component
-    /// but the first (the one of the smallest surfel) a new label.
-    fn split_and_rebuild(&mut self, seg: u32) -> CoreResult<()> {
+    /// Give each connected component of `seg` but the first (the one of the smallest
+    /// surfel) a new label; push every label to rebuild onto `todo` (a segment without
+    /// members is deleted). `seen` is all `false` on entry and on exit.
+    fn split(&mut self, seg: u32, seen: &mut [bool], todo: &mut Vec<u32>) {
         let members = std::mem::take(&mut self.members[seg as usize]);
         if members.is_empty() {
             self.recs[seg as usize] = None;
-            return Ok(());
+            return;
         }
         let nb = &self.surfels.neighbours;
-        let mut comp_of = std::collections::HashMap::new();
         let mut comps: Vec<Vec<u32>> = Vec::new();
         for &s in &members {
-            if comp_of.contains_key(&s) {
+            if seen[s as usize] {
                 continue;
             }
-            let c = comps.len();
             let mut comp = vec![s];
-            comp_of.insert(s, c);
+            seen[s as usize] = true;
             let mut head = 0;
             while head < comp.len() {
                 let x = comp[head];
                 head += 1;
                 for &t in &nb[x as usize] {
-                    if self.labels[t as usize] == seg && !comp_of.contains_key(&t) {
-                        comp_of.insert(t, c);
+                    if self.labels[t as usize] == seg && !seen[t as usize] {
+                        seen[t as usize] = true;
                         comp.push(t);
                     }
                 }
             }
             comp.sort_unstable();
             comps.push(comp);
+        }
+        for &s in &members {
+            seen[s as usize] = false;
         }
         for (c, comp) in comps.into_iter().enumerate() {
             let label = if c == 0 {
@@ -585,9 +618,8 @@ impl State<'_> {
                 self.labels[s as usize] = label;
             }
             self.members[label as usize] = comp;
-            self.recs[label as usize] = Some(self.rebuild(label)?);
+            todo.push(label);
         }
-        Ok(())
     }
 
     /// Distinct labels adjacent to `seg`, sorted by decreasing size then label.
@@ -872,13 +904,16 @@ mod tests {
             }
             // Connected.
             let mut seen = vec![m[0]];
+            let mut mark = vec![false; n];
+            mark[m[0]] = true;
             let mut head = 0;
             while head < seen.len() {
                 let x = seen[head];
                 head += 1;
                 for &t in &s.neighbours[x] {
                     let t = t as usize;
-                    if seg.labels[t] as usize == l && !seen.contains(&t) {
+                    if seg.labels[t] as usize == l && !mark[t] {
+                        mark[t] = true;
                         seen.push(t);
                     }
                 }
@@ -1174,6 +1209,267 @@ mod tests {
         );
     }
 
+    /// A rotated L-bracket (L profile extruded, a rectangular through-hole, two
+    /// chamfers: 14 faces) filling about `n^3`; voxels whose centres are inside.
+    fn bracket(n: usize) -> VoxelGrid {
+        let s = n as f64;
+        // Rotation by angles about z, then x.
+        let (a, b) = (0.41f64, 0.27f64);
+        let (ca, sa, cb, sb) = (a.cos(), a.sin(), b.cos(), b.sin());
+        let c = s / 2.0;
+        grid_where([n; 3], |i, j, k| {
+            let p = [i as f64 - c, j as f64 - c, k as f64 - c];
+            let q = [ca * p[0] - sa * p[1], sa * p[0] + ca * p[1], p[2]];
+            let r = [q[0], cb * q[1] - sb * q[2], sb * q[1] + cb * q[2]];
+            let (x, y, z) = (r[0] / s, r[1] / s, r[2] / s);
+            if x.abs() > 0.3 || y.abs() > 0.3 || z.abs() > 0.25 {
+                return false;
+            }
+            let foot = y < -0.18;
+            let wall = x < -0.18;
+            if !(foot || wall) {
+                return false;
+            }
+            // Through-hole in the foot.
+            if foot && (x - 0.08).abs() < 0.08 && z.abs() < 0.1 {
+                return false;
+            }
+            // Chamfers on two outer edges.
+            if x + y > 0.45 || x - z > 0.48 {
+                return false;
+            }
+            true
+        })
+    }
+
+    /// Random blob: union of balls and boxes.
+    fn blob(seed: u64, n: usize) -> VoxelGrid {
+        let mut rng = crate::testing::Rng(seed);
+        let m = n as i64;
+        let shapes: Vec<(bool, [i64; 3], i64, [i64; 3])> = (0..6)
+            .map(|_| {
+                let r = rng.range(3, m / 4);
+                let c = [
+                    rng.range(r + 1, m - r - 2),
+                    rng.range(r + 1, m - r - 2),
+                    rng.range(r + 1, m - r - 2),
+                ];
+                let h = [rng.range(2, r), rng.range(2, r), rng.range(2, r)];
+                (rng.next().is_multiple_of(2), c, r, h)
+            })
+            .collect();
+        grid_where([n; 3], |i, j, k| {
+            shapes.iter().any(|&(ball, c, r, h)| {
+                let d = [i - c[0], j - c[1], k - c[2]];
+                if ball {
+                    d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= r * r
+                } else {
+                    d[0].abs() <= h[0] && d[1].abs() <= h[1] && d[2].abs() <= h[2]
+                }
+            })
+        })
+    }
+
+    fn fixture_cases() -> Vec<(String, VoxelGrid)> {
+        let mut cases: Vec<(String, VoxelGrid)> = vec![
+            (
+                "box".into(),
+                grid_where([14, 12, 10], |i, j, k| {
+                    (1..13).contains(&i) && (2..11).contains(&j) && (1..8).contains(&k)
+                }),
+            ),
+            (
+                "lprism".into(),
+                grid_where([14, 10, 14], |i, j, k| {
+                    (1..9).contains(&j)
+                        && (((1..12).contains(&i) && (1..6).contains(&k))
+                            || ((1..6).contains(&i) && (1..12).contains(&k)))
+                }),
+            ),
+            (
+                "voxel".into(),
+                grid_where([3, 3, 3], |i, j, k| (i, j, k) == (1, 1, 1)),
+            ),
+        ];
+        let size = 36i64;
+        let cut = vec![
+            ([1, 0, 0], size - 2),
+            ([-1, 0, 0], -1),
+            ([0, 1, 0], size - 2),
+            ([0, -1, 0], -1),
+            ([0, 0, 1], size - 2),
+            ([0, 0, -1], -1),
+            ([1, 1, 1], 2 * size + 12),
+            ([-1, 0, 1], size / 2),
+            ([2, -1, 0], 2 * size - 12),
+            ([0, -3, -2], -30),
+        ];
+        cases.push(("cutbox".into(), convex([size as usize + 1; 3], &cut)));
+        let hex = [
+            ([18, 9, -1], 958),
+            ([3, 17, 9], 1026),
+            ([-15, 9, 11], 419),
+            ([-18, -9, 1], -394),
+            ([-3, -17, -9], -482),
+            ([15, -9, -11], 159),
+            ([6, -10, 16], 509),
+            ([-6, 10, -16], -115),
+        ];
+        cases.push(("hex".into(), convex([53; 3], &hex)));
+        for r in [12i64, 30] {
+            let c = r + 2;
+            cases.push((
+                format!("sphere{r}"),
+                grid_where([(2 * c + 1) as usize; 3], |i, j, k| {
+                    (i - c).pow(2) + (j - c).pow(2) + (k - c).pow(2) <= r * r
+                }),
+            ));
+        }
+        for seed in 1..=6u64 {
+            cases.push((format!("blob{seed}"), blob(seed * 7919, 48)));
+        }
+        cases.push(("bracket64".into(), bracket(64)));
+        cases.push(("bracket128".into(), bracket(128)));
+        cases
+    }
+
+    /// FNV-1a digest of a segmentation (labels and planes).
+    fn digest(seg: &Segmentation) -> u64 {
+        let mut h = 0xcbf2_9ce4_8422_2325u64;
+        let mut eat = |x: i64| {
+            for b in x.to_le_bytes() {
+                h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+            }
+        };
+        for &l in &seg.labels {
+            eat(l as i64);
+        }
+        for p in &seg.planes {
+            for x in p.normal.iter().chain(&p.digital) {
+                eat(*x);
+            }
+            eat(p.offset);
+            eat(p.bound);
+            eat(p.size as i64);
+        }
+        h
+    }
+
+    /// Digests of the segmentations of the fixture cases as computed by the original
+    /// (unoptimised) implementation: the optimisations must not change any result.
+    const REFERENCE_DIGESTS: &[(&str, u32, u32, u64)] = &[
+        ("box", 1, 1, 0x7235c8f0bfacbc05),
+        ("box", 2, 1, 0xd766a6dc10f96d05),
+        ("box", 3, 2, 0xd766a6dc10f96d05),
+        ("lprism", 1, 1, 0xbe6bfb747f952011),
+        ("lprism", 2, 1, 0x18dd442fdedf0751),
+        ("lprism", 3, 2, 0x18dd442fdedf0751),
+        ("voxel", 1, 1, 0x9c71c477f96bc934),
+        ("voxel", 2, 1, 0x30b83050c76821b4),
+        ("voxel", 3, 2, 0x30b83050c76821b4),
+        ("cutbox", 1, 1, 0xc386e9e92f819940),
+        ("cutbox", 2, 1, 0x73048053a90ec097),
+        ("cutbox", 3, 2, 0x057a5b4c0546cd7b),
+        ("hex", 1, 1, 0xc30854b13161aef2),
+        ("hex", 2, 1, 0x69b068cf397970c6),
+        ("hex", 3, 2, 0x4b5d58e9ecdcc04a),
+        ("sphere12", 1, 1, 0x8680383d10f3549f),
+        ("sphere12", 2, 1, 0xb821abdb34431e1a),
+        ("sphere12", 3, 2, 0x7057f95527217bef),
+        ("sphere30", 1, 1, 0xc7bdf9fb398962da),
+        ("sphere30", 2, 1, 0x02232b4e64d2be2d),
+        ("sphere30", 3, 2, 0x23dc9356acb776bc),
+        ("blob1", 1, 1, 0x680ffa269eac3006),
+        ("blob1", 2, 1, 0x2653719345064030),
+        ("blob1", 3, 2, 0x58caf68ecb37d74a),
+        ("blob2", 1, 1, 0x7a5936fac8819141),
+        ("blob2", 2, 1, 0x8c4008c570212d2b),
+        ("blob2", 3, 2, 0x3942cd0ebb39ccb6),
+        ("blob3", 1, 1, 0x2e58876829b5cfb3),
+        ("blob3", 2, 1, 0x0247b5cb66dac076),
+        ("blob3", 3, 2, 0xbe6d222646548e9d),
+        ("blob4", 1, 1, 0x889a3bb21077be44),
+        ("blob4", 2, 1, 0xbeb13217212e7b83),
+        ("blob4", 3, 2, 0xcf8eb02d87c12f59),
+        ("blob5", 1, 1, 0x3ed8a2df9eeb18b6),
+        ("blob5", 2, 1, 0xc5aef0f1d5ab284c),
+        ("blob5", 3, 2, 0x100850162fef221f),
+        ("blob6", 1, 1, 0x50c26a028b7c4d96),
+        ("blob6", 2, 1, 0x7296415bf921f29d),
+        ("blob6", 3, 2, 0x8a7c989b8d46eb47),
+        ("bracket64", 1, 1, 0x2d6f177d6f64ed8f),
+        ("bracket64", 2, 1, 0x3c98b5dfc23a1404),
+        ("bracket64", 3, 2, 0x847f9b2fd2d82b0c),
+        ("bracket128", 1, 1, 0x8845235c15cd17dc),
+        ("bracket128", 2, 1, 0xf9481b19d325a767),
+        ("bracket128", 3, 2, 0x510dda769b11164b),
+    ];
+
+    #[test]
+    fn segmentation_matches_reference_digests() {
+        let cases = fixture_cases();
+        for &(name, num, den, want) in REFERENCE_DIGESTS {
+            let (_, g) = cases.iter().find(|c| c.0 == name).expect("a fixture case");
+            let s = surfels(g);
+            let seg = segment_planes(&s, num, den).unwrap();
+            assert_eq!(digest(&seg), want, "{name} {num}/{den} differs");
+        }
+    }
+
+    /// Dump the segmentations of the fixture cases (labels and planes) to
+    /// `$SEG_FIXTURE_DIR` for comparison between implementations.
+    #[test]
+    #[ignore]
+    fn segment_fixture_dump() {
+        use std::fmt::Write;
+        let dir = std::env::var("SEG_FIXTURE_DIR").unwrap_or("/tmp/seg_fixture".into());
+        std::fs::create_dir_all(&dir).unwrap();
+        for (name, g) in fixture_cases() {
+            let s = surfels(&g);
+            for (num, den) in [(1u32, 1u32), (2, 1), (3, 2)] {
+                let seg = segment_planes(&s, num, den).unwrap();
+                let mut out = String::new();
+                for p in &seg.planes {
+                    writeln!(out, "{p:?}").unwrap();
+                }
+                writeln!(out, "{:?}", seg.labels).unwrap();
+                std::fs::write(format!("{dir}/{name}_{num}_{den}.txt"), &out).unwrap();
+                println!("{name} {num}/{den}: {} {:#018x}", s.len(), digest(&seg));
+            }
+        }
+    }
+
+    /// Profiling target: segment_planes only, on the timing inputs.
+    #[test]
+    #[ignore]
+    fn segment_profile() {
+        let box128 = grid_where([130; 3], |i, j, k| {
+            (1..129).contains(&i) && (1..129).contains(&j) && (1..129).contains(&k)
+        });
+        let which = std::env::var("SEG_CASE").unwrap_or_default();
+        let g = match which.as_str() {
+            "box" => box128,
+            "sphere" => {
+                let c = 52i64;
+                grid_where([105; 3], |i, j, k| {
+                    (i - c).pow(2) + (j - c).pow(2) + (k - c).pow(2) <= 50 * 50
+                })
+            }
+            _ => bracket(256),
+        };
+        let s = surfels(&g);
+        for _ in 0..3 {
+            let t = std::time::Instant::now();
+            let seg = segment_planes(&s, 1, 1).unwrap();
+            println!(
+                "{which}: {} surfels, {:.1} ms, {} segments",
+                s.len(),
+                t.elapsed().as_secs_f64() * 1e3,
+                seg.planes.len()
+            );
+        }
+    }
+
     /// Timings: `cargo test --release -- --ignored --nocapture segment_timings`.
     #[test]
     #[ignore]
@@ -1186,6 +1482,7 @@ mod tests {
                     (1..129).contains(&i) && (1..129).contains(&j) && (1..129).contains(&k)
                 }),
             ),
+            ("bracket 256^3", bracket(256)),
             ("sphere r=50", {
                 let c = 52i64;
                 grid_where([105; 3], |i, j, k| {

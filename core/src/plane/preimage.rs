@@ -62,6 +62,14 @@ pub const NO_DIRECTION: u8 = 6;
 /// cannot beat the current extremes.
 const BLOCK: usize = 64;
 
+/// Runs of this many blocks have a bounding box of their own (a second pruning level).
+const SUPER: usize = 64;
+
+/// Largest vertex coefficient and voxel coordinate for which `d f` is evaluated in `i64`
+/// without overflow checks: `3 * 2^40 * 2^20 < 2^63`.
+const FAST_COEF: i128 = 1 << 40;
+const FAST_COORD: i64 = 1 << 20;
+
 const OV: &str = "digital plane recognition";
 
 crate::exact::checked_i128!(, OV);
@@ -158,6 +166,21 @@ impl Vertex {
         let y = mul(self.b, p[fr.j] as i128)?;
         let z = mul(self.d * fr.s as i128, p[fr.k] as i128)?;
         add(add(x, y)?, z)
+    }
+
+    /// The coefficients of `d f` per axis in `i64` when `d f(p)` cannot overflow `i64`
+    /// for voxels with coordinates of absolute value at most `rmax`.
+    #[inline]
+    fn fast(&self, fr: &Frame, rmax: i64) -> Option<[i64; 3]> {
+        let big = self.a.abs().max(self.b.abs()).max(self.d);
+        if big > FAST_COEF || rmax > FAST_COORD {
+            return None;
+        }
+        let mut c = [0i64; 3];
+        c[fr.i] = self.a as i64;
+        c[fr.j] = self.b as i64;
+        c[fr.k] = self.d as i64 * fr.s;
+        Some(c)
     }
 
     /// Sign of `u alpha + v beta - w` at the vertex.
@@ -281,6 +304,30 @@ type ColumnMap = HashMap<(i64, i64), (i64, i64), BuildHasherDefault<ColumnHasher
 struct Points<'a> {
     base: &'a [[i64; 3]],
     extra: &'a [[i64; 3]],
+    /// Largest absolute coordinate of all of them.
+    rmax: i64,
+}
+
+#[inline]
+fn fdot(c: &[i64; 3], p: &[i64; 3]) -> i64 {
+    c[0] * p[0] + c[1] * p[1] + c[2] * p[2]
+}
+
+/// Include the values `c . p` of `points` (indices from `first`) in `v`.
+#[inline]
+fn include_fast(v: &mut Vertex, c: &[i64; 3], points: &[[i64; 3]], first: usize) {
+    for (e, p) in points.iter().enumerate() {
+        v.include(fdot(c, p) as i128, first + e);
+    }
+}
+
+fn max_abs(points: &[[i64; 3]]) -> i64 {
+    points
+        .iter()
+        .flatten()
+        .map(|c| c.unsigned_abs().min(i64::MAX as u64) as i64)
+        .max()
+        .unwrap_or(0)
 }
 
 impl Points<'_> {
@@ -302,6 +349,10 @@ pub struct SurfelPlaneRecognizer {
     voxels: Vec<[i64; 3]>,
     /// Bounding box of each run of `BLOCK` consecutive stored voxels (scan pruning).
     blocks: Vec<[[i64; 3]; 2]>,
+    /// Bounding box of each run of `SUPER` consecutive blocks.
+    supers: Vec<[[i64; 3]; 2]>,
+    /// Largest absolute coordinate of the stored voxels.
+    rmax: i64,
     /// Union of the surfel directions seen (bit mask).
     dirs: u8,
     /// The closed preimage of each orientation, `None` once infeasible.
@@ -325,6 +376,8 @@ impl SurfelPlaneRecognizer {
             den,
             voxels: Vec::new(),
             blocks: Vec::new(),
+            supers: Vec::new(),
+            rmax: 0,
             dirs: 0,
             pre: std::array::from_fn(|_| Some(Preimage::square())),
             columns: std::array::from_fn(|_| Some(ColumnMap::default())),
@@ -356,7 +409,11 @@ impl SurfelPlaneRecognizer {
     /// Whether `extend(voxel, dir)` would succeed; never mutates.
     pub fn is_extendable(&self, voxel: [i64; 3], dir: u8) -> CoreResult<bool> {
         Ok(self
-            .attempt(&[voxel], dir_mask(&[(voxel, dir)])?)?
+            .attempt(
+                &[voxel],
+                dir_mask(&[(voxel, dir)])?,
+                self.column_dead(&[voxel])?,
+            )?
             .is_some())
     }
 
@@ -367,21 +424,80 @@ impl SurfelPlaneRecognizer {
         }
         let mask = dir_mask(points)?;
         let extra: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
-        match self.attempt(&extra, mask)? {
+        let col_dead = self.column_dead(&extra)?;
+        if self.extend_in_place(&extra, mask, col_dead) {
+            return Ok(true);
+        }
+        match self.attempt(&extra, mask, col_dead)? {
             None => Ok(false),
             Some(pre) => {
-                self.commit(pre, &extra, mask);
+                self.pre = pre;
+                self.commit(&extra, mask);
                 Ok(true)
             }
         }
     }
 
+    /// The common case of [`Self::attempt`] without copying the preimages: when every
+    /// feasible orientation already has the directions of `mask`, no column dies, every
+    /// vertex is cached (and evaluated in `i64`, see [`Vertex::fast`]) and stays thin
+    /// enough with the new points, `attempt` would only update the vertex caches (its
+    /// strip clips keep every vertex, see `advance`), so do that and commit. Returns
+    /// `false`, changing nothing, when that case does not apply.
+    fn extend_in_place(&mut self, extra: &[[i64; 3]], mask: u8, col_dead: [bool; 3]) -> bool {
+        if self.voxels.is_empty() {
+            return false;
+        }
+        let rmax = self.rmax.max(max_abs(extra));
+        let (num, den) = (self.num as i128, self.den as i128);
+        for (o, pre) in self.pre.iter().enumerate() {
+            let Some(pre) = pre else { continue };
+            let fr = Frame::of(o);
+            if col_dead[fr.k] || mask & !pre.dirs != 0 {
+                return false;
+            }
+            for v in &pre.verts {
+                let Some(c) = v.fast(&fr, rmax) else {
+                    return false;
+                };
+                if !v.cached {
+                    return false;
+                }
+                let (mut lo, mut hi) = (v.lo, v.hi);
+                for p in extra {
+                    let x = fdot(&c, p) as i128;
+                    lo = lo.min(x);
+                    hi = hi.max(x);
+                }
+                if den * (hi - lo) > num * v.d {
+                    return false;
+                }
+            }
+        }
+        let nb = self.voxels.len();
+        for (o, pre) in self.pre.iter_mut().enumerate() {
+            let Some(pre) = pre else { continue };
+            let fr = Frame::of(o);
+            for v in pre.verts.iter_mut() {
+                let c = v.fast(&fr, rmax).expect("checked above");
+                include_fast(v, &c, extra, nb);
+            }
+        }
+        self.commit(extra, mask);
+        true
+    }
+
     /// The preimages after adding `extra`, or `None` if no orientation survives.
-    fn attempt(&self, extra: &[[i64; 3]], mask: u8) -> CoreResult<Option<[Option<Preimage>; 6]>> {
-        let col_dead = self.column_dead(extra)?;
+    fn attempt(
+        &self,
+        extra: &[[i64; 3]],
+        mask: u8,
+        col_dead: [bool; 3],
+    ) -> CoreResult<Option<[Option<Preimage>; 6]>> {
         let pts = Points {
             base: &self.voxels,
             extra,
+            rmax: self.rmax.max(max_abs(extra)),
         };
         let mut out = self.pre.clone();
         let mut any = false;
@@ -458,6 +574,10 @@ impl SurfelPlaneRecognizer {
         // Cached vertices see the new voxels.
         let nb = pts.base.len();
         for v in pre.verts.iter_mut().filter(|v| v.cached) {
+            if let Some(c) = v.fast(fr, pts.rmax) {
+                include_fast(v, &c, pts.extra, nb);
+                continue;
+            }
             for (e, p) in pts.extra.iter().enumerate() {
                 let val = v.value(fr, p)?;
                 v.include(val, nb + e);
@@ -502,8 +622,14 @@ impl SurfelPlaneRecognizer {
                     (v.lo, v.hi, v.arg_lo, v.arg_hi)
                 } else {
                     let mut w = *v;
-                    for &n in &support {
-                        w.include(w.value(fr, pts.get(n))?, n);
+                    if let Some(c) = w.fast(fr, pts.rmax) {
+                        for &n in &support {
+                            w.include(fdot(&c, pts.get(n)) as i128, n);
+                        }
+                    } else {
+                        for &n in &support {
+                            w.include(w.value(fr, pts.get(n))?, n);
+                        }
                     }
                     (w.lo, w.hi, w.arg_lo, w.arg_hi)
                 };
@@ -540,6 +666,10 @@ impl SurfelPlaneRecognizer {
         pts: &Points,
         support: &[usize],
     ) -> CoreResult<()> {
+        if let Some(c) = v.fast(fr, pts.rmax) {
+            self.full_scan_fast(v, &c, pts, support);
+            return Ok(());
+        }
         for &n in support {
             v.include(v.value(fr, pts.get(n))?, n);
         }
@@ -569,6 +699,42 @@ impl SurfelPlaneRecognizer {
         Ok(())
     }
 
+    /// [`Self::full_scan`] in `i64` (no overflow possible, see [`Vertex::fast`]), with the
+    /// blocks pruned by runs first. Same result: a run or block is skipped only when it
+    /// cannot hold a value strictly beyond the current extremes.
+    fn full_scan_fast(&self, v: &mut Vertex, c: &[i64; 3], pts: &Points, support: &[usize]) {
+        for &n in support {
+            v.include(fdot(c, pts.get(n)) as i128, n);
+        }
+        // `v` is cached here unless there are no points at all.
+        let prune = |v: &Vertex, b: &[[i64; 3]; 2]| -> bool {
+            let (mut ub, mut lb) = (0i64, 0i64);
+            for a in 0..3 {
+                let (x, y) = (c[a] * b[0][a], c[a] * b[1][a]);
+                ub += x.max(y);
+                lb += x.min(y);
+            }
+            v.cached && ub as i128 <= v.hi && lb as i128 >= v.lo
+        };
+        let base = pts.base;
+        for (si, sb) in self.supers.iter().enumerate() {
+            if prune(v, sb) {
+                continue;
+            }
+            let b0 = si * SUPER;
+            let b1 = (b0 + SUPER).min(self.blocks.len());
+            for bi in b0..b1 {
+                if prune(v, &self.blocks[bi]) {
+                    continue;
+                }
+                let start = bi * BLOCK;
+                let end = (start + BLOCK).min(base.len());
+                include_fast(v, c, &base[start..end], start);
+            }
+        }
+        include_fast(v, c, pts.extra, base.len());
+    }
+
     /// The closed constraint `f(p) - f(q) <= t`:
     /// `den dx alpha + den dy beta <= num - den s dz`, `d = p - q`.
     fn pair_line(&self, fr: &Frame, p: &[i64; 3], q: &[i64; 3]) -> CoreResult<Line> {
@@ -585,18 +751,21 @@ impl SurfelPlaneRecognizer {
         })
     }
 
-    fn commit(&mut self, pre: [Option<Preimage>; 6], extra: &[[i64; 3]], mask: u8) {
-        self.pre = pre;
+    /// Store the points `extra` (the preimages are already updated).
+    fn commit(&mut self, extra: &[[i64; 3]], mask: u8) {
         self.dirs |= mask;
+        self.rmax = self.rmax.max(max_abs(extra));
         for p in extra {
-            if self.voxels.len().is_multiple_of(BLOCK) {
+            let n = self.voxels.len();
+            if n.is_multiple_of(BLOCK * SUPER) {
+                self.supers.push([*p, *p]);
+            } else {
+                grow_box(self.supers.last_mut().expect("a run"), p);
+            }
+            if n.is_multiple_of(BLOCK) {
                 self.blocks.push([*p, *p]);
             } else {
-                let b = self.blocks.last_mut().expect("a block");
-                for a in 0..3 {
-                    b[0][a] = b[0][a].min(p[a]);
-                    b[1][a] = b[1][a].max(p[a]);
-                }
+                grow_box(self.blocks.last_mut().expect("a block"), p);
             }
             self.voxels.push(*p);
         }
@@ -853,6 +1022,13 @@ impl SurfelPlaneRecognizer {
             }
         }
         Ok(())
+    }
+}
+
+fn grow_box(b: &mut [[i64; 3]; 2], p: &[i64; 3]) {
+    for a in 0..3 {
+        b[0][a] = b[0][a].min(p[a]);
+        b[1][a] = b[1][a].max(p[a]);
     }
 }
 
