@@ -292,6 +292,19 @@ pub(super) fn remove_collinear(faces: &mut [Face], nverts: usize) -> CoreResult<
     Ok(())
 }
 
+/// The vertices some loop visits twice (a face touching itself at a vertex), sorted.
+pub(super) fn pinched_vertices(faces: &[Face]) -> Vec<u32> {
+    let mut pinched = Vec::new();
+    for lp in faces.iter().flat_map(|f| &f.loops) {
+        let mut seen: Vec<u32> = lp.clone();
+        seen.sort_unstable();
+        pinched.extend(seen.windows(2).filter(|w| w[0] == w[1]).map(|w| w[0]));
+    }
+    pinched.sort_unstable();
+    pinched.dedup();
+    pinched
+}
+
 /// The undirected edges `(a, b)`, `a < b`, used more than once in each direction: where
 /// two inside cells meet only along an edge (non-manifold), in a deterministic order.
 pub(super) fn non_manifold_edges(faces: &[Face]) -> Vec<(u32, u32)> {

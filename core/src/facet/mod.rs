@@ -170,6 +170,67 @@ fn flip_smallest_cell_around(
     Ok(())
 }
 
+/// Rounds of pinch repair, and the most voxel centres a cell may hold to be flipped.
+const PINCH_REPAIRS: usize = 8;
+const PINCH_CELL_CENTRES: u64 = 4;
+
+/// Defects a B-rep cannot take: vertices where a face touches itself, non-manifold edges.
+fn defects(faces: &[boundary::Face]) -> usize {
+    boundary::pinched_vertices(faces).len() + boundary::non_manifold_edges(faces).len()
+}
+
+/// Where a face touches itself at a vertex (a hole of the face meeting its outer boundary
+/// there, or two parts of it meeting), try flipping each small cell at that vertex
+/// (fewest voxel centres first, then smallest volume; at most [`PINCH_CELL_CENTRES`]
+/// centres) and keep the first flip that lowers the number of defects without reaching
+/// the grid box. Pinches no small flip removes are left to the caller.
+fn repair_pinches(
+    set: &PlaneSet,
+    cells: &[arrangement::Cell],
+    counts: &[(u64, u64)],
+    vt: &Vertices,
+    inside: &mut [bool],
+    faces: &mut Vec<boundary::Face>,
+) -> CoreResult<()> {
+    let planes = &set.planes;
+    for _ in 0..PINCH_REPAIRS {
+        let pinched = boundary::pinched_vertices(faces);
+        if pinched.is_empty() {
+            return Ok(());
+        }
+        let before = defects(faces);
+        let mut repaired = false;
+        'vertices: for v in pinched {
+            let mut candidates = Vec::new();
+            for (ci, cell) in cells.iter().enumerate() {
+                let centres = counts[ci].0 + counts[ci].1;
+                if centres <= PINCH_CELL_CENTRES && cell.verts.contains(&v) {
+                    let volume = arrangement::cell_volume(cell, planes, vt)?;
+                    candidates.push((centres, volume, ci));
+                }
+            }
+            candidates.sort_by(|a, b| (a.0, a.1).partial_cmp(&(b.0, b.1)).unwrap_or(a.2.cmp(&b.2)));
+            for (_, _, ci) in candidates {
+                inside[ci] = !inside[ci];
+                let trial = boundary::extract(cells, inside, planes, vt)?;
+                let enclosed = trial
+                    .iter()
+                    .all(|f| set.input_row(f.plane, f.orient).is_some());
+                if enclosed && defects(&trial) < before {
+                    *faces = trial;
+                    repaired = true;
+                    break 'vertices;
+                }
+                inside[ci] = !inside[ci];
+            }
+        }
+        if !repaired {
+            return Ok(());
+        }
+    }
+    Ok(())
+}
+
 fn build(grid: &VoxelGrid, rows: &[[i64; 4]]) -> CoreResult<Built> {
     if grid.shape.contains(&0) {
         return Err(CoreError::InvalidInput(format!(
@@ -209,6 +270,7 @@ fn build(grid: &VoxelGrid, rows: &[[i64; 4]]) -> CoreResult<Built> {
         }
         faces = boundary::extract(&cells, &inside, planes, &vt)?;
     }
+    repair_pinches(&set, &cells, &counts, &vt, &mut inside, &mut faces)?;
     if faces
         .iter()
         .any(|f| set.input_row(f.plane, f.orient).is_none())
