@@ -7,12 +7,11 @@ It turns B-rep shapes into `Mesh` objects, reads and writes CAD files, and rebui
 from __future__ import annotations
 
 import logging
+import sys
 from pathlib import Path
 from typing import Any, Callable
 
-import cadquery as cq
 import numpy as np
-import trimesh
 from OCP.Bnd import Bnd_Box
 from OCP.BRep import BRep_Builder, BRep_Tool
 from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Surface
@@ -30,6 +29,7 @@ from OCP.gp import gp_Ax3, gp_Dir, gp_Pln, gp_Pnt
 from OCP.GProp import GProp_GProps
 from OCP.IFSelect import IFSelect_RetDone
 from OCP.IGESControl import IGESControl_Reader
+from OCP.Message import Message, Message_Gravity
 from OCP.Precision import Precision
 from OCP.STEPControl import STEPControl_AsIs, STEPControl_Reader, STEPControl_Writer
 from OCP.TopAbs import (
@@ -63,6 +63,11 @@ from ..io import merge_coincident
 from ..types import FacetModel, Mesh, area_vector
 
 log = logging.getLogger(__name__)
+
+# OpenCascade prints transfer statistics on stdout by default; only failures matter here
+# (cadquery does the same when it is imported, which this backend no longer needs).
+for _printer in Message.DefaultMessenger_s().Printers():
+    _printer.SetTraceLevel(Message_Gravity.Message_Fail)
 
 #: Default linear deflection as a fraction of the bounding-box diagonal.
 DEFLECTION_FRACTION = 1.0 / 1280.0
@@ -104,7 +109,13 @@ def _compound(shapes: list[TopoDS_Shape]) -> TopoDS_Compound:
     return compound
 
 
-def _workplane_solids(workplane: cq.Workplane) -> TopoDS_Shape:
+def _is_workplane(shape: object) -> bool:
+    """Whether `shape` is a cadquery Workplane, without importing cadquery (2 s) for it."""
+    cadquery = sys.modules.get("cadquery")
+    return cadquery is not None and isinstance(shape, cadquery.Workplane)
+
+
+def _workplane_solids(workplane: Any) -> TopoDS_Shape:
     """Return a compound of every solid a cadquery Workplane holds."""
     solids = []
     for value in workplane.vals():
@@ -129,7 +140,7 @@ def as_topods(shape: object) -> TopoDS_Shape:
     InputError
         For an unsupported type or a null shape.
     """
-    if isinstance(shape, cq.Workplane):
+    if _is_workplane(shape):
         return _workplane_solids(shape)
     wrapped = shape if isinstance(shape, TopoDS_Shape) else getattr(shape, "wrapped", None)
     if not isinstance(wrapped, TopoDS_Shape):
@@ -632,6 +643,8 @@ def _write_brep(shape: TopoDS_Shape, path: Path) -> None:
 
 
 def _write_stl(shape: TopoDS_Shape, path: Path) -> None:
+    import trimesh  # only here: it takes half a second to import
+
     mesh = mesh_of(shape)
     try:
         trimesh.Trimesh(mesh.vertices, mesh.triangles, process=False).export(
