@@ -148,7 +148,6 @@ BAD_FILE_CASES = [
     "nan",
     "raw without shape",
     "corrupt nrrd header",
-    "anisotropic nrrd",
     "oblique nrrd",
     "blank volume",
 ]
@@ -179,10 +178,6 @@ def bad_inputs(tmp: Path) -> dict[str, tuple[Path, str]]:
         "corrupt nrrd header": (
             write_file(tmp / "corrupt.nrrd", NRRD_HEAD + b"sizes 2 2 2\n\n" + bytes(8)),
             "bad NRRD header",
-        ),
-        "anisotropic nrrd": (
-            write_file(tmp / "aniso.nrrd", NRRD_HEAD + b"spacings: 1 1 2.5\n\n" + bytes(8)),
-            "anisotropic volumes are not supported yet",
         ),
         "oblique nrrd": (
             write_file(

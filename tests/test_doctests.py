@@ -13,6 +13,8 @@ MODULES = [
     "facetize.surface",
     "facetize.segment",
     "facetize.io",
+    "facetize.ct",
+    "facetize.egi.model",
 ]
 
 

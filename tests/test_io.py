@@ -673,16 +673,8 @@ NRRD_HEAD = b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n
             NRRD_HEAD + b"space: RAS\nspace directions: (1,0,0) (0,1,0)\n\n" + bytes(8),
             "3 vectors",
         ),
-        (
-            "aniso.nrrd",
-            NRRD_HEAD + b"spacings: 0.5 0.5 1.2\n\n" + bytes(8),
-            "anisotropic volumes are not supported yet",
-        ),
-        (
-            "anisodirs.nrrd",
-            NRRD_HEAD + b"space: RAS\nspace directions: (1,0,0) (0,1,0) (0,0,3)\n\n" + bytes(8),
-            "anisotropic",
-        ),
+        # Anisotropic spacing is resampled now, so a blank one is blank (tests/test_ct.py).
+        ("aniso.nrrd", NRRD_HEAD + b"spacings: 0.5 0.5 1.2\n\n" + bytes(8), "no voxel is set"),
         (
             "oblique.nrrd",
             NRRD_HEAD + b"space: RAS\nspace directions: (0.6,0.8,0) (-0.8,0.6,0) "

@@ -1,4 +1,4 @@
-"""The command line: ``facetize simplify | demo | info | freecad``."""
+"""The command line: ``facetize simplify | egi | demo | info | freecad``."""
 
 from __future__ import annotations
 
@@ -121,6 +121,16 @@ def _parser() -> argparse.ArgumentParser:
         "(parity if the mesh is closed, else winding; default)",
     )
     _volume_arguments(simplify)
+    simplify.add_argument(
+        "--largest",
+        action="store_true",
+        help="volumes: keep only the largest 26-connected component of set voxels",
+    )
+    simplify.add_argument(
+        "--min-volume",
+        metavar="V",
+        help="volumes: remove set components and fill cavities below V (units cubed)",
+    )
     simplify.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
     simplify.add_argument(
         "--picture", metavar="FILE.png", help="render input and result side by side"
@@ -132,8 +142,45 @@ def _parser() -> argparse.ArgumentParser:
         help="memory allowed for the voxel grid (default 2GiB)",
     )
     simplify.add_argument(
+        "--convex",
+        action="store_true",
+        help="write the convex polyhedron with the same EGI (face normals and areas) as "
+        "the planar model instead",
+    )
+    simplify.add_argument(
         "-q", "--quiet", action="store_true", help="no progress bar and no summary"
     )
+
+    egi = commands.add_parser(
+        "egi",
+        help="build the convex polyhedron of given face normals and areas",
+        description="Rebuild the convex polyhedron whose faces have the given outward "
+        "normals and areas (its extended Gaussian image; Minkowski's problem) and write it "
+        "to OUT.",
+    )
+    egi.add_argument(
+        "input",
+        metavar="IN",
+        help='.csv with a header nx,ny,nz,area, or .json: [{"normal": [..], "area": ..}] '
+        'or {"normals": [[..]], "areas": [..]}',
+    )
+    egi.add_argument(
+        "-o", "--output", metavar="OUT", required=True, help="result: .step .stp .brep .stl .obj"
+    )
+    egi.add_argument(
+        "--method",
+        choices=("newton", "convex"),
+        default="newton",
+        help="'newton' (Newton on V^(1/3) with the explicit Hessian; default) or 'convex' "
+        "(L-BFGS-B on the convex formulation, then Newton-Krylov)",
+    )
+    egi.add_argument(
+        "--merge-duplicates",
+        action="store_true",
+        help="sum the areas of rows with the same normal instead of refusing them",
+    )
+    egi.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
+    egi.add_argument("-q", "--quiet", action="store_true", help="no summary")
 
     demo = commands.add_parser(
         "demo",
@@ -193,6 +240,14 @@ def _pitch(text: str | None) -> float | None:
         raise InputError(f"pitch must be a positive finite number, got {text!r}") from None
 
 
+def _min_volume(text: str | None) -> float | None:
+    if text is None:
+        return None
+    from .ct import check_min_volume
+
+    return check_min_volume(text)
+
+
 def _threshold(text: str | None) -> float | None:
     if text is None:
         return None
@@ -223,12 +278,39 @@ def summary_table(report: dict) -> str:
         *_threshold_rows(report),
         *([("fill", report["fill"])] if report.get("fill") else []),
         ("volume error", f"{100 * report['volume_error']:.3f} %"),
-        ("distance bound", f"{report['distance_bound']:.4g} model units"),
+        ("distance bound", _bound(report)),
+        *_ct_rows(report),
         ("valid, closed", f"{report['valid']}, {report['closed']}"),
         ("time", f"{report['total_seconds']:.2f} s"),
     ]
     width = max(len(name) for name, _ in rows)
     return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
+
+
+def _bound(report: dict) -> str:
+    if report.get("distance_bound") is None:
+        return "- (convex proxy)" if report.get("convex") else "-"
+    return f"{report['distance_bound']:.4g} model units"
+
+
+def _ct_rows(report: dict) -> list[tuple[str, str]]:
+    rows = []
+    if report.get("resampling"):
+        spacing = " x ".join(f"{s:g}" for s in report["spacing"])
+        rows.append(("resampled", f"from spacing {spacing} (linear)"))
+    if "cleaning" in report:
+        rows.append(
+            (
+                "cleaned",
+                f"{report['components_removed']} components, {report['speckles_removed']} "
+                f"speckles removed, {report['cavities_filled']} cavities filled",
+            )
+        )
+    if "l1_voxels" in report:
+        rows.append(
+            ("L1 distance", f"{report['l1_voxels']} voxels ({100 * report['l1_fraction']:.3f} %)")
+        )
+    return rows
 
 
 def _threshold_rows(report: dict) -> list[tuple[str, str]]:
@@ -251,6 +333,7 @@ def _simplify(args: argparse.Namespace) -> int:
         resolution = _resolution(args.resolution)
         max_memory = parse_size(args.max_memory)
         volume_options = _volume_options(args)
+        min_volume = _min_volume(args.min_volume)
     except InputError as err:
         raise InputError(f"{args.input}: {err}") from None
     result = simplify(
@@ -261,11 +344,33 @@ def _simplify(args: argparse.Namespace) -> int:
         max_memory=max_memory,
         fill=args.fill,
         progress=not args.quiet,
+        convex=args.convex,
+        largest=args.largest,
+        min_volume=min_volume,
         **volume_options,
     )
     write_result(result, output, report_path=report_path, picture_path=picture_path)
     if not args.quiet:
         print(summary_table(result.report))
+    return 0
+
+
+def _egi(args: argparse.Namespace) -> int:
+    import warnings
+
+    from .egi.cli import egi_result, egi_summary
+    from .export import check_output_path, write_result
+
+    output = check_output_path(args.output)
+    report_path = check_output_path(args.report, (".json",)) if args.report else None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = egi_result(args.input, method=args.method, merge=args.merge_duplicates)
+    for warning in caught:
+        print(f"facetize: warning: {args.input}: {warning.message}", file=sys.stderr)
+    write_result(result, output, report_path=report_path)
+    if not args.quiet:
+        print(egi_summary(result.report))
     return 0
 
 
@@ -304,7 +409,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status (0 ok, 2 bad input)."""
     logging.basicConfig(level=logging.WARNING, format="facetize: %(levelname)s: %(message)s")
     args = _parser().parse_args(argv)
-    handlers = {"simplify": _simplify, "demo": _demo, "info": _info, "freecad": _freecad}
+    handlers = {
+        "simplify": _simplify,
+        "egi": _egi,
+        "demo": _demo,
+        "info": _info,
+        "freecad": _freecad,
+    }
     try:
         return handlers[args.command](args)
     except FacetizeError as err:

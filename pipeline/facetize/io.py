@@ -227,6 +227,14 @@ class Volume:
         ``'file'`` (NRRD ``space origin``) or ``'default'`` (0).
     units : str or None
         The length unit the file names (NRRD ``space units``), if any.
+    spacing : (float, float, float)
+        The file's voxel size along x, y and z (all equal unless it is anisotropic).
+    resampling : dict or None
+        For anisotropic files, how the grey values were resampled onto cubic voxels
+        before thresholding: ``from_spacing``, ``from_shape``, ``to_pitch``,
+        ``to_shape``, ``method`` and the ``level`` the interpolated values are compared
+        with (half-way between the largest value below the threshold and the smallest
+        at or above it: 0.5 for binary volumes); None otherwise.
     """
 
     grid: VoxelGrid
@@ -239,6 +247,13 @@ class Volume:
     origin: np.ndarray
     origin_source: str
     units: str | None = None
+    spacing: tuple[float, float, float] | None = None
+    resampling: dict[str, Any] | None = None
+
+    @property
+    def anisotropic(self) -> bool:
+        """Whether the file's voxels were not cubes (and so were resampled)."""
+        return self.resampling is not None
 
 
 @dataclass(frozen=True)
@@ -249,6 +264,7 @@ class _Stored:
     pitch: float | None = None
     centre: np.ndarray | None = None  # centre of voxel (0, 0, 0)
     units: str | None = None
+    spacing: np.ndarray | None = None  # (3,) voxel size along x, y, z, when anisotropic
 
 
 def _number(value: Any) -> float:
@@ -632,11 +648,12 @@ def _nrrd_directions(header: dict[str, Any], path: Path) -> np.ndarray | None:
 
 def _axis_aligned(
     values: np.ndarray, matrix: np.ndarray, centre: np.ndarray | None, path: Path
-) -> tuple[np.ndarray, float, np.ndarray | None]:
+) -> tuple[np.ndarray, float | None, np.ndarray | None, np.ndarray | None]:
     """Permute and flip `values` so that axis ``i`` runs along +space axis ``i``.
 
-    Returns the reordered values, the (isotropic) pitch and the centre of the new voxel
-    ``(0, 0, 0)`` (None when the file has no origin).
+    Returns the reordered values, the pitch (None for anisotropic voxels), the centre of
+    the new voxel ``(0, 0, 0)`` (None when the file has no origin) and, for anisotropic
+    voxels only, the (3,) voxel size along x, y, z.
     """
     lengths = np.linalg.norm(matrix, axis=1)
     space_axis = np.argmax(np.abs(matrix), axis=1)
@@ -651,12 +668,6 @@ def _axis_aligned(
             f"{path}: oblique space directions {rows}: only volumes whose axes run along "
             "the space axes are supported; resample the volume onto them first"
         )
-    if not np.allclose(lengths, lengths[0], rtol=_ISOTROPY_RTOL, atol=0.0):
-        sizes = " x ".join(f"{length:g}" for length in lengths)
-        raise InputError(
-            f"{path}: anisotropic voxels (spacing {sizes}): facetize does not support "
-            "anisotropic volumes are not supported yet; resample the volume to equal spacing first"
-        )
     order = np.argsort(space_axis)  # order[s] = the array axis that runs along space axis s
     values = values.transpose(order)
     if centre is not None:
@@ -667,7 +678,10 @@ def _axis_aligned(
             values = np.flip(values, axis=axis)
             if centre is not None:
                 centre[axis] += (values.shape[axis] - 1) * step
-    return values, float(lengths.mean()), centre
+    spacing = lengths[order]
+    if np.allclose(spacing, spacing[0], rtol=_ISOTROPY_RTOL, atol=0.0):
+        return values, float(spacing.mean()), centre, None
+    return values, None, centre, spacing
 
 
 def _nrrd_units(header: dict[str, Any], path: Path) -> str | None:
@@ -715,8 +729,8 @@ def _nrrd_values(path: Path) -> _Stored:
         raise InputError(f"{path}: expected numeric voxels, got dtype {values.dtype}")
     if matrix is None:
         return _Stored(values, centre=centre, units=units)
-    values, pitch, centre = _axis_aligned(values, matrix, centre, path)
-    return _Stored(values, pitch=pitch, centre=centre, units=units)
+    values, pitch, centre, spacing = _axis_aligned(values, matrix, centre, path)
+    return _Stored(values, pitch=pitch, centre=centre, units=units, spacing=spacing)
 
 
 # --------------------------------------------------------------------------- any volume
@@ -818,7 +832,9 @@ def open_volume(
     pitch : float, optional
         Voxel size, in the volume's units, for files that do not carry one (``.npy``,
         ``.raw``, NRRD without spacing, ``.vol`` without ``Voxel-Size``); default 1. A
-        pitch that disagrees with the file's own voxel size is refused.
+        pitch that disagrees with the file's own (cubic) voxel size is refused. For an
+        NRRD file with anisotropic voxels (spacings that differ), the edge of the cubic
+        voxels its grey values are resampled onto (default: the smallest spacing).
     raw_shape : str or sequence of int, optional
         ``.raw`` only, and required for it: ``(nx, ny, nz)`` or ``"NX,NY,NZ"``.
     raw_dtype : str or numpy dtype, optional
@@ -831,13 +847,17 @@ def open_volume(
         ``.grid`` and how it was made: threshold and method, pitch and its source, origin.
         The origin is 0 unless an NRRD file gives a ``space origin`` (the centre of its
         first voxel); NRRD axes that run backwards or in another order are flipped and
-        permuted so that the grid's axes run along +x, +y, +z.
+        permuted so that the grid's axes run along +x, +y, +z. Anisotropic voxels are
+        resampled before thresholding (`facetize.ct.resample_isotropic`: trilinear
+        interpolation of the grey values; the threshold is chosen on the file's values and
+        the interpolated values are cut half-way between its two classes, 0.5 for a
+        binary volume); ``.resampling`` says how.
 
     Raises
     ------
     InputError
         For a bad header or byte count, a missing or wrong shape or dtype, an unknown
-        type, anisotropic or oblique NRRD spacing, NaN values, a bad threshold or pitch,
+        type, oblique NRRD spacing, NaN values, a bad threshold or pitch,
         or no voxel inside; the message starts with the path.
     """
     path = check_input_path(path)
@@ -846,17 +866,28 @@ def open_volume(
     values = stored.values
     _check_finite(values, path)
     try:
-        step, pitch_source = _volume_pitch(stored.pitch, pitch, path)
+        if stored.spacing is None:
+            step, pitch_source = _volume_pitch(stored.pitch, pitch, path)
+            spacing = np.full(3, step)
+        else:  # anisotropic: resampled at the pitch asked, else at the smallest spacing
+            spacing = np.asarray(stored.spacing, dtype=np.float64)
+            if pitch is None:
+                step, pitch_source = float(spacing.min()), "file"
+            else:
+                step, pitch_source = check_pitch(pitch), "option"
         occupancy, limit, method = threshold_volume(values, threshold)
     except InputError as error:
         raise named(path, error) from error
     low, high = _number(values.min()), _number(values.max())
     if not occupancy.any():
         raise _nothing_inside(path, limit, method, high)
+    resampling = None
+    if stored.spacing is not None:
+        occupancy, resampling = _resampled(values, occupancy, spacing, step, path)
     if stored.centre is None:
         origin, origin_source = np.zeros(3), "default"
     else:
-        origin, origin_source = stored.centre - step / 2.0, "file"
+        origin, origin_source = stored.centre - spacing / 2.0, "file"
     grid = _grid(np.asarray(occupancy, dtype=bool), step, origin, path)
     nx, ny, nz = values.shape
     return Volume(
@@ -870,7 +901,48 @@ def open_volume(
         origin=origin,
         origin_source=origin_source,
         units=stored.units,
+        spacing=(float(spacing[0]), float(spacing[1]), float(spacing[2])),
+        resampling=resampling,
     )
+
+
+def _resampled(
+    values: np.ndarray,
+    occupancy: np.ndarray,
+    spacing: np.ndarray,
+    pitch: float,
+    path: Path,
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """Resample anisotropic grey values onto cubes of edge `pitch`, then threshold them.
+
+    The interpolated values are cut half-way between the two classes the threshold made
+    (the largest value outside and the smallest inside: 0.5 for a 0/1 mask), so every
+    old voxel centre keeps its class and a boundary falls half-way between old centres.
+    """
+    from .ct import RESAMPLING, resample_isotropic
+
+    try:
+        resampled = resample_isotropic(values, spacing, pitch)
+    except InputError as error:
+        raise named(path, error) from error
+    inside = float(values[occupancy].min())
+    level = (float(values[~occupancy].max()) + inside) / 2.0 if not occupancy.all() else inside
+    occupancy = resampled >= level
+    log.debug("%s: resampled %s voxels onto %s", path, values.shape, resampled.shape)
+    if not occupancy.any():
+        raise InputError(
+            f"{path}: no voxel is set after resampling the anisotropic voxels "
+            f"({' x '.join(f'{s:g}' for s in spacing)}) to a pitch of {pitch:g}; "
+            "give a finer pitch"
+        )
+    return occupancy, {
+        "from_spacing": [float(s) for s in spacing],
+        "from_shape": [int(n) for n in values.shape],
+        "to_pitch": float(pitch),
+        "to_shape": [int(n) for n in resampled.shape],
+        "method": RESAMPLING,
+        "level": level,
+    }
 
 
 def read_volume(
@@ -1037,11 +1109,20 @@ def _describe_volume(path: Path, **options: Any) -> dict[str, Any]:
         "origin": volume.origin.tolist(),
         "origin_source": volume.origin_source,
         "units": volume.units or "mm (assumed)",
+        "spacing": list(volume.spacing) if volume.spacing else [grid.pitch] * 3,
+        "anisotropic": volume.anisotropic,
+        **({} if volume.resampling is None else {"resampled": _resampled_text(volume)}),
         "grid_shape": list(grid.shape),
         "voxels": grid.count(),
         "volume": grid.volume(),
         "closed": True,
     }
+
+
+def _resampled_text(volume: Volume) -> str:
+    resampling = volume.resampling or {}
+    sizes = " x ".join(map(str, resampling["to_shape"]))
+    return f"{sizes} voxels of {resampling['to_pitch']:g}, {resampling['method']}"
 
 
 def describe(

@@ -85,6 +85,8 @@ class _VolumeOptions:
     threshold: float | None = None
     raw_shape: str | Sequence[int] | None = None
     raw_dtype: str | np.dtype | None = None
+    largest: bool = False
+    min_volume: float | None = None
 
 
 def _read_source(source: Source, pitch: float | None, options: _VolumeOptions) -> tuple[str, Any]:
@@ -142,6 +144,9 @@ def simplify(
     raw_dtype: str | np.dtype | None = None,
     fill: str = "auto",
     progress: bool = True,
+    convex: bool = False,
+    largest: bool = False,
+    min_volume: float | None = None,
 ) -> Result:
     """Turn a solid into a planar solid: voxelise, segment into digital planes, rebuild.
 
@@ -174,6 +179,18 @@ def simplify(
         parity for closed meshes and the generalised winding number otherwise.
     progress : bool, default True
         Show a progress bar on stderr (only when stderr is a terminal).
+    convex : bool, default False
+        Replace the planar model by the convex polyhedron with the same EGI (its faces'
+        normals and areas, parallel faces merged; `facetize.egi.convex_proxy`), placed on
+        its centroid. The report's ``convex`` then says how the reconstruction went, and
+        ``distance_bound`` is null (the bound holds for the planar model only).
+    largest : bool, default False
+        Voxel input only: keep the largest 26-connected component of set voxels
+        (`facetize.ct.clean_occupancy`); the report counts the ``components_removed``.
+    min_volume : float, optional
+        Voxel input only: remove set components (26-connected) and fill cavities
+        (6-connected) whose volume is below this, in model units cubed; the report
+        counts ``speckles_removed`` and ``cavities_filled``.
 
     Returns
     -------
@@ -188,10 +205,10 @@ def simplify(
         The grid would exceed `max_memory`, or too many planes for the facet stage.
     """
     name = _name_of(source)
-    options = _VolumeOptions(threshold, raw_shape, raw_dtype)
+    options = _VolumeOptions(threshold, raw_shape, raw_dtype, bool(largest), min_volume)
     try:
         return _simplify(
-            source, name, pitch, resolution, thickness, max_memory, options, fill, progress
+            source, name, pitch, resolution, thickness, max_memory, options, fill, progress, convex
         )
     except FacetizeError as err:
         raise named(name, err) from err
@@ -207,6 +224,7 @@ def _simplify(
     options: _VolumeOptions,
     fill: str,
     progress: bool,
+    convex: bool = False,
 ) -> Result:
     from .backends import ocp
 
@@ -214,10 +232,14 @@ def _simplify(
     timer = _Timer(StageProgress(enabled=progress))
     mesh: Mesh | None = None
     faces_in: int | None = None
-    made: dict[str, Any] = {"threshold": None, "threshold_method": None, "fill": None}
+    made: dict[str, Any] = {"threshold": None, "threshold_method": None, "fill": None, "ct": {}}
     with timer.progress:
         with timer.stage("load"):
             kind, value = _read_source(source, pitch, options)
+        if kind in ("mesh", "shape"):
+            from .ct import reject_cleaning
+
+            reject_cleaning(name, options.largest, options.min_volume)
         if kind in ("grid", "volume"):
             if fill != "auto":
                 raise InputError("fill applies to meshes and B-reps, not to voxel input")
@@ -258,6 +280,24 @@ def _simplify(
                     max_memory=max_memory,
                     fill=made["fill"],
                 )
+        if kind == "volume":
+            from .ct import volume_keys
+
+            made["ct"].update(volume_keys(value))
+        if options.largest or options.min_volume is not None:
+            from .ct import clean_grid
+
+            with timer.stage("clean"):
+                grid, cleaning = clean_grid(
+                    grid, largest=options.largest, min_volume=options.min_volume
+                )
+            made["ct"]["cleaning"] = cleaning
+            made["ct"].update(
+                speckles_removed=cleaning["speckles_removed"],
+                cavities_filled=cleaning["cavities_filled"],
+                components_removed=cleaning["components_removed"],
+            )
+            volume_in = grid.volume()
         with timer.stage("surfels"):
             surface = surfels(grid)
         if len(surface) == 0:
@@ -266,12 +306,26 @@ def _simplify(
             segmentation = segment_planes(surface, thickness=thickness)
         with timer.stage("facets"):
             facets = build_facets(segmentation)
+        if convex:
+            from .egi import convex_proxy
+
+            with timer.stage("convex"):
+                facets = convex_proxy(facets)
         with timer.stage("brep"):
             shape = ocp.to_shape(facets)
             info_out = ocp.shape_report(shape)
+        if kind == "volume":
+            from .ct import l1_distance
+
+            with timer.stage("l1"):
+                made["ct"].update(l1_distance(value.grid, shape))
     report = _report(
         name, grid, segmentation, facets, info_out, volume_in, faces_in, timer.seconds, made
     )
+    if made["ct"]:
+        from .ct import insert_keys
+
+        report = insert_keys(report, made["ct"], before="valid")
     return Result(facets, shape, report, mesh, segmentation)
 
 
@@ -307,7 +361,11 @@ def _report(
     timings: dict[str, float],
     made: dict[str, Any],
 ) -> dict:
-    bound, checked = distance_bound(segmentation, facets)
+    reconstruction = getattr(facets, "reconstruction", None)
+    if reconstruction is None:
+        bound, checked = distance_bound(segmentation, facets)
+    else:
+        bound, checked = None, None
     volume_out = float(info_out["volume"])
     return {
         "input": name,
@@ -329,6 +387,7 @@ def _report(
         "distance_bound": bound,
         "distance_checked": checked,
         "thickness": f"{segmentation.thickness[0]}/{segmentation.thickness[1]}",
+        **({} if reconstruction is None else {"convex": reconstruction.to_dict()}),
         "valid": bool(info_out["valid"]),
         "closed": bool(info_out["closed"]),
         "timings": timings,
