@@ -204,8 +204,15 @@ def test_workbench_activates_with_its_toolbar_and_menu(session: dict) -> None:
         "Facetize_VoxelPreview",
         "Facetize_ExportStep",
         "Facetize_ToggleSegments",
+        "Facetize_PolyhedronFromEgi",
     ]
-    texts = ["Facetize", "Voxel preview", "Export simplified STEP", "Show segments"]
+    texts = [
+        "Facetize",
+        "Voxel preview",
+        "Export simplified STEP",
+        "Show segments",
+        "Polyhedron from EGI",
+    ]
     assert session["toolbar"] == texts
     assert session["menu"] == texts
 

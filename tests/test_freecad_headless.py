@@ -682,3 +682,58 @@ def test_cavities_and_bodies_match_the_ocp_backend(
         assert got["valid"] and (got["solids"], got["shells"]) == (solids, shells), got
         assert got["faces"] == report["faces"] == 6 * shells
         assert got["volume"] == pytest.approx(report["volume"], rel=1e-9)
+
+
+# --------------------------------------------------------------------------- EGI
+
+EGI_SCENARIO = """
+import os
+
+def main():
+    from facetize_workbench import make_polyhedron_from_egi
+
+    doc = App.newDocument("egi")
+    table = os.path.join(os.getcwd(), "box.csv")
+    with open(table, "w") as handle:
+        handle.write("nx,ny,nz,area\\n")
+        for row in ["1,0,0,12", "-1,0,0,12", "0,1,0,8", "0,-1,0,8", "0,0,1,6", "0,0,-1,6"]:
+            handle.write(row + "\\n")
+    box = make_polyhedron_from_egi(table, doc=doc)
+    shape = box.Shape
+    out["box"] = {
+        "valid": shape.isValid(),
+        "faces": len(shape.Faces),
+        "volume": shape.Volume,
+        "lengths": sorted(
+            [shape.BoundBox.XLength, shape.BoundBox.YLength, shape.BoundBox.ZLength]
+        ),
+        "face_count": box.FaceCount,
+        "vanished": box.VanishedFaces,
+        "label": box.Label,
+    }
+    octahedron = [(sx, sy, sz) for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    made = make_polyhedron_from_egi((octahedron, [1.0] * 8), doc=doc)
+    out["octahedron"] = {"faces": len(made.Shape.Faces), "vertices": len(made.Shape.Vertexes)}
+    before = len(doc.Objects)
+    bad = os.path.join(os.getcwd(), "bad.csv")
+    with open(bad, "w") as handle:
+        handle.write("nx,ny,nz,area\\n1,0,0,1\\n0,1,0,1\\n")
+    out["bad"] = error_of(make_polyhedron_from_egi, bad, doc=doc)
+    out["half_space"] = error_of(
+        make_polyhedron_from_egi, ([(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1)], [1] * 4), doc=doc
+    )
+    out["unchanged"] = len(doc.Objects) == before
+"""
+
+
+def test_polyhedron_from_egi(freecad_home: Path, tmp_path_factory: pytest.TempPathFactory) -> None:
+    out = run_script(EGI_SCENARIO, freecad_home, tmp_path_factory.mktemp("egi"), name="egi")
+    box = out["box"]
+    assert box["valid"] and box["faces"] == box["face_count"] == 6 and box["vanished"] == "none"
+    assert box["volume"] == pytest.approx(24.0, rel=1e-9)
+    assert box["lengths"] == pytest.approx([2.0, 3.0, 4.0], rel=1e-9)
+    assert box["label"] == "box polyhedron"
+    assert out["octahedron"] == {"faces": 8, "vertices": 6}
+    assert out["bad"][0] == "InputError" and "bad.csv" in out["bad"][1]
+    assert out["half_space"][0] == "InputError" and "half-space" in out["half_space"][1]
+    assert out["unchanged"]

@@ -10,6 +10,7 @@ For the Python console, macros and ``freecadcmd`` (no GUI needed)::
   ``Part::FeaturePython`` result per source (see `api.make_facetized`).
 - `make_voxel_preview(source, resolution=None, pitch=None)`: the voxel surface as a Mesh.
 - `export_step(results, path)`: results to one STEP file.
+- `make_polyhedron_from_egi(path_or_normals_and_areas)`: the convex polyhedron of an EGI.
 - `Cancelled`: raised when a run is stopped (the document is then unchanged).
 
 The names load on first use, so FreeCAD starts without loading the pipeline.
@@ -25,6 +26,7 @@ _API = {
     "make_facetized": "api",
     "make_voxel_preview": "api",
     "export_step": "api",
+    "make_polyhedron_from_egi": "egi",
     "results_in": "api",
     "Cancelled": "progress",
     "is_facetized": "feature",

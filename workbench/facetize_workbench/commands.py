@@ -1,4 +1,4 @@
-"""The workbench's commands: Facetize, Voxel preview, Export simplified STEP, segments."""
+"""The workbench's commands: Facetize, Voxel preview, Export STEP, segments, EGI."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ COMMANDS = (
     "Facetize_VoxelPreview",
     "Facetize_ExportStep",
     "Facetize_ToggleSegments",
+    "Facetize_PolyhedronFromEgi",
 )
 
 
@@ -159,12 +160,55 @@ class ToggleSegmentsCommand(_Command):
             obj.ViewObject.ShowSegments = show
 
 
+class PolyhedronFromEgiCommand(_Command):
+    """Build the convex polyhedron of a table of face normals and areas (CSV or JSON)."""
+
+    def GetResources(self) -> dict[str, str]:  # noqa: N802 (FreeCAD's API)
+        """Return the icon, menu text and tooltip."""
+        return {
+            "Pixmap": icon("egi.svg"),
+            "MenuText": "Polyhedron from EGI",
+            "ToolTip": "Rebuild the convex polyhedron whose faces have the normals and areas "
+            "of a CSV (nx, ny, nz, area) or JSON file (Minkowski's problem)",
+        }
+
+    def IsActive(self) -> bool:  # noqa: N802 (FreeCAD's API)
+        """Stay active without a document: one is made when none is open."""
+        return True
+
+    def Activated(self) -> None:  # noqa: N802 (FreeCAD's API)
+        """Ask for the file and add the polyhedron."""
+        from .egi import make_polyhedron_from_egi
+
+        _, qtgui = gui.qt()
+        path, _ = qtgui.QFileDialog.getOpenFileName(
+            Gui.getMainWindow(),
+            "Polyhedron from EGI",
+            "",
+            "EGI tables (*.csv *.json)",
+        )
+        if not path:
+            return
+        try:
+            obj = make_polyhedron_from_egi(path)
+        except FacetizeError as error:
+            gui.show_error("Polyhedron from EGI", str(error))
+            return
+        gui.show_message(f"{obj.Label}: {obj.FaceCount} faces, volume {obj.Volume:.6g}")
+
+
 def register() -> None:
     """Add the commands to FreeCAD (once)."""
     known = set(Gui.listCommands())
     for name, command in zip(
         COMMANDS,
-        (FacetizeCommand(), VoxelPreviewCommand(), ExportStepCommand(), ToggleSegmentsCommand()),
+        (
+            FacetizeCommand(),
+            VoxelPreviewCommand(),
+            ExportStepCommand(),
+            ToggleSegmentsCommand(),
+            PolyhedronFromEgiCommand(),
+        ),
     ):
         if name not in known:
             Gui.addCommand(name, command)
