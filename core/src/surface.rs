@@ -11,6 +11,7 @@
 //! Voxels sharing only a vertex stay apart.
 
 use crate::grid::VoxelGrid;
+use crate::voxel::ColumnRuns;
 use rayon::prelude::*;
 
 /// Direction of a surfel: the unit step from its inner (set) voxel to its outer voxel.
@@ -66,8 +67,7 @@ fn step(v: [i64; 3], dir: u8) -> [i64; 3] {
 
 /// Sort key of a surfel: linear voxel index (x fastest) times 6 plus direction. Surfels
 /// are enumerated in increasing key order, so a binary search finds any of them.
-fn key(grid: &VoxelGrid, v: [i64; 3], dir: u8) -> u64 {
-    let [nx, ny, _] = grid.shape;
+fn key([nx, ny]: [usize; 2], v: [i64; 3], dir: u8) -> u64 {
     let linear = v[0] as u64 + nx as u64 * (v[1] as u64 + ny as u64 * v[2] as u64);
     linear * 6 + dir as u64
 }
@@ -166,57 +166,123 @@ pub fn surfels(grid: &VoxelGrid) -> Surfels {
         .map(|k| layer_surfels(grid, k))
         .collect();
     let mut out = Surfels::default();
-    let total = layers.iter().map(|l| l.0.len()).sum();
-    out.voxel.reserve_exact(total);
-    out.dir.reserve_exact(total);
     for (voxel, dir) in layers {
         out.voxel.extend(voxel);
         out.dir.extend(dir);
     }
-    let keys: Vec<u64> = out
-        .voxel
-        .par_iter()
-        .zip(&out.dir)
-        .map(|(v, &d)| key(grid, v.map(|c| c as i64), d))
-        .collect();
-    // Surfels are sorted by row (y, z) first: index the rows, and search only the few
-    // surfels of the row a neighbour lies in.
-    let [_, ny, nz] = grid.shape;
-    let mut row_start = vec![0usize; ny * nz + 1];
-    for v in &out.voxel {
-        row_start[v[1] as usize + ny * v[2] as usize + 1] += 1;
+    let index = SurfelIndex::new(&out, grid.shape);
+    out.neighbours = index.neighbours(&out, 0..out.len(), |v| grid.get(v[0], v[1], v[2]));
+    out
+}
+
+/// The surfels of the grid that `runs` describe, computed slab by slab of `slab` z-layers
+/// without ever holding the whole grid: the same result as `surfels(&runs.grid())`.
+/// Memory: the runs (they grow with the surface), one slab plus a halo layer on each
+/// side, and the surfels. Two passes over the slabs: the surfels, then their adjacency
+/// (a neighbour is at most one layer away).
+pub fn surfels_by_slabs(runs: &ColumnRuns, slab: usize) -> Surfels {
+    let [_, _, nz] = runs.shape();
+    let slab = slab.max(1);
+    let with_halo = |k0: usize, k1: usize| {
+        let lo = k0.saturating_sub(1);
+        (lo, runs.slab(lo, (k1 + 1).min(nz)))
+    };
+    let mut out = Surfels::default();
+    let mut starts = Vec::new();
+    for k0 in (0..nz).step_by(slab) {
+        let k1 = (k0 + slab).min(nz);
+        let (lo, grid) = with_halo(k0, k1);
+        starts.push(out.len());
+        let layers: Vec<(Vec<[i32; 3]>, Vec<u8>)> = (k0..k1)
+            .into_par_iter()
+            .map(|k| layer_surfels(&grid, k - lo))
+            .collect();
+        for (voxel, dir) in layers {
+            out.voxel
+                .extend(voxel.into_iter().map(|v| [v[0], v[1], v[2] + lo as i32]));
+            out.dir.extend(dir);
+        }
     }
-    for r in 0..ny * nz {
-        row_start[r + 1] += row_start[r];
+    starts.push(out.len());
+    let index = SurfelIndex::new(&out, runs.shape());
+    let mut neighbours = Vec::with_capacity(out.len());
+    for (n, k0) in (0..nz).step_by(slab).enumerate() {
+        let (lo, grid) = with_halo(k0, (k0 + slab).min(nz));
+        let local = |v: [i64; 3]| grid.get(v[0], v[1], v[2] - lo as i64);
+        neighbours.extend(index.neighbours(&out, starts[n]..starts[n + 1], local));
     }
-    let find = |v: [i64; 3], dir: u8| -> u32 {
+    out.neighbours = neighbours;
+    out
+}
+
+/// Where each surfel is in the sorted list: its key, and the start of each row (y, z),
+/// so that a neighbour is searched among the few surfels of its own row.
+struct SurfelIndex {
+    shape: [usize; 3],
+    keys: Vec<u64>,
+    row_start: Vec<usize>,
+}
+
+impl SurfelIndex {
+    fn new(s: &Surfels, shape: [usize; 3]) -> Self {
+        let [nx, ny, nz] = shape;
+        let keys = s
+            .voxel
+            .par_iter()
+            .zip(&s.dir)
+            .map(|(v, &d)| key([nx, ny], v.map(|c| c as i64), d))
+            .collect();
+        let mut row_start = vec![0usize; ny * nz + 1];
+        for v in &s.voxel {
+            row_start[v[1] as usize + ny * v[2] as usize + 1] += 1;
+        }
+        for r in 0..ny * nz {
+            row_start[r + 1] += row_start[r];
+        }
+        SurfelIndex {
+            shape,
+            keys,
+            row_start,
+        }
+    }
+
+    fn find(&self, v: [i64; 3], dir: u8) -> u32 {
+        let [nx, ny, _] = self.shape;
         let row = v[1] as usize + ny * v[2] as usize;
-        let (lo, hi) = (row_start[row], row_start[row + 1]);
-        let at = keys[lo..hi]
-            .binary_search(&key(grid, v, dir))
+        let (lo, hi) = (self.row_start[row], self.row_start[row + 1]);
+        let at = self.keys[lo..hi]
+            .binary_search(&key([nx, ny], v, dir))
             .expect("bel adjacency points at an existing surfel");
         (lo + at) as u32
-    };
-    out.neighbours = out
-        .voxel
-        .par_iter()
-        .zip(&out.dir)
-        .map(|(v, &d)| {
-            let v = v.map(|c| c as i64);
-            tangents(d).map(|t| {
-                let concave = step(step(v, t), d);
-                let flat = step(v, t);
-                if grid.get(concave[0], concave[1], concave[2]) {
-                    find(concave, opposite(t))
-                } else if grid.get(flat[0], flat[1], flat[2]) {
-                    find(flat, d)
-                } else {
-                    find(v, t)
-                }
+    }
+
+    /// The four neighbours of the surfels `range` of `s` (see the module documentation
+    /// for the rule), reading the grid through `set` (whether a voxel is set).
+    fn neighbours(
+        &self,
+        s: &Surfels,
+        range: std::ops::Range<usize>,
+        set: impl Fn([i64; 3]) -> bool + Sync,
+    ) -> Vec<[u32; 4]> {
+        s.voxel[range.clone()]
+            .par_iter()
+            .zip(&s.dir[range])
+            .map(|(v, &d)| {
+                let v = v.map(|c| c as i64);
+                tangents(d).map(|t| {
+                    let concave = step(step(v, t), d);
+                    let flat = step(v, t);
+                    if set(concave) {
+                        self.find(concave, opposite(t))
+                    } else if set(flat) {
+                        self.find(flat, d)
+                    } else {
+                        self.find(v, t)
+                    }
+                })
             })
-        })
-        .collect();
-    out
+            .collect()
+    }
 }
 
 #[cfg(test)]

@@ -1285,6 +1285,11 @@ mod tests {
                 }
             }
         }
+        // A consumer that never holds the grid: surfels slab by slab are the surfels.
+        let whole = crate::surface::surfels(&full);
+        for layers in [1, 3, 7, 66, 100] {
+            assert_eq!(crate::surface::surfels_by_slabs(&runs, layers), whole);
+        }
         // The same grid with one thread: no dependence on the scheduling.
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
