@@ -38,6 +38,8 @@ from .polytope import SupportPolytope, facet_model, support_polytope
 
 Method = Literal["newton", "convex"]
 METHODS = ("newton", "convex")
+#: Halvings of a Newton step tried before a step that loses faces is accepted anyway.
+KEEP_FACES_HALVINGS = 6
 
 
 @dataclass(frozen=True)
@@ -283,11 +285,15 @@ def _line_search(polytope: SupportPolytope, direction: np.ndarray) -> tuple[Supp
     value = polytope.volume ** (1.0 / 3.0)
     tiny = np.linalg.norm(direction) <= 1e-6 * np.linalg.norm(support) or slope <= 0
     built = 0
-    for _ in range(60):
+    faces = int(polytope.present.sum())
+    for halving in range(60):
         candidate = support_polytope(normals, support + step * direction)
         built += 1
         gain = candidate.volume ** (1.0 / 3.0) - value
-        if tiny or gain >= 1e-4 * step * slope:
+        # A step that makes present faces vanish is shortened first (a barrier on the
+        # faces: otherwise Newton oscillates between face sets with tiny steps).
+        keeps = int(candidate.present.sum()) >= faces or halving >= KEEP_FACES_HALVINGS
+        if tiny or (keeps and gain >= 1e-4 * step * slope):
             return candidate, built
         step /= 2.0
     return candidate, built
