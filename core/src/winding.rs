@@ -929,7 +929,9 @@ mod tests {
     use crate::testing::Rng;
     use crate::voxel::voxelise;
 
-    type Mesh = (Vec<[f64; 3]>, Vec<[u32; 3]>);
+    use crate::testing::meshes::{
+        flipped, merge, rotation, surface_distance, transformed, uv_sphere, winding_number, Mesh,
+    };
 
     // ---------- mesh builders ----------
 
@@ -954,38 +956,6 @@ mod tests {
         (v, t)
     }
 
-    /// UV sphere: `2 * stacks * slices - 2 * slices` outward triangles.
-    fn uv_sphere(c: V3, r: f64, stacks: usize, slices: usize) -> Mesh {
-        let mut v = vec![[c[0], c[1], c[2] + r]];
-        for s in 1..stacks {
-            let th = PI * s as f64 / stacks as f64;
-            for l in 0..slices {
-                let ph = 2.0 * PI * l as f64 / slices as f64;
-                v.push([
-                    c[0] + r * th.sin() * ph.cos(),
-                    c[1] + r * th.sin() * ph.sin(),
-                    c[2] + r * th.cos(),
-                ]);
-            }
-        }
-        v.push([c[0], c[1], c[2] - r]);
-        let ring = |s: usize, l: usize| (1 + (s - 1) * slices + l % slices) as u32;
-        let bottom = v.len() as u32 - 1;
-        let mut t = Vec::new();
-        for l in 0..slices {
-            t.push([0, ring(1, l), ring(1, l + 1)]);
-            t.push([bottom, ring(stacks - 1, l + 1), ring(stacks - 1, l)]);
-        }
-        for s in 1..stacks - 1 {
-            for l in 0..slices {
-                t.push([ring(s, l), ring(s + 1, l), ring(s + 1, l + 1)]);
-                t.push([ring(s, l), ring(s + 1, l + 1), ring(s, l + 1)]);
-            }
-        }
-        (v, t)
-    }
-
-    /// An L-shaped prism over `z0..z1` (not convex), closed and outward.
     fn l_prism(z0: f64, z1: f64) -> Mesh {
         let poly = [
             [0.0, 0.0],
@@ -1010,39 +980,6 @@ mod tests {
             t.push([p, q + m, p + m]);
         }
         (v, t)
-    }
-
-    fn merge(meshes: &[Mesh]) -> Mesh {
-        let (mut v, mut t) = (Vec::new(), Vec::new());
-        for (mv, mt) in meshes {
-            let base = v.len() as u32;
-            v.extend_from_slice(mv);
-            t.extend(mt.iter().map(|x| x.map(|i| i + base)));
-        }
-        (v, t)
-    }
-
-    fn flipped((v, t): Mesh) -> Mesh {
-        (v, t.into_iter().map(|[a, b, c]| [a, c, b]).collect())
-    }
-
-    fn transformed((v, t): Mesh, rot: [[f64; 3]; 3], shift: V3) -> Mesh {
-        let v = v
-            .iter()
-            .map(|p| [0, 1, 2].map(|r| dot(rot[r], *p) + shift[r]))
-            .collect();
-        (v, t)
-    }
-
-    fn rotation(axis: V3, angle: f64) -> [[f64; 3]; 3] {
-        let [x, y, z] = axis.map(|a| a / norm(axis));
-        let (s, c) = angle.sin_cos();
-        let t = 1.0 - c;
-        [
-            [t * x * x + c, t * x * y - s * z, t * x * z + s * y],
-            [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
-            [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
-        ]
     }
 
     /// The mesh without the triangles `holes`.
@@ -1080,64 +1017,6 @@ mod tests {
     }
 
     // ---------- independent oracle ----------
-
-    /// Direct generalised winding number (sum of Van Oosterom-Strackee solid angles).
-    fn brute_winding((v, t): &Mesh, p: V3) -> f64 {
-        let mut total = 0.0;
-        for tri in t {
-            let [a, b, c] = tri.map(|x| sub(v[x as usize], p));
-            let (la, lb, lc) = (norm(a), norm(b), norm(c));
-            let num = dot(a, cross(b, c));
-            let den = la * lb * lc + dot(a, b) * lc + dot(b, c) * la + dot(c, a) * lb;
-            total += 2.0 * num.atan2(den);
-        }
-        total / (4.0 * PI)
-    }
-
-    /// Distance from `p` to triangle `abc` (Ericson's closest point).
-    fn tri_distance(p: V3, a: V3, b: V3, c: V3) -> f64 {
-        let (ab, ac, ap) = (sub(b, a), sub(c, a), sub(p, a));
-        let at = |s: f64, t: f64| [0, 1, 2].map(|i| a[i] + s * ab[i] + t * ac[i]);
-        let dist = |q: V3| norm(sub(p, q));
-        let (d1, d2) = (dot(ab, ap), dot(ac, ap));
-        if d1 <= 0.0 && d2 <= 0.0 {
-            return dist(a);
-        }
-        let bp = sub(p, b);
-        let (d3, d4) = (dot(ab, bp), dot(ac, bp));
-        if d3 >= 0.0 && d4 <= d3 {
-            return dist(b);
-        }
-        let vc = d1 * d4 - d3 * d2;
-        if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-            return dist(at(d1 / (d1 - d3), 0.0));
-        }
-        let cp = sub(p, c);
-        let (d5, d6) = (dot(ab, cp), dot(ac, cp));
-        if d6 >= 0.0 && d5 <= d6 {
-            return dist(c);
-        }
-        let vb = d5 * d2 - d1 * d6;
-        if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-            return dist(at(0.0, d2 / (d2 - d6)));
-        }
-        let va = d3 * d6 - d5 * d4;
-        if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-            let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-            return dist([0, 1, 2].map(|i| b[i] + w * (c[i] - b[i])));
-        }
-        let den = 1.0 / (va + vb + vc);
-        dist(at(vb * den, vc * den))
-    }
-
-    fn surface_distance((v, t): &Mesh, p: V3) -> f64 {
-        t.iter()
-            .map(|x| {
-                let [a, b, c] = x.map(|i| v[i as usize]);
-                tri_distance(p, a, b, c)
-            })
-            .fold(f64::INFINITY, f64::min)
-    }
 
     /// Every voxel index and centre of a grid, x fastest.
     fn centres(origin: V3, pitch: f64, shape: [usize; 3]) -> Vec<([usize; 3], V3)> {
@@ -1251,7 +1130,7 @@ mod tests {
             assert_eq!(get(&got, idx), ia || ib, "{idx:?}");
             if ia && ib {
                 overlap += 1;
-                assert!((brute_winding(&both, c) - 2.0).abs() < 1e-9);
+                assert!((winding_number(&both, c) - 2.0).abs() < 1e-9);
             }
         }
         assert!(overlap > 100, "{overlap}");
@@ -1364,7 +1243,7 @@ mod tests {
             let grid = voxelise_winding(&mesh.0, &mesh.1, origin, pitch, shape).unwrap();
             let (mut compared, mut set) = (0, 0);
             for (idx, c) in centres(origin, pitch, shape) {
-                let w = brute_winding(mesh, c);
+                let w = winding_number(mesh, c);
                 if (w - 0.5).abs() < 1e-6 || surface_distance(mesh, c) < 1e-9 {
                     continue;
                 }
@@ -1393,7 +1272,7 @@ mod tests {
             let shape = [24, 25, 7];
             let grid = voxelise_winding(&cap.0, &cap.1, origin, pitch, shape).unwrap();
             for (idx, c) in centres(origin, pitch, shape) {
-                let w = brute_winding(&cap, c);
+                let w = winding_number(&cap, c);
                 if (w - 0.5).abs() < 1e-6 || surface_distance(&cap, c) < 1e-9 {
                     continue;
                 }
@@ -1418,7 +1297,7 @@ mod tests {
         let grid = voxelise_winding(&open_box.0, &open_box.1, origin, pitch, shape).unwrap();
         let (mut near, mut set) = (0, 0);
         for (idx, c) in centres(origin, pitch, shape) {
-            let w = brute_winding(&open_box, c);
+            let w = winding_number(&open_box, c);
             if (w - 0.5).abs() < 1e-6 {
                 continue;
             }
@@ -1447,7 +1326,7 @@ mod tests {
             tested += 1;
             let exact = field.winding_direct(p);
             if tested % 100 == 0 {
-                assert!((exact - brute_winding(&mesh, p)).abs() < 1e-9);
+                assert!((exact - winding_number(&mesh, p)).abs() < 1e-9);
             }
             for (s, beta) in STAGES.into_iter().chain([16.0]).enumerate() {
                 let (w, est) = field.winding(p, beta);
@@ -1658,7 +1537,7 @@ mod tests {
         println!("open sphere vs closed sphere at 256^3: {differ} voxels differ");
         for (idx, c) in centres(origin, pitch, [256; 3]) {
             if get(&closed, idx) != get(&holed, idx) {
-                let w = brute_winding(&open, c);
+                let w = winding_number(&open, c);
                 println!("  {idx:?}: direct w = {w:.6}");
                 assert_eq!(get(&holed, idx), w >= 0.5);
             }
