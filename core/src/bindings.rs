@@ -72,6 +72,26 @@ fn to_array2<'py, const N: usize, T: Copy + numpy::Element>(
         .into_pyarray(py)
 }
 
+/// The signature both voxelisers share (`voxel::voxelise`, `winding::voxelise_winding`).
+type Voxeliser =
+    fn(&[[f64; 3]], &[[u32; 3]], [f64; 3], f64, [usize; 3]) -> crate::error::CoreResult<VoxelGrid>;
+
+/// Run `voxeliser` on numpy arrays without the GIL; its grid's words as a numpy array.
+fn voxelise_with<'py>(
+    py: Python<'py>,
+    voxeliser: Voxeliser,
+    vertices: PyReadonlyArray2<'py, f64>,
+    triangles: PyReadonlyArray2<'py, u32>,
+    origin: [f64; 3],
+    pitch: f64,
+    shape: [usize; 3],
+) -> PyResult<Bound<'py, PyArray1<u64>>> {
+    let vertices = rows::<3, f64>(&vertices)?;
+    let triangles = rows::<3, u32>(&triangles)?;
+    let grid = py.detach(|| voxeliser(&vertices, &triangles, origin, pitch, shape))?;
+    Ok(Array1::from_vec(grid.into_words()).into_pyarray(py))
+}
+
 /// voxelise(vertices, triangles, origin, pitch, shape) -> occupancy words (bit-packed,
 /// x fastest: voxel n is bit n % 64 of word n / 64).
 #[pyfunction]
@@ -83,10 +103,8 @@ fn voxelise<'py>(
     pitch: f64,
     shape: [usize; 3],
 ) -> PyResult<Bound<'py, PyArray1<u64>>> {
-    let vertices = rows::<3, f64>(&vertices)?;
-    let triangles = rows::<3, u32>(&triangles)?;
-    let grid = py.detach(|| crate::voxel::voxelise(&vertices, &triangles, origin, pitch, shape))?;
-    Ok(Array1::from_vec(grid.into_words()).into_pyarray(py))
+    let voxeliser: Voxeliser = crate::voxel::voxelise;
+    voxelise_with(py, voxeliser, vertices, triangles, origin, pitch, shape)
 }
 
 /// voxelise_winding(vertices, triangles, origin, pitch, shape) -> occupancy words, by
@@ -100,11 +118,8 @@ fn voxelise_winding<'py>(
     pitch: f64,
     shape: [usize; 3],
 ) -> PyResult<Bound<'py, PyArray1<u64>>> {
-    let vertices = rows::<3, f64>(&vertices)?;
-    let triangles = rows::<3, u32>(&triangles)?;
-    let grid = py
-        .detach(|| crate::winding::voxelise_winding(&vertices, &triangles, origin, pitch, shape))?;
-    Ok(Array1::from_vec(grid.into_words()).into_pyarray(py))
+    let voxeliser: Voxeliser = crate::winding::voxelise_winding;
+    voxelise_with(py, voxeliser, vertices, triangles, origin, pitch, shape)
 }
 
 /// mesh_is_closed(triangles) -> every edge used once in each direction.

@@ -91,9 +91,10 @@ def split_pinched_faces(
     out_faces, out_planes = [], []
     for face, plane in zip(faces, face_plane.tolist()):
         parts = _split_at_repeats(face[0]) if len(face) == 1 else [face[0]]
-        whole = area_vector(vertices[face[0]])
-        if len(parts) > 1 and any(area_vector(vertices[p]) @ whole <= 0 for p in parts):
-            parts = [face[0]]
+        if len(parts) > 1:
+            whole = area_vector(vertices[face[0]])
+            if any(area_vector(vertices[p]) @ whole <= 0 for p in parts):
+                parts = [face[0]]
         if len(parts) == 1:
             out_faces.append(face)
             out_planes.append(plane)

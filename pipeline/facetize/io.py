@@ -1077,6 +1077,7 @@ def _describe_brep(path: Path) -> dict[str, Any]:
 
 def _describe_mesh(path: Path) -> dict[str, Any]:
     mesh = read_mesh(path)
+    closed = mesh.is_closed()
     return {
         "kind": "mesh",
         "bbox": mesh.bounds().tolist(),
@@ -1084,9 +1085,9 @@ def _describe_mesh(path: Path) -> dict[str, Any]:
         "triangles": len(mesh.triangles),
         "volume": mesh.volume(),
         "area": mesh.area(),
-        "closed": mesh.is_closed(),
+        "closed": closed,
         # What `--fill auto` will use: parity needs a closed, consistently oriented mesh.
-        "fill": "parity" if mesh.is_closed() else "winding",
+        "fill": "parity" if closed else "winding",
     }
 
 
