@@ -43,9 +43,15 @@ def test_bad_options(options: dict, error: type, fragment: str) -> None:
     assert str(caught.value).startswith("Workplane: ")
 
 
-def test_too_many_planes_is_a_resource_error() -> None:
+def test_curved_part_gives_a_valid_solid_and_the_full_arrangement_refuses_it() -> None:
+    result = facetize.simplify(cq.Workplane().sphere(10), resolution=48, progress=False)
+    report = result.report
+    assert report["valid"] and report["closed"]
+    assert report["segments"] > 64  # beyond what the full arrangement takes
+    assert report["faces"] <= report["segments"]
+    assert abs(report["volume_error"]) < 0.02
     with pytest.raises(ResourceError, match="planes"):
-        facetize.simplify(cq.Workplane().sphere(10), resolution=48, progress=False)
+        facetize.build_facets(result.segmentation, margin=None)
 
 
 def test_mesh_and_grid_sources() -> None:

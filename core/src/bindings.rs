@@ -257,20 +257,27 @@ type FacetArrays<'py> = (
     Bound<'py, PyArray1<u32>>,
 );
 
-/// build_facets(words, shape, planes (p, 4) int64) ->
+/// build_facets(words, shape, planes (p, 4) int64, regions (p, 6) int64 or None) ->
 /// (vertices (v, 3), loop_vertices, loop_starts, face_loop_starts, face_plane).
 /// Loop `l` is `loop_vertices[loop_starts[l]:loop_starts[l + 1]]`; face `f` owns loops
-/// `face_loop_starts[f]:face_loop_starts[f + 1]`.
+/// `face_loop_starts[f]:face_loop_starts[f + 1]`. With `regions`, plane `n` only cuts the
+/// cells meeting box `regions[n]` (doubled grid coordinates): the local complex.
 #[pyfunction]
+#[pyo3(signature = (words, shape, planes, regions=None))]
 fn build_facets<'py>(
     py: Python<'py>,
     words: PyReadonlyArray1<'py, u64>,
     shape: [usize; 3],
     planes: PyReadonlyArray2<'py, i64>,
+    regions: Option<PyReadonlyArray2<'py, i64>>,
 ) -> PyResult<FacetArrays<'py>> {
     let grid = grid_from(&words, shape)?;
     let planes = rows::<4, i64>(&planes)?;
-    let facets = py.detach(|| crate::facet::build_facets(&grid, &planes))?;
+    let regions = regions.as_ref().map(rows::<6, i64>).transpose()?;
+    let facets = py.detach(|| match &regions {
+        None => crate::facet::build_facets(&grid, &planes),
+        Some(r) => crate::facet::build_facets_local(&grid, &planes, r),
+    })?;
     let mut loop_vertices = Vec::new();
     let mut loop_starts = vec![0u64];
     let mut face_loop_starts = vec![0u64];

@@ -6,7 +6,8 @@ The pipeline is one function per stage over plain types::
         -> segment_planes -> Segmentation -> build_facets -> FacetModel
         -> to_shape -> solid -> export
 
-and `simplify` chains them. Importing facetize loads no CAD kernel.
+and `simplify` chains them; `batch` runs it over many parts on Dask. Importing facetize
+loads no CAD kernel and no Dask.
 """
 
 from __future__ import annotations
@@ -23,6 +24,16 @@ from .surface import SurfaceComponent, surface_components, surfels
 from .types import FacetModel, Mesh, Segmentation, Surfels, VoxelGrid
 from .voxel import voxelise
 
+
+def __getattr__(name: str) -> object:
+    """Import `batch` (Dask and pandas come with running it) on first use."""
+    if name == "batch":
+        import importlib
+
+        return importlib.import_module(".batch", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "__version__",
     "FacetModel",
@@ -37,6 +48,7 @@ __all__ = [
     "SurfaceComponent",
     "Surfels",
     "VoxelGrid",
+    "batch",
     "build_facets",
     "export",
     "load",

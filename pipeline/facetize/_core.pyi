@@ -30,9 +30,10 @@ def segment_planes(
     npt.NDArray[np.uint64],
 ]: ...
 def build_facets(
-    occupancy: npt.NDArray[np.bool_],
+    words: npt.NDArray[np.uint64],
     shape: tuple[int, int, int],
     planes: npt.NDArray[np.int64],
+    regions: npt.NDArray[np.int64] | None = None,
 ) -> tuple[
     npt.NDArray[np.float64],
     npt.NDArray[np.uint32],

@@ -1,4 +1,4 @@
-"""The command line: ``facetize simplify | egi | demo | info | freecad``."""
+"""The command line: ``facetize simplify | batch | egi | demo | info | freecad``."""
 
 from __future__ import annotations
 
@@ -73,6 +73,60 @@ def _volume_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _simplify_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of `simplify` shared with ``batch`` (all but IN, OUT, report, picture)."""
+    parser.add_argument(
+        "--pitch",
+        metavar="P",
+        help="voxel edge length, in model units (exclusive with --resolution); for "
+        "volumes, the voxel size when the file gives none (default 1)",
+    )
+    parser.add_argument(
+        "--resolution", metavar="N", help="voxels along the largest extent (default 128)"
+    )
+    parser.add_argument(
+        "--thickness",
+        default="1",
+        metavar="P/Q",
+        help="plane thickness as a multiple of the naive one: 1, 2, 3/2 "
+        "(thicker for noisy input; default 1)",
+    )
+    parser.add_argument(
+        "--fill",
+        choices=FILL_MODES,
+        default="auto",
+        help="meshes and B-reps: 'parity' (closed meshes, exact), 'winding' (generalised "
+        "winding number >= 1/2: scans with holes, soups, overlapping shells) or 'auto' "
+        "(parity if the mesh is closed, else winding; default)",
+    )
+    _volume_arguments(parser)
+    parser.add_argument(
+        "--largest",
+        action="store_true",
+        help="volumes: keep only the largest 26-connected component of set voxels",
+    )
+    parser.add_argument(
+        "--min-volume",
+        metavar="V",
+        help="volumes: remove set components and fill cavities below V (units cubed)",
+    )
+    parser.add_argument(
+        "--max-memory",
+        default="2GiB",
+        metavar="SIZE",
+        help="memory allowed for the voxel grid (default 2GiB)",
+    )
+    parser.add_argument(
+        "--convex",
+        action="store_true",
+        help="write the convex polyhedron with the same EGI (face normals and areas) as "
+        "the planar model instead",
+    )
+    parser.add_argument(
+        "-q", "--quiet", action="store_true", help="no progress bar and no summary"
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="facetize",
@@ -96,59 +150,10 @@ def _parser() -> argparse.ArgumentParser:
     simplify.add_argument(
         "-o", "--output", metavar="OUT", required=True, help="result: .step .stp .brep .stl .obj"
     )
-    simplify.add_argument(
-        "--pitch",
-        metavar="P",
-        help="voxel edge length, in model units (exclusive with --resolution); for "
-        "volumes, the voxel size when the file gives none (default 1)",
-    )
-    simplify.add_argument(
-        "--resolution", metavar="N", help="voxels along the largest extent (default 128)"
-    )
-    simplify.add_argument(
-        "--thickness",
-        default="1",
-        metavar="P/Q",
-        help="plane thickness as a multiple of the naive one: 1, 2, 3/2 "
-        "(thicker for noisy input; default 1)",
-    )
-    simplify.add_argument(
-        "--fill",
-        choices=FILL_MODES,
-        default="auto",
-        help="meshes and B-reps: 'parity' (closed meshes, exact), 'winding' (generalised "
-        "winding number >= 1/2: scans with holes, soups, overlapping shells) or 'auto' "
-        "(parity if the mesh is closed, else winding; default)",
-    )
-    _volume_arguments(simplify)
-    simplify.add_argument(
-        "--largest",
-        action="store_true",
-        help="volumes: keep only the largest 26-connected component of set voxels",
-    )
-    simplify.add_argument(
-        "--min-volume",
-        metavar="V",
-        help="volumes: remove set components and fill cavities below V (units cubed)",
-    )
+    _simplify_arguments(simplify)
     simplify.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
     simplify.add_argument(
         "--picture", metavar="FILE.png", help="render input and result side by side"
-    )
-    simplify.add_argument(
-        "--max-memory",
-        default="2GiB",
-        metavar="SIZE",
-        help="memory allowed for the voxel grid (default 2GiB)",
-    )
-    simplify.add_argument(
-        "--convex",
-        action="store_true",
-        help="write the convex polyhedron with the same EGI (face normals and areas) as "
-        "the planar model instead",
-    )
-    simplify.add_argument(
-        "-q", "--quiet", action="store_true", help="no progress bar and no summary"
     )
 
     egi = commands.add_parser(
@@ -219,6 +224,14 @@ def _parser() -> argparse.ArgumentParser:
     from .freecad_setup import add_parser as add_freecad_parser
 
     add_freecad_parser(commands, _Parser)
+
+    from .batch.cli import add_parser as add_batch_parser
+
+    add_batch_parser(commands)
+
+    from .tomography.cli import add_parser as add_radiographs_parser
+
+    add_radiographs_parser(commands)
     return parser
 
 
@@ -405,8 +418,20 @@ def _freecad(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def _batch(args: argparse.Namespace) -> int:
+    from .batch.cli import run
+
+    return run(args)
+
+
+def _radiographs(args: argparse.Namespace) -> int:
+    from .tomography.cli import run
+
+    return run(args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; return the exit status (0 ok, 2 bad input)."""
+    """Run the command line; return the exit status (0 ok, 1 a batch part failed, 2 bad input)."""
     logging.basicConfig(level=logging.WARNING, format="facetize: %(levelname)s: %(message)s")
     args = _parser().parse_args(argv)
     handlers = {
@@ -415,6 +440,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "demo": _demo,
         "info": _info,
         "freecad": _freecad,
+        "radiographs": _radiographs,
+        "batch": _batch,
     }
     try:
         return handlers[args.command](args)

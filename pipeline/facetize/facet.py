@@ -5,20 +5,56 @@ from __future__ import annotations
 import numpy as np
 
 from . import _core
-from .types import FacetModel, Segmentation, area_vector
+from .types import DIRECTIONS, FacetModel, Segmentation, area_vector
 
 
-def build_facets(segmentation: Segmentation) -> FacetModel:
+#: How far (in voxels) beyond its segment's box a segment's plane cuts the cells.
+REGION_MARGIN = 4
+
+
+def segment_regions(segmentation: Segmentation, margin: int = REGION_MARGIN) -> np.ndarray:
+    """Return each segment's box, widened by `margin` voxels, in doubled grid coordinates.
+
+    Parameters
+    ----------
+    segmentation : Segmentation
+        The segments.
+    margin : int
+        Voxels added on every side.
+
+    Returns
+    -------
+    (s, 6) int64
+        ``[x0, y0, z0, x1, y1, z1]`` per segment: the voxels on both sides of its surfels.
+    """
+    surfels = segmentation.surfels
+    inner = surfels.voxel.astype(np.int64)
+    outer = inner + DIRECTIONS[surfels.direction]
+    count = len(segmentation)
+    lo = np.full((count, 3), np.iinfo(np.int64).max, dtype=np.int64)
+    hi = np.full((count, 3), np.iinfo(np.int64).min, dtype=np.int64)
+    labels = segmentation.labels.astype(np.int64)
+    for voxels in (inner, outer):
+        np.minimum.at(lo, labels, voxels)
+        np.maximum.at(hi, labels, voxels)
+    return np.hstack([2 * (lo - margin), 2 * (hi + 1 + margin)])
+
+
+def build_facets(segmentation: Segmentation, *, margin: int | None = REGION_MARGIN) -> FacetModel:
     """Build the watertight planar solid bounded by the segments' planes.
 
-    The grid box is cut by every segment plane into convex cells (exactly, in integer
-    arithmetic), each cell is labelled inside or outside by the voxel centres it holds,
-    and the faces between inside and outside cells, merged per plane, are the facets.
+    The grid box is cut by the segment planes into convex cells (exactly, in integer
+    arithmetic), each plane cutting only the cells within `margin` voxels of its segment's
+    box; each cell is labelled inside or outside by the voxel centres it holds, and the
+    faces between inside and outside cells, merged per plane, are the facets.
 
     Parameters
     ----------
     segmentation : Segmentation
         The segments and their fitted planes.
+    margin : int or None
+        How far beyond its segment's box each plane cuts, in voxels; ``None`` cuts the
+        whole box by every plane (the full arrangement, at most 64 planes).
 
     Returns
     -------
@@ -28,12 +64,13 @@ def build_facets(segmentation: Segmentation) -> FacetModel:
     Raises
     ------
     ResourceError
-        When there are more planes than the arrangement allows.
+        When the cells would be too many (more than 64 planes without `margin`).
     """
     grid = segmentation.surfels.grid
     rows = np.column_stack([segmentation.normals, segmentation.offsets]).astype(np.int64)
+    regions = None if margin is None else segment_regions(segmentation, margin)
     vertices, loop_vertices, loop_starts, face_loop_starts, face_plane = _core.build_facets(
-        grid.words, grid.shape, np.ascontiguousarray(rows)
+        grid.words, grid.shape, np.ascontiguousarray(rows), regions
     )
     xyz = grid.to_model(vertices)
     loops = [

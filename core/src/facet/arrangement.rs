@@ -1,31 +1,69 @@
 //! The arrangement of the planes inside the grid box: exact convex cells and their labels.
 
-use std::collections::HashMap;
-
 use crate::error::{CoreError, CoreResult};
 use crate::grid::VoxelGrid;
 
-use super::exact::{intersect, Vertices};
+use super::exact::{eval, intersect, Vertices};
+use super::overlay::{Piece, OUTSIDE};
 
-/// A convex cell of the arrangement: bit `p` of `planes` is set iff plane `p` carries a
-/// facet (2-face) of the cell, bit `p` of `side` iff the cell lies on the positive side of
-/// plane `p`; `verts` are its vertices (indices into [`Vertices`]), each exactly once.
+/// A convex cell of the complex: `planes` are the planes carrying a facet (2-face) of the
+/// cell, ascending, each with the cell's side of it (`+1` positive, `-1` negative);
+/// `verts` are its vertices (indices into [`Vertices`]), each exactly once; `lo`, `hi`
+/// its bounding box (rounded, only used to find cells near a region).
 #[derive(Debug, Clone)]
 pub(super) struct Cell {
-    pub planes: u128,
-    pub side: u128,
+    pub planes: Vec<(u32, i8)>,
     pub verts: Vec<u32>,
+    pub lo: [f64; 3],
+    pub hi: [f64; 3],
 }
 
 impl Cell {
-    /// `+1` if the cell lies on the positive side of plane `p`, else `-1`.
+    fn new(planes: Vec<(u32, i8)>, verts: Vec<u32>, vt: &Vertices) -> Cell {
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for &v in &verts {
+            let x = vt.approx[v as usize];
+            for a in 0..3 {
+                lo[a] = lo[a].min(x[a]);
+                hi[a] = hi[a].max(x[a]);
+            }
+        }
+        Cell {
+            planes,
+            verts,
+            lo,
+            hi,
+        }
+    }
+
+    /// The cell's side of plane `p`, one of its facet planes.
     #[inline]
     pub fn side_of(&self, p: usize) -> i8 {
-        if self.side >> p & 1 == 1 {
-            1
-        } else {
-            -1
+        match self.planes.binary_search_by_key(&(p as u32), |&(q, _)| q) {
+            Ok(n) => self.planes[n].1,
+            Err(_) => panic!("plane {p} carries no facet of this cell"),
         }
+    }
+
+    /// The facet planes, ascending.
+    pub fn plane_ids(&self) -> impl Iterator<Item = usize> + '_ {
+        self.planes.iter().map(|&(q, _)| q as usize)
+    }
+
+    /// Whether the closed cell contains point `h` (exactly).
+    pub fn contains(&self, h: &[i128; 4], planes: &[[i64; 4]]) -> CoreResult<bool> {
+        for &(q, s) in &self.planes {
+            if eval(&planes[q as usize], h)?.signum() as i8 == -s {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
+    /// Whether the bounding boxes of the cell and of `region` (`[lo, hi]`) overlap.
+    #[inline]
+    pub fn meets(&self, region: &Region) -> bool {
+        (0..3).all(|a| self.lo[a] <= region[3 + a] && region[a] <= self.hi[a])
     }
 }
 
@@ -33,12 +71,61 @@ fn internal(msg: &str) -> CoreError {
     CoreError::Internal(format!("arrangement: {msg}"))
 }
 
-/// The planes of `candidates` carrying a facet of the polytope with vertices `verts`: a
-/// supporting plane holds 1 (vertex), 2 (edge) or at least 3 (facet) of its vertices.
-fn facet_planes(candidates: u128, verts: &[u32], vt: &Vertices) -> u128 {
-    bits(candidates)
-        .filter(|&p| verts.iter().filter(|&&v| vt.on(v, p)).count() >= 3)
-        .fold(0u128, |out, p| out | 1 << p)
+/// An axis-aligned box `[x0, y0, z0, x1, y1, z1]` (doubled grid coordinates).
+pub(super) type Region = [f64; 6];
+
+/// Which of a cell's vertices lie on which of its facet planes: bit `n` of vertex `i`'s
+/// words is set iff `verts[i]` lies on `planes[n]`.
+pub(super) struct Incidence {
+    words: usize,
+    bits: Vec<u64>,
+}
+
+impl Incidence {
+    pub fn of(cell: &Cell, planes: &[[i64; 4]], vt: &Vertices) -> CoreResult<Incidence> {
+        let words = cell.planes.len().div_ceil(64);
+        let mut bits = vec![0u64; words * cell.verts.len()];
+        for (i, &v) in cell.verts.iter().enumerate() {
+            for (n, &(q, _)) in cell.planes.iter().enumerate() {
+                if vt.side(v, &planes[q as usize])? == 0 {
+                    bits[i * words + n / 64] |= 1 << (n % 64);
+                }
+            }
+        }
+        Ok(Incidence { words, bits })
+    }
+
+    #[inline]
+    pub fn on(&self, i: usize, n: usize) -> bool {
+        self.bits[i * self.words + n / 64] >> (n % 64) & 1 == 1
+    }
+
+    /// The first two facet planes (positions in `cell.planes`) through vertices `i` and `j`
+    /// other than position `skip`, if there are two.
+    pub fn common(&self, i: usize, j: usize, skip: usize) -> (Option<usize>, Option<usize>) {
+        let (a, b) = (
+            &self.bits[i * self.words..(i + 1) * self.words],
+            &self.bits[j * self.words..(j + 1) * self.words],
+        );
+        let mut found = (None, None);
+        for (w, (&x, &y)) in a.iter().zip(b).enumerate() {
+            let mut both = x & y;
+            while both != 0 {
+                let n = w * 64 + both.trailing_zeros() as usize;
+                both &= both - 1;
+                if n == skip {
+                    continue;
+                }
+                if found.0.is_none() {
+                    found.0 = Some(n);
+                } else {
+                    found.1 = Some(n);
+                    return found;
+                }
+            }
+        }
+        found
+    }
 }
 
 /// Split `cell` by plane `p` if `p` crosses it (vertices strictly on both sides); the new
@@ -50,84 +137,120 @@ fn split(
     vt: &mut Vertices,
     out: &mut Vec<Cell>,
 ) -> CoreResult<()> {
-    let bit = 1u128 << p;
-    let (mut neg, mut pos, mut zero) = (Vec::new(), Vec::new(), Vec::new());
+    let mut sides = Vec::with_capacity(cell.verts.len());
     for &v in &cell.verts {
-        if vt.zero[v as usize] & bit != 0 {
-            zero.push(v);
-        } else if vt.pos[v as usize] & bit != 0 {
-            pos.push(v);
-        } else {
-            neg.push(v);
-        }
+        sides.push(vt.side(v, &planes[p])?);
     }
-    if neg.is_empty() || pos.is_empty() {
+    if !(sides.contains(&-1) && sides.contains(&1)) {
         out.push(cell);
         return Ok(());
     }
+    let inc = Incidence::of(&cell, planes, vt)?;
     let mut fresh = Vec::new();
-    for &u in &neg {
-        for &v in &pos {
-            // u v is an edge iff the cell planes through both have rank 2; distinct planes
-            // through two common points are never parallel, so two of them suffice.
-            let common = vt.zero[u as usize] & vt.zero[v as usize] & cell.planes;
-            if common.count_ones() < 2 {
+    for (i, _) in sides.iter().enumerate().filter(|&(_, &s)| s < 0) {
+        for (j, _) in sides.iter().enumerate().filter(|&(_, &s)| s > 0) {
+            // u v is an edge iff two cell planes pass through both (distinct planes through
+            // two common points are never parallel).
+            let (Some(a), Some(b)) = inc.common(i, j, usize::MAX) else {
                 continue;
-            }
-            let q = common.trailing_zeros() as usize;
-            let r = (common & (common - 1)).trailing_zeros() as usize;
+            };
+            let (q, r) = (cell.planes[a].0 as usize, cell.planes[b].0 as usize);
             let h = intersect(&planes[p], &planes[q], &planes[r])?
                 .ok_or_else(|| internal("a crossed edge is parallel to the cutting plane"))?;
-            fresh.push(vt.get_or_insert(h, planes)?);
+            fresh.push(vt.get_or_insert(h)?);
         }
     }
-    let candidates = cell.planes | bit;
-    for (strict, side) in [(neg, cell.side & !bit), (pos, cell.side | bit)] {
-        let mut verts = strict;
-        verts.extend_from_slice(&zero);
+    // Which old planes the new vertices lie on (they lie on p and on two of them at least).
+    let mut fresh_on = vec![0u32; cell.planes.len()];
+    for &v in &fresh {
+        for (n, &(q, _)) in cell.planes.iter().enumerate() {
+            if vt.side(v, &planes[q as usize])? == 0 {
+                fresh_on[n] += 1;
+            }
+        }
+    }
+    for sign in [-1i8, 1] {
+        let mut verts = Vec::with_capacity(cell.verts.len() + fresh.len());
+        let mut on = fresh_on.clone();
+        let mut on_p = fresh.len();
+        for (i, (&v, &s)) in cell.verts.iter().zip(&sides).enumerate() {
+            if s == -sign {
+                continue;
+            }
+            verts.push(v);
+            on_p += usize::from(s == 0);
+            for (n, count) in on.iter_mut().enumerate() {
+                *count += u32::from(inc.on(i, n));
+            }
+        }
         verts.extend_from_slice(&fresh);
         if verts.len() < 4 {
             return Err(internal("a split produced a flat cell"));
         }
-        let planes = facet_planes(candidates, &verts, vt);
-        if planes.count_ones() < 4 || planes & bit == 0 {
+        // A supporting plane holds 1 (vertex), 2 (edge) or at least 3 (facet) vertices.
+        let mut kept: Vec<(u32, i8)> = cell
+            .planes
+            .iter()
+            .zip(&on)
+            .filter(|&(_, &count)| count >= 3)
+            .map(|(&q, _)| q)
+            .collect();
+        if on_p < 3 {
+            return Err(internal("a split cell has no facet on the cutting plane"));
+        }
+        let at = kept.partition_point(|&(q, _)| (q as usize) < p);
+        kept.insert(at, (p as u32, sign));
+        if kept.len() < 4 {
             return Err(internal("a split cell has too few facets"));
         }
-        out.push(Cell {
-            planes,
-            side,
-            verts,
-        });
+        out.push(Cell::new(kept, verts, vt));
     }
     Ok(())
 }
 
-/// Cut the grid box (planes `0..6`: `X = 0`, `X = 2 nx`, `Y = 0`, ...) by every other plane.
-/// `O(cells * vertices^2)` per plane; the cells of `k` planes in general position number
-/// `O(k^3)`.
-pub(super) fn build_cells(planes: &[[i64; 4]], vt: &mut Vertices) -> CoreResult<Vec<Cell>> {
+/// The most cells the complex may reach before the planes are refused.
+pub(super) const MAX_CELLS: usize = 4_000_000;
+
+/// Cut the grid box (planes `0..6`: `X = 0`, `X = 2 nx`, `Y = 0`, ...) by the other planes
+/// in the order `order`; plane `p` cuts only the cells whose bounding box meets
+/// `regions[p]` (every cell when it is `None`). Every cut splits a whole convex cell, so
+/// the cells stay convex and tile the box; with every region `None` this is the full
+/// arrangement, whose `k` planes in general position make `O(k^3)` cells.
+pub(super) fn build_cells(
+    planes: &[[i64; 4]],
+    regions: &[Option<Region>],
+    order: &[usize],
+    vt: &mut Vertices,
+) -> CoreResult<Vec<Cell>> {
     let mut verts = Vec::with_capacity(8);
     for x in [0, 1] {
         for y in [2, 3] {
             for z in [4, 5] {
                 let h = intersect(&planes[x], &planes[y], &planes[z])?
                     .ok_or_else(|| internal("degenerate grid box"))?;
-                verts.push(vt.get_or_insert(h, planes)?);
+                verts.push(vt.get_or_insert(h)?);
             }
         }
     }
     // The box is on the positive side of X = 0 and the negative side of X - 2 nx = 0.
-    let mut cells = vec![Cell {
-        planes: 0b11_1111,
-        side: 0b01_0101,
-        verts,
-    }];
-    for p in 6..planes.len() {
-        let mut next = Vec::with_capacity(cells.len() + cells.len() / 2);
+    let sides = [(0, 1), (1, -1), (2, 1), (3, -1), (4, 1), (5, -1)];
+    let mut cells = vec![Cell::new(sides.to_vec(), verts, vt)];
+    for &p in order {
+        let mut next = Vec::with_capacity(cells.len() + cells.len() / 4);
         for cell in cells {
-            split(cell, p, planes, vt, &mut next)?;
+            if regions[p].is_none_or(|r| cell.meets(&r)) {
+                split(cell, p, planes, vt, &mut next)?;
+            } else {
+                next.push(cell);
+            }
         }
         cells = next;
+        if cells.len() > MAX_CELLS {
+            return Err(CoreError::TooManyPlanes {
+                planes: planes.len() - 6,
+                limit: MAX_CELLS,
+            });
+        }
     }
     Ok(cells)
 }
@@ -200,10 +323,10 @@ pub(super) fn count_centres(
         let (j0, j1) = span(lo[1], hi[1], ny);
         let (k0, k1) = span(lo[2], hi[2], nz);
         // Constraint per plane: A X + B Y + C Z + D >= delta.
-        let mut cons = Vec::with_capacity(cell.planes.count_ones() as usize);
-        for p in bits(cell.planes) {
-            let s = cell.side_of(p) as i128;
-            let q = planes[p].map(|x| x as i128 * s);
+        let mut cons = Vec::with_capacity(cell.planes.len());
+        for &(p, s) in &cell.planes {
+            let s = s as i128;
+            let q = planes[p as usize].map(|x| x as i128 * s);
             cons.push((q, if s > 0 { 0i128 } else { 1 }));
         }
         let (mut set, mut total) = (0u64, 0u64);
@@ -239,36 +362,11 @@ pub(super) fn count_centres(
     Ok(out)
 }
 
-/// The vertices of `cell` on plane `q`, sorted: the key of that 2-face, shared by the two
-/// cells beside it (every plane cuts every cell it crosses, so no vertex is missing).
-pub(super) fn facet_key(cell: &Cell, q: usize, vt: &Vertices) -> Vec<u32> {
-    let mut vs: Vec<u32> = cell
-        .verts
-        .iter()
-        .copied()
-        .filter(|&v| vt.on(v, q))
-        .collect();
-    vs.sort_unstable();
-    vs
-}
-
-/// The planes of `mask`, lowest first.
-pub(super) fn bits(mask: u128) -> impl Iterator<Item = usize> {
-    let mut rest = mask;
-    std::iter::from_fn(move || {
-        (rest != 0).then(|| {
-            let p = rest.trailing_zeros() as usize;
-            rest &= rest - 1;
-            p
-        })
-    })
-}
-
-pub(super) fn facet_area(lp: &[u32], vt: &Vertices) -> f64 {
-    let p0 = vt.approx[lp[0] as usize];
+pub(super) fn facet_area(lp: &[(u32, u32)], vt: &Vertices) -> f64 {
+    let p0 = vt.approx[lp[0].0 as usize];
     let mut n = [0f64; 3];
     for w in lp[1..].windows(2) {
-        let (a, b) = (vt.approx[w[0] as usize], vt.approx[w[1] as usize]);
+        let (a, b) = (vt.approx[w[0].0 as usize], vt.approx[w[1].0 as usize]);
         let u = [a[0] - p0[0], a[1] - p0[1], a[2] - p0[2]];
         let v = [b[0] - p0[0], b[1] - p0[1], b[2] - p0[2]];
         n[0] += u[1] * v[2] - u[2] * v[1];
@@ -289,11 +387,12 @@ pub(super) fn cell_volume(cell: &Cell, planes: &[[i64; 4]], vt: &Vertices) -> Co
         }
     }
     let mut volume = 0.0;
-    for q in bits(cell.planes) {
-        let lp = super::boundary::facet_loop(cell, q, planes, vt)?;
+    let inc = Incidence::of(cell, planes, vt)?;
+    for q in cell.plane_ids() {
+        let lp = super::boundary::facet_loop(cell, &inc, q, planes, vt)?;
         let [a, b, cz, _] = planes[q].map(|x| x as f64);
         let len = (a * a + b * b + cz * cz).sqrt();
-        let p = vt.approx[lp[0] as usize];
+        let p = vt.approx[lp[0].0 as usize];
         let height = ((p[0] - c[0]) * a + (p[1] - c[1]) * b + (p[2] - c[2]) * cz).abs() / len;
         volume += facet_area(&lp, vt) * height / 3.0;
     }
@@ -304,20 +403,20 @@ pub(super) fn cell_volume(cell: &Cell, planes: &[[i64; 4]], vt: &Vertices) -> Co
 ///
 /// A cell without centres (a sliver thinner than a voxel) first takes the voxel holding its
 /// vertex centroid, then the label that minimises the area of the inside/outside boundary
-/// around it: inside iff its facets shared with inside cells outweigh (in area) those shared
-/// with outside cells or the box's outside, counting first only neighbours with centres,
-/// then, sweep after sweep until nothing changes, all neighbours. A single voxel is coarse
-/// evidence at that scale (the centroid rule alone makes spurious slivers and non-manifold
-/// edges next to smooth convex solids); by the area rule, a sliver whose only inside
-/// neighbour is across one facet stays outside (a convex facet is smaller than the others
-/// together), and symmetrically for inside.
+/// around it: inside iff its facet pieces shared with inside cells outweigh (in area)
+/// those shared with outside cells or the box's outside, counting first only neighbours
+/// with centres, then, sweep after sweep until nothing changes, all neighbours. A single
+/// voxel is coarse evidence at that scale (the centroid rule alone makes spurious slivers
+/// and non-manifold edges next to smooth convex solids); by the area rule, a sliver whose
+/// only inside neighbour is across one facet stays outside (a convex facet is smaller than
+/// the others together), and symmetrically for inside.
 pub(super) fn labels(
     cells: &[Cell],
     counts: &[(u64, u64)],
-    planes: &[[i64; 4]],
+    pieces: &[Piece],
     vt: &Vertices,
     grid: &VoxelGrid,
-) -> CoreResult<Vec<bool>> {
+) -> Vec<bool> {
     let mut inside: Vec<bool> = cells
         .iter()
         .zip(counts)
@@ -340,35 +439,24 @@ pub(super) fn labels(
         .filter(|&c| counts[c].0 + counts[c].1 == 0)
         .collect();
     if empty.is_empty() {
-        return Ok(inside);
+        return inside;
     }
-    // The 2-faces of the empty cells, then their other cells (u32::MAX: the box outside).
-    let mut other: HashMap<(usize, Vec<u32>), (usize, u32)> = HashMap::new();
-    for &ci in &empty {
-        for q in bits(cells[ci].planes) {
-            other.insert((q, facet_key(&cells[ci], q, vt)), (ci, u32::MAX));
-        }
+    // The neighbours of the empty cells across their facet pieces (u32::MAX: the box's
+    // outside), with the pieces' areas.
+    let mut slot = vec![usize::MAX; cells.len()];
+    for (n, &ci) in empty.iter().enumerate() {
+        slot[ci] = n;
     }
-    for (ci, cell) in cells.iter().enumerate() {
-        for q in bits(cell.planes) {
-            if let Some(e) = other.get_mut(&(q, facet_key(cell, q, vt))) {
-                if e.0 != ci {
-                    e.1 = ci as u32;
-                }
+    let mut around: Vec<Vec<(u32, f64)>> = vec![Vec::new(); empty.len()];
+    for piece in pieces {
+        let [a, b] = piece.cells;
+        for (me, other) in [(a, b), (b, a)] {
+            if me != OUTSIDE && slot[me as usize] != usize::MAX {
+                around[slot[me as usize]].push((other, piece.area));
             }
         }
     }
-    let mut around: Vec<Vec<(u32, f64)>> = Vec::with_capacity(empty.len());
-    for &ci in &empty {
-        let mut list = Vec::new();
-        for q in bits(cells[ci].planes) {
-            let nb = other[&(q, facet_key(&cells[ci], q, vt))].1;
-            let lp = super::boundary::facet_loop(&cells[ci], q, planes, vt)?;
-            list.push((nb, facet_area(&lp, vt)));
-        }
-        around.push(list);
-    }
-    let has_centres = |c: u32| c == u32::MAX || counts[c as usize].0 + counts[c as usize].1 > 0;
+    let has_centres = |c: u32| c == OUTSIDE || counts[c as usize].0 + counts[c as usize].1 > 0;
     for sweep in 0..100 {
         let mut changed = false;
         for (&ci, list) in empty.iter().zip(&around) {
@@ -377,7 +465,7 @@ pub(super) fn labels(
                 if sweep == 0 && !has_centres(nb) {
                     continue;
                 }
-                if nb != u32::MAX && inside[nb as usize] {
+                if nb != OUTSIDE && inside[nb as usize] {
                     yes += area;
                 } else {
                     no += area;
@@ -397,7 +485,7 @@ pub(super) fn labels(
             break;
         }
     }
-    Ok(inside)
+    inside
 }
 
 #[cfg(test)]

@@ -6,8 +6,9 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 
 use crate::error::{CoreError, CoreResult};
 
-use super::arrangement::{bits, facet_key, Cell};
+use super::arrangement::{Cell, Incidence};
 use super::exact::{cross, dot, normal, Vec3, Vertices};
+use super::overlay::{Piece, OUTSIDE};
 
 fn internal(msg: impl Into<String>) -> CoreError {
     CoreError::Internal(format!("facet boundary: {}", msg.into()))
@@ -23,46 +24,51 @@ pub(super) struct Face {
     pub orient: i8,
 }
 
+/// A polygon on one plane: its vertices in order, each with the second plane of the edge
+/// that leaves it (the edge from `lp[n].0` to `lp[n + 1].0` lies on that plane too).
+pub(super) type Loop = Vec<(u32, u32)>;
+
 /// The facet of `cell` on plane `q` as a loop counter-clockwise seen from outside the cell.
 pub(super) fn facet_loop(
     cell: &Cell,
+    inc: &Incidence,
     q: usize,
     planes: &[[i64; 4]],
     vt: &Vertices,
-) -> CoreResult<Vec<u32>> {
-    let vs: Vec<u32> = cell
-        .verts
+) -> CoreResult<Loop> {
+    let qn = cell
+        .planes
         .iter()
-        .copied()
-        .filter(|&v| vt.on(v, q))
-        .collect();
+        .position(|&(p, _)| p as usize == q)
+        .ok_or_else(|| internal("a facet on a plane that is not the cell's"))?;
+    let vs: Vec<usize> = (0..cell.verts.len()).filter(|&i| inc.on(i, qn)).collect();
     let n = vs.len();
     if n < 3 {
         return Err(internal("a facet with fewer than 3 vertices"));
     }
     // Two vertices of the facet are adjacent iff they share a second cell plane.
-    let mut nb = vec![Vec::with_capacity(2); n];
+    let mut nb: Vec<Vec<(usize, u32)>> = vec![Vec::with_capacity(2); n];
     for a in 0..n {
         for b in a + 1..n {
-            let common = vt.zero[vs[a] as usize] & vt.zero[vs[b] as usize] & cell.planes;
-            if common.count_ones() >= 2 {
-                nb[a].push(b);
-                nb[b].push(a);
+            if let (Some(r), _) = inc.common(vs[a], vs[b], qn) {
+                let r = cell.planes[r].0;
+                nb[a].push((b, r));
+                nb[b].push((a, r));
             }
         }
     }
     if nb.iter().any(|l| l.len() != 2) {
         return Err(internal("a facet is not a simple cycle"));
     }
-    let mut order = Vec::with_capacity(n);
+    let mut order: Loop = Vec::with_capacity(n);
     let (mut prev, mut cur) = (usize::MAX, 0usize);
     for _ in 0..n {
-        order.push(vs[cur]);
-        let next = if nb[cur][0] != prev {
+        let (next, r) = if nb[cur][0].0 != prev {
             nb[cur][0]
         } else {
             nb[cur][1]
         };
+        order.push((cell.verts[vs[cur]], r));
         prev = cur;
         cur = next;
     }
@@ -71,21 +77,29 @@ pub(super) fn facet_loop(
     }
     // Orient: the facet lies on the cell's side of the second plane r of edge u -> v; seen
     // from the outward normal m = -side_q n_q, the facet is on the left: (m x d) . s_r n_r > 0.
-    let (u, v) = (order[0], order[1]);
-    let others = vt.zero[u as usize] & vt.zero[v as usize] & cell.planes & !(1u128 << q);
-    if others == 0 {
-        return Err(internal("a facet edge on a single cell plane"));
-    }
-    let r = others.trailing_zeros() as usize;
+    let ((u, r), (v, _)) = (order[0], order[1]);
+    let r = r as usize;
     let m = normal(&planes[q]).map(|x| -x * cell.side_of(q) as i128);
-    let d = vt.edge_dir(u, v, q, planes)?;
+    let d = vt.edge_dir(u, v, &planes[q], &planes[r])?;
     let left = dot(&cross(&m, &d)?, &normal(&planes[r]))? * cell.side_of(r) as i128;
     match left.cmp(&0) {
-        Ordering::Greater => {}
-        Ordering::Less => order.reverse(),
-        Ordering::Equal => return Err(internal("a degenerate facet edge")),
+        Ordering::Greater => Ok(order),
+        Ordering::Less => Ok(reversed(&order)),
+        Ordering::Equal => Err(internal("a degenerate facet edge")),
     }
-    Ok(order)
+}
+
+/// The same polygon traversed the other way (each edge keeps its second plane).
+pub(super) fn reversed(lp: &[(u32, u32)]) -> Loop {
+    let n = lp.len();
+    (0..n)
+        .map(|i| {
+            let v = lp[n - 1 - i].0;
+            // The edge leaving v backwards is the edge that entered v forwards.
+            let r = lp[(2 * n - 2 - i) % n].1;
+            (v, r)
+        })
+        .collect()
 }
 
 /// Compare the counter-clockwise angles (seen from `m`) from `b` to `d1` and to `d2`.
@@ -128,31 +142,32 @@ impl UnionFind {
 fn merge_group(
     q: usize,
     orient: i8,
-    polys: &[Vec<u32>],
+    polys: &[Loop],
     planes: &[[i64; 4]],
     vt: &Vertices,
 ) -> CoreResult<Vec<Face>> {
     let m = normal(&planes[q]).map(|x| x * orient as i128);
     let mut uf = UnionFind((0..polys.len()).collect());
-    let mut open: HashMap<(u32, u32), usize> = HashMap::new();
+    let mut open: HashMap<(u32, u32), (usize, u32)> = HashMap::new();
     for (pi, poly) in polys.iter().enumerate() {
-        for (n, &a) in poly.iter().enumerate() {
-            let b = poly[(n + 1) % poly.len()];
-            if let Some(pj) = open.remove(&(b, a)) {
+        for (n, &(a, r)) in poly.iter().enumerate() {
+            let b = poly[(n + 1) % poly.len()].0;
+            if let Some((pj, _)) = open.remove(&(b, a)) {
                 uf.union(pi, pj);
-            } else if open.insert((a, b), pi).is_some() {
+            } else if open.insert((a, b), (pi, r)).is_some() {
                 return Err(internal("two coplanar faces share a directed edge"));
             }
         }
     }
-    let mut edges: Vec<((u32, u32), usize)> = open.into_iter().collect();
+    let mut edges: Vec<((u32, u32), (usize, u32))> = open.into_iter().collect();
     edges.sort_unstable();
     let mut out: HashMap<u32, Vec<usize>> = HashMap::new();
     let mut dirs = Vec::with_capacity(edges.len());
-    for (e, &((a, b), _)) in edges.iter().enumerate() {
+    for (e, &((a, b), (_, r))) in edges.iter().enumerate() {
         out.entry(a).or_default().push(e);
-        dirs.push(vt.edge_dir(a, b, q, planes)?);
+        dirs.push(vt.edge_dir(a, b, &planes[q], &planes[r as usize])?);
     }
+    let edges: Vec<((u32, u32), usize)> = edges.into_iter().map(|(e, (pi, _))| (e, pi)).collect();
     // Trace loops with the region on the left; at a vertex with several outgoing edges take
     // the first clockwise from the reversed incoming edge (the sharpest left turn), which
     // keeps each region corner with its own loop, so loops touch but never cross.
@@ -228,44 +243,126 @@ fn signed_area(lp: &[u32], vt: &Vertices, m: &Vec3) -> f64 {
     s
 }
 
-/// The faces between inside and outside cells, merged into maximal polygons per plane.
+/// The faces between inside and outside cells, merged into maximal polygons per plane:
+/// every facet piece with an inside cell on one side and an outside cell (or the box's
+/// outside) on the other, split where another piece's vertex lies on its edge, then merged.
 pub(super) fn extract(
-    cells: &[Cell],
+    pieces: &[Piece],
     inside: &[bool],
     planes: &[[i64; 4]],
     vt: &Vertices,
 ) -> CoreResult<Vec<Face>> {
-    // Every 2-face is a facet of both cells beside it with the same vertex set; one held by a
-    // single inside cell separates it from an outside cell (or the box's outside).
-    let mut held: HashMap<(u8, Vec<u32>), (u32, usize)> = HashMap::new();
-    for (ci, cell) in cells.iter().enumerate().filter(|&(ci, _)| inside[ci]) {
-        for q in bits(cell.planes) {
-            let e = held
-                .entry((q as u8, facet_key(cell, q, vt)))
-                .or_insert((0, ci));
-            e.0 += 1;
+    let is_in = |c: u32| c != OUTSIDE && inside[c as usize];
+    let mut groups: BTreeMap<(usize, i8), Vec<Loop>> = BTreeMap::new();
+    for piece in pieces {
+        let [neg, pos] = piece.cells;
+        // `lp` winds counter-clockwise seen from the positive side of the plane.
+        match (is_in(neg), is_in(pos)) {
+            (true, false) => groups
+                .entry((piece.plane, 1))
+                .or_default()
+                .push(piece.lp.clone()),
+            (false, true) => groups
+                .entry((piece.plane, -1))
+                .or_default()
+                .push(reversed(&piece.lp)),
+            _ => {}
         }
     }
-    let mut kept: Vec<(u8, usize)> = held
-        .into_iter()
-        .filter(|(_, (count, _))| *count == 1)
-        .map(|((q, _), (_, ci))| (q, ci))
-        .collect();
-    kept.sort_unstable();
-    let mut groups: BTreeMap<(usize, i8), Vec<Vec<u32>>> = BTreeMap::new();
-    for (q, ci) in kept {
-        let q = q as usize;
-        let cell = &cells[ci];
-        groups
-            .entry((q, -cell.side_of(q)))
-            .or_default()
-            .push(facet_loop(cell, q, planes, vt)?);
-    }
+    insert_t_vertices(&mut groups, planes, vt)?;
     let mut faces = Vec::new();
     for ((q, orient), polys) in groups {
         faces.extend(merge_group(q, orient, &polys, planes, vt)?);
     }
     Ok(faces)
+}
+
+/// Side of the hash cells that find the vertices near an edge (doubled grid units).
+const HASH_CELL: f64 = 4.0;
+
+/// Where a vertex of one polygon lies inside an edge of another (cells on either side of a
+/// facet are cut differently, so their pieces meet in T-junctions), insert it into that
+/// edge, so that every edge is then shared whole. Exact: the vertex must lie on both planes
+/// of the edge and strictly between its ends.
+fn insert_t_vertices(
+    groups: &mut BTreeMap<(usize, i8), Vec<Loop>>,
+    planes: &[[i64; 4]],
+    vt: &Vertices,
+) -> CoreResult<()> {
+    let key = |x: [f64; 3]| x.map(|c| (c / HASH_CELL).floor() as i64);
+    let mut used: Vec<u32> = groups
+        .values()
+        .flatten()
+        .flat_map(|lp| lp.iter().map(|&(v, _)| v))
+        .collect();
+    used.sort_unstable();
+    used.dedup();
+    let mut hash: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+    for &v in &used {
+        hash.entry(key(vt.approx[v as usize])).or_default().push(v);
+    }
+    let mut near = Vec::new();
+    for (&(q, _), polys) in groups.iter_mut() {
+        for lp in polys.iter_mut() {
+            let mut out: Loop = Vec::with_capacity(lp.len());
+            for (n, &(a, r)) in lp.iter().enumerate() {
+                out.push((a, r));
+                let b = lp[(n + 1) % lp.len()].0;
+                near.clear();
+                let (pa, pb) = (vt.approx[a as usize], vt.approx[b as usize]);
+                let length = (0..3).map(|i| (pb[i] - pa[i]).powi(2)).sum::<f64>().sqrt();
+                let steps = (length / (HASH_CELL / 2.0)).ceil() as usize + 1;
+                let mut last = [i64::MAX; 3];
+                for s in 0..=steps {
+                    let t = s as f64 / steps as f64;
+                    let k = key([0, 1, 2].map(|i| pa[i] + t * (pb[i] - pa[i])));
+                    if k == last {
+                        continue;
+                    }
+                    last = k;
+                    for dx in -1..=1 {
+                        for dy in -1..=1 {
+                            for dz in -1..=1 {
+                                if let Some(vs) = hash.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                                    near.extend_from_slice(vs);
+                                }
+                            }
+                        }
+                    }
+                }
+                near.sort_unstable();
+                near.dedup();
+                let (pq, pr) = (&planes[q], &planes[r as usize]);
+                let t = vt.edge_dir(a, b, pq, pr)?;
+                let mut inner = Vec::new();
+                for &w in &near {
+                    if w == a || w == b || vt.side(w, pq)? != 0 || vt.side(w, pr)? != 0 {
+                        continue;
+                    }
+                    if vt.cmp_along(a, w, &t)? == Ordering::Less
+                        && vt.cmp_along(w, b, &t)? == Ordering::Less
+                    {
+                        inner.push(w);
+                    }
+                }
+                if inner.len() > 1 {
+                    let mut err = None;
+                    inner.sort_by(|&x, &y| {
+                        vt.cmp_along(x, y, &t).unwrap_or_else(|e| {
+                            err = Some(e);
+                            Ordering::Equal
+                        })
+                    });
+                    if let Some(e) = err {
+                        return Err(e);
+                    }
+                }
+                out.extend(inner.into_iter().map(|w| (w, r)));
+            }
+            *lp = out;
+        }
+    }
+    Ok(())
 }
 
 /// Drop every vertex with exactly two incident edges (the middle of a straight edge) from

@@ -8,6 +8,8 @@
 
 use std::collections::HashMap;
 
+use ethnum::I256;
+
 use crate::error::{CoreError, CoreResult};
 
 const OVERFLOW: CoreError = CoreError::Overflow("facet arrangement");
@@ -127,33 +129,21 @@ pub(super) fn eval(p: &[i64; 4], h: &[i128; 4]) -> CoreResult<i128> {
     Ok(s)
 }
 
-/// All arrangement vertices, one per distinct exact point, with their side of every plane:
-/// bit `p` of `zero[v]` says vertex `v` lies on plane `p`, bit `p` of `pos[v]` that it lies
-/// strictly on the positive side. Planes are indexed by `u128` bits (at most 128 planes).
+/// All vertices of the cell complex, one per distinct exact point, with their rounded
+/// coordinates. Sides of planes are evaluated exactly on demand ([`eval`]), so any number
+/// of planes can be used.
 #[derive(Debug, Default)]
 pub(super) struct Vertices {
     pub coords: Vec<[i128; 4]>,
     pub approx: Vec<[f64; 3]>,
-    pub zero: Vec<u128>,
-    pub pos: Vec<u128>,
     index: HashMap<[i128; 4], u32>,
 }
 
 impl Vertices {
-    /// The index of point `h` (reduced homogeneous), inserting it (and its signs against
-    /// every plane, `O(planes)`) if it is new.
-    pub fn get_or_insert(&mut self, h: [i128; 4], planes: &[[i64; 4]]) -> CoreResult<u32> {
+    /// The index of point `h` (reduced homogeneous), inserting it if it is new.
+    pub fn get_or_insert(&mut self, h: [i128; 4]) -> CoreResult<u32> {
         if let Some(&v) = self.index.get(&h) {
             return Ok(v);
-        }
-        let (mut zero, mut pos) = (0u128, 0u128);
-        for (n, p) in planes.iter().enumerate() {
-            let s = eval(p, &h)?;
-            if s == 0 {
-                zero |= 1 << n;
-            } else if s > 0 {
-                pos |= 1 << n;
-            }
         }
         let v = u32::try_from(self.coords.len())
             .map_err(|_| CoreError::Internal("too many arrangement vertices".into()))?;
@@ -161,45 +151,44 @@ impl Vertices {
         self.approx
             .push([h[0] as f64 / w, h[1] as f64 / w, h[2] as f64 / w]);
         self.coords.push(h);
-        self.zero.push(zero);
-        self.pos.push(pos);
         self.index.insert(h, v);
         Ok(v)
     }
 
-    /// Whether vertex `v` lies on plane `plane`.
+    /// The sign of plane `p` at vertex `v`: `0` on it, `1` on its positive side, `-1` on its
+    /// negative side.
     #[inline]
-    pub fn on(&self, v: u32, plane: usize) -> bool {
-        self.zero[v as usize] >> plane & 1 == 1
+    pub fn side(&self, v: u32, p: &[i64; 4]) -> CoreResult<i8> {
+        Ok(eval(p, &self.coords[v as usize])?.signum() as i8)
     }
 
-    /// The direction from vertex `u` to vertex `v` (two distinct vertices of one edge of the
-    /// arrangement lying on plane `q`), as a reduced integer vector parallel to that edge.
-    ///
-    /// It is `+-(n_q x n_r)` for another plane `r` through both; the sign comes from a plane
-    /// `p` through `u` but not `v`: `p(v) = W_v * n_p . (v - u)`, so exactly.
-    pub fn edge_dir(&self, u: u32, v: u32, q: usize, planes: &[[i64; 4]]) -> CoreResult<Vec3> {
-        let (zu, zv) = (self.zero[u as usize], self.zero[v as usize]);
-        let others = zu & zv & !(1u128 << q);
-        let off = zu & !zv;
-        if others == 0 || off == 0 || zu & zv & (1u128 << q) == 0 {
-            return Err(CoreError::Internal(format!(
-                "edge {u}-{v} is not an arrangement edge on plane {q}"
-            )));
+    /// `t . x(v)` as the exact fraction `(t . (X, Y, Z), W)` of vertex `v`.
+    fn along(&self, v: u32, t: &Vec3) -> CoreResult<(I256, I256)> {
+        let h = &self.coords[v as usize];
+        Ok((I256::from(dot(t, &[h[0], h[1], h[2]])?), I256::from(h[3])))
+    }
+
+    /// Compare vertices `u` and `v` along direction `t` exactly: `t . x(u)` vs `t . x(v)`.
+    pub fn cmp_along(&self, u: u32, v: u32, t: &Vec3) -> CoreResult<std::cmp::Ordering> {
+        let ((nu, wu), (nv, wv)) = (self.along(u, t)?, self.along(v, t)?);
+        // W > 0, so cross-multiplying keeps the order; |t . X| < 2^120, W < 2^63.
+        Ok((nu * wv).cmp(&(nv * wu)))
+    }
+
+    /// The direction from vertex `u` to vertex `v`, two distinct points of the line where
+    /// planes `q` and `r` meet, as a reduced integer vector: `+-(n_q x n_r)`.
+    pub fn edge_dir(&self, u: u32, v: u32, q: &[i64; 4], r: &[i64; 4]) -> CoreResult<Vec3> {
+        let t = reduce(cross(&normal(q), &normal(r))?);
+        if t == [0, 0, 0] {
+            return Err(CoreError::Internal("an edge on two parallel planes".into()));
         }
-        let r = others.trailing_zeros() as usize;
-        let p = off.trailing_zeros() as usize;
-        let t = reduce(cross(&normal(&planes[q]), &normal(&planes[r]))?);
-        let along = dot(&normal(&planes[p]), &t)?;
-        let pv_positive = self.pos[v as usize] >> p & 1 == 1;
-        if along == 0 {
-            return Err(CoreError::Internal("degenerate edge direction".into()));
+        match self.cmp_along(u, v, &t)? {
+            std::cmp::Ordering::Less => Ok(t),
+            std::cmp::Ordering::Greater => Ok(t.map(|x| -x)),
+            std::cmp::Ordering::Equal => {
+                Err(CoreError::Internal(format!("edge {u}-{v} has no length")))
+            }
         }
-        Ok(if (along > 0) == pv_positive {
-            t
-        } else {
-            t.map(|x| -x)
-        })
     }
 }
 

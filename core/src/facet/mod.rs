@@ -11,6 +11,7 @@
 mod arrangement;
 mod boundary;
 mod exact;
+mod overlay;
 #[cfg(test)]
 mod tests;
 
@@ -19,9 +20,14 @@ use crate::grid::VoxelGrid;
 
 use exact::{canonical, Vertices};
 
-/// The most distinct planes `build_facets` accepts (the six planes of the grid box come on
-/// top and are not counted, unless an input plane coincides with one).
+/// The most distinct planes `build_facets` accepts without regions (the six planes of the
+/// grid box come on top and are not counted, unless an input plane coincides with one):
+/// each of them cuts the whole box, so the cells grow with the cube of their number.
 pub const MAX_PLANES: usize = 64;
+
+/// Where a plane cuts: the box `[x0, y0, z0, x1, y1, z1]` (doubled grid coordinates) of
+/// the cells it may split.
+pub type Region = [i64; 6];
 
 /// A watertight polygonal model in doubled grid coordinates.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -67,7 +73,23 @@ pub struct Facets {
 /// Cost: `k` planes make `O(k^3)` cells; splitting is `O(cells * vertices^2)` per plane,
 /// labelling `O(bounding-box rows * planes)` per cell, the boundary `O(faces log faces)`.
 pub fn build_facets(grid: &VoxelGrid, planes: &[[i64; 4]]) -> CoreResult<Facets> {
-    build(grid, planes).map(|b| b.facets)
+    build(grid, planes, None).map(|b| b.facets)
+}
+
+/// [`build_facets`] where plane `n` only cuts the cells that meet `regions[n]` (in
+/// practice its segment's box, widened by a few voxels): the local complex, whose size
+/// grows with the planes that meet near each point rather than with the cube of all of
+/// them, so any number of planes is accepted (up to [`arrangement::MAX_CELLS`] cells).
+///
+/// The guarantees are those of [`build_facets`]: cells stay convex and tile the box, since
+/// each cut splits a whole cell; where the two sides of a facet are cut differently, the
+/// pieces are matched exactly and T-junctions are split, so the result is watertight.
+pub fn build_facets_local(
+    grid: &VoxelGrid,
+    planes: &[[i64; 4]],
+    regions: &[Region],
+) -> CoreResult<Facets> {
+    build(grid, planes, Some(regions)).map(|b| b.facets)
 }
 
 /// The distinct planes: `0..6` the grid box (`X = 0`, `X = 2 nx`, `Y = 0`, ...), then the
@@ -154,8 +176,9 @@ fn flip_smallest_cell_around(
     inside: &mut [bool],
 ) -> CoreResult<()> {
     let mut best: Option<(u64, f64, usize)> = None;
-    for (ci, cell) in cells.iter().enumerate() {
-        if inside[ci] || !(cell.verts.contains(&a) && cell.verts.contains(&b)) {
+    for ci in cells_at(cells, &[a, b], planes, vt)? {
+        let cell = &cells[ci];
+        if inside[ci] {
             continue;
         }
         let centres = counts[ci].0 + counts[ci].1;
@@ -168,6 +191,31 @@ fn flip_smallest_cell_around(
         inside[ci] = true;
     }
     Ok(())
+}
+
+/// The cells whose closure holds every one of the vertices `points` (exactly).
+fn cells_at(
+    cells: &[arrangement::Cell],
+    points: &[u32],
+    planes: &[[i64; 4]],
+    vt: &Vertices,
+) -> CoreResult<Vec<usize>> {
+    let mut out = Vec::new();
+    'cells: for (ci, cell) in cells.iter().enumerate() {
+        for &v in points {
+            let x = vt.approx[v as usize];
+            if (0..3).any(|a| x[a] < cell.lo[a] - 1e-6 || x[a] > cell.hi[a] + 1e-6) {
+                continue 'cells;
+            }
+        }
+        for &v in points {
+            if !cell.contains(&vt.coords[v as usize], planes)? {
+                continue 'cells;
+            }
+        }
+        out.push(ci);
+    }
+    Ok(out)
 }
 
 /// Rounds of pinch repair, and the most voxel centres a cell may hold to be flipped.
@@ -187,6 +235,7 @@ fn defects(faces: &[boundary::Face]) -> usize {
 fn repair_pinches(
     set: &PlaneSet,
     cells: &[arrangement::Cell],
+    pieces: &[overlay::Piece],
     counts: &[(u64, u64)],
     vt: &Vertices,
     inside: &mut [bool],
@@ -202,17 +251,17 @@ fn repair_pinches(
         let mut repaired = false;
         'vertices: for v in pinched {
             let mut candidates = Vec::new();
-            for (ci, cell) in cells.iter().enumerate() {
+            for ci in cells_at(cells, &[v], planes, vt)? {
                 let centres = counts[ci].0 + counts[ci].1;
-                if centres <= PINCH_CELL_CENTRES && cell.verts.contains(&v) {
-                    let volume = arrangement::cell_volume(cell, planes, vt)?;
+                if centres <= PINCH_CELL_CENTRES {
+                    let volume = arrangement::cell_volume(&cells[ci], planes, vt)?;
                     candidates.push((centres, volume, ci));
                 }
             }
             candidates.sort_by(|a, b| (a.0, a.1).partial_cmp(&(b.0, b.1)).unwrap_or(a.2.cmp(&b.2)));
             for (_, _, ci) in candidates {
                 inside[ci] = !inside[ci];
-                let trial = boundary::extract(cells, inside, planes, vt)?;
+                let trial = boundary::extract(pieces, inside, planes, vt)?;
                 let enclosed = trial
                     .iter()
                     .all(|f| set.input_row(f.plane, f.orient).is_some());
@@ -231,7 +280,49 @@ fn repair_pinches(
     Ok(())
 }
 
-fn build(grid: &VoxelGrid, rows: &[[i64; 4]]) -> CoreResult<Built> {
+/// The region of each distinct plane (the bounding box of its rows' regions, widened by
+/// half a voxel against rounding; `None` everywhere without regions), and the order in
+/// which the planes cut: widest region first, so the large faces shape the cells and the
+/// small ones only refine them locally.
+fn regions_and_order(
+    set: &PlaneSet,
+    regions: Option<&[Region]>,
+) -> CoreResult<(Vec<Option<arrangement::Region>>, Vec<usize>)> {
+    let n = set.planes.len();
+    let mut out = vec![None; n];
+    if let Some(regions) = regions {
+        for (q, rows) in set.inputs.iter().enumerate().skip(6) {
+            let mut r = [
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::INFINITY,
+                -f64::INFINITY,
+                -f64::INFINITY,
+                -f64::INFINITY,
+            ];
+            for &(row, _) in rows {
+                let g = regions
+                    .get(row as usize)
+                    .ok_or_else(|| CoreError::InvalidInput(format!("plane {row} has no region")))?;
+                for a in 0..3 {
+                    r[a] = r[a].min(g[a] as f64 - 1.0);
+                    r[3 + a] = r[3 + a].max(g[3 + a] as f64 + 1.0);
+                }
+            }
+            out[q] = Some(r);
+        }
+    }
+    let volume = |r: &Option<arrangement::Region>| {
+        r.map_or(f64::INFINITY, |r| {
+            (0..3).map(|a| (r[3 + a] - r[a]).max(0.0)).product()
+        })
+    };
+    let mut order: Vec<usize> = (6..n).collect();
+    order.sort_by(|&p, &q| volume(&out[q]).total_cmp(&volume(&out[p])).then(p.cmp(&q)));
+    Ok((out, order))
+}
+
+fn build(grid: &VoxelGrid, rows: &[[i64; 4]], regions: Option<&[Region]>) -> CoreResult<Built> {
     if grid.shape.contains(&0) {
         return Err(CoreError::InvalidInput(format!(
             "empty grid shape {:?}",
@@ -239,11 +330,20 @@ fn build(grid: &VoxelGrid, rows: &[[i64; 4]]) -> CoreResult<Built> {
         )));
     }
     let set = PlaneSet::new(grid.shape, rows)?;
-    if set.distinct_inputs > MAX_PLANES {
+    if regions.is_none() && set.distinct_inputs > MAX_PLANES {
         return Err(CoreError::TooManyPlanes {
             planes: set.distinct_inputs,
             limit: MAX_PLANES,
         });
+    }
+    if let Some(r) = regions {
+        if r.len() != rows.len() {
+            return Err(CoreError::InvalidInput(format!(
+                "{} regions for {} planes",
+                r.len(),
+                rows.len()
+            )));
+        }
     }
     let empty = Built {
         facets: Facets::default(),
@@ -255,11 +355,21 @@ fn build(grid: &VoxelGrid, rows: &[[i64; 4]]) -> CoreResult<Built> {
         return Ok(empty);
     }
     let planes = &set.planes;
+    let (cut_regions, order) = regions_and_order(&set, regions)?;
     let mut vt = Vertices::default();
-    let cells = arrangement::build_cells(planes, &mut vt)?;
+    let t0 = std::time::Instant::now();
+    let cells = arrangement::build_cells(planes, &cut_regions, &order, &mut vt)?;
+    let t1 = t0.elapsed().as_secs_f64();
     let counts = arrangement::count_centres(&cells, planes, &vt, grid)?;
-    let mut inside = arrangement::labels(&cells, &counts, planes, &vt, grid)?;
-    let mut faces = boundary::extract(&cells, &inside, planes, &vt)?;
+    let t2 = t0.elapsed().as_secs_f64();
+    let pieces = overlay::pieces(&cells, planes, &mut vt)?;
+    let t3 = t0.elapsed().as_secs_f64();
+    let mut inside = arrangement::labels(&cells, &counts, &pieces, &vt, grid);
+    let mut faces = boundary::extract(&pieces, &inside, planes, &vt)?;
+    let t4 = t0.elapsed().as_secs_f64();
+    if std::env::var_os("FACETIZE_DEBUG").is_some() {
+        eprintln!("cells {} ({t1:.3}s) counts {t2:.3} pieces {} {t3:.3} extract {} faces {t4:.3}", cells.len(), pieces.len(), faces.len());
+    }
     for _ in 0..MANIFOLD_REPAIRS {
         let edges = boundary::non_manifold_edges(&faces);
         if edges.is_empty() {
@@ -268,9 +378,12 @@ fn build(grid: &VoxelGrid, rows: &[[i64; 4]]) -> CoreResult<Built> {
         for (a, b) in edges {
             flip_smallest_cell_around(a, b, &cells, &counts, planes, &vt, &mut inside)?;
         }
-        faces = boundary::extract(&cells, &inside, planes, &vt)?;
+        faces = boundary::extract(&pieces, &inside, planes, &vt)?;
     }
-    repair_pinches(&set, &cells, &counts, &vt, &mut inside, &mut faces)?;
+    repair_pinches(&set, &cells, &pieces, &counts, &vt, &mut inside, &mut faces)?;
+    if std::env::var_os("FACETIZE_DEBUG").is_some() {
+        eprintln!("repairs done {:.3}", t0.elapsed().as_secs_f64());
+    }
     if faces
         .iter()
         .any(|f| set.input_row(f.plane, f.orient).is_none())

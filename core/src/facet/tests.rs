@@ -4,7 +4,7 @@
 use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
-use super::arrangement::{bits, build_cells, count_centres};
+use super::arrangement::{build_cells, count_centres, Incidence};
 use super::boundary::facet_loop;
 use super::exact::{eval, Vertices};
 use super::*;
@@ -120,7 +120,7 @@ fn check(b: &Built, rows: &[[i64; 4]]) {
 }
 
 fn run(grid: &VoxelGrid, rows: &[[i64; 4]]) -> Built {
-    let b = build(grid, rows).unwrap_or_else(|e| panic!("build failed: {e}"));
+    let b = build(grid, rows, None).unwrap_or_else(|e| panic!("build failed: {e}"));
     check(&b, rows);
     assert_eq!(build_facets(grid, rows).unwrap(), b.facets, "deterministic");
     b
@@ -357,7 +357,7 @@ fn random_unions_of_boxes() {
             .iter()
             .flat_map(|(lo, hi)| box_planes(*lo, *hi))
             .collect();
-        match build(&grid, &rows) {
+        match build(&grid, &rows, None) {
             Ok(b) if has_checkerboard_edge(&grid) => {
                 // Repaired: the voxels plus the slivers filled to join them at the edges.
                 check(&b, &rows);
@@ -544,21 +544,28 @@ fn arrangement_cells_tile_the_box() {
     ];
     let set = PlaneSet::new(shape, &rows).unwrap();
     let mut vt = Vertices::default();
-    let cells = build_cells(&set.planes, &mut vt).unwrap();
+    let regions = vec![None; set.planes.len()];
+    let order: Vec<usize> = (6..set.planes.len()).collect();
+    let cells = build_cells(&set.planes, &regions, &order, &mut vt).unwrap();
     assert!(cells.len() > 60, "{} cells", cells.len());
     let mut total = 0.0;
     for cell in &cells {
         // Each vertex lies on or strictly on the cell's side of every cell plane.
         for &v in &cell.verts {
-            for p in bits(cell.planes) {
+            for p in cell.plane_ids() {
                 let s = eval(&set.planes[p], &vt.coords[v as usize]).unwrap();
                 assert!(s == 0 || (s > 0) == (cell.side_of(p) > 0));
             }
         }
         let mut count: HashMap<(u32, u32), u32> = HashMap::new();
         let mut faces = Vec::new();
-        for q in bits(cell.planes) {
-            let lp = facet_loop(cell, q, &set.planes, &vt).unwrap();
+        let inc = Incidence::of(cell, &set.planes, &vt).unwrap();
+        for q in cell.plane_ids() {
+            let lp: Vec<u32> = facet_loop(cell, &inc, q, &set.planes, &vt)
+                .unwrap()
+                .into_iter()
+                .map(|(v, _)| v)
+                .collect();
             for e in loop_edges(&lp) {
                 *count.entry(e).or_default() += 1;
             }
@@ -711,7 +718,7 @@ fn timings() {
             two_polytopes(n, size, (1 << 19) as f64)
         };
         let t = Instant::now();
-        let b = build(&grid, &rows).unwrap();
+        let b = build(&grid, &rows, None).unwrap();
         let dt = t.elapsed();
         check(&b, &rows);
         let rel = volume(&b.facets) / (grid.count() as f64 * 8.0) - 1.0;

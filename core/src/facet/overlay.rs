@@ -1,0 +1,228 @@
+//! Facet pieces: where two cells of the complex meet across a plane, with positive area.
+//!
+//! The cells on the two sides of a plane tile the same part of it, but they are cut
+//! differently (a plane only cuts the cells near its segment), so a facet of one cell can
+//! face several cells on the other side. A piece is the intersection of a facet of a cell on
+//! the negative side with a cell on the positive side: the pieces of a plane are the common
+//! refinement of its two sides' facets, each knowing both of its cells.
+
+use std::collections::HashMap;
+
+use crate::error::CoreResult;
+
+use super::arrangement::{facet_area, Cell, Incidence};
+use super::boundary::{facet_loop, reversed, Loop};
+use super::exact::{intersect, Vertices};
+
+/// The cell index standing for the outside of the grid box.
+pub(super) const OUTSIDE: u32 = u32::MAX;
+
+/// A convex polygon where two cells meet on plane `plane`.
+#[derive(Debug, Clone)]
+pub(super) struct Piece {
+    pub plane: usize,
+    /// The cells on the negative and on the positive side ([`OUTSIDE`] beyond the box).
+    pub cells: [u32; 2],
+    /// Counter-clockwise seen from the positive side of the plane.
+    pub lp: Loop,
+    /// Area (rounded, doubled grid units squared): only used to weigh labels.
+    pub area: f64,
+}
+
+struct Facet {
+    cell: u32,
+    lp: Loop,
+    lo: [f64; 3],
+    hi: [f64; 3],
+}
+
+impl Facet {
+    fn new(cell: usize, lp: Loop, vt: &Vertices) -> Facet {
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for &(v, _) in &lp {
+            let x = vt.approx[v as usize];
+            for a in 0..3 {
+                lo[a] = lo[a].min(x[a]);
+                hi[a] = hi[a].max(x[a]);
+            }
+        }
+        Facet {
+            cell: cell as u32,
+            lp,
+            lo,
+            hi,
+        }
+    }
+
+    fn overlaps(&self, other: &Facet) -> bool {
+        (0..3).all(|a| self.lo[a] <= other.hi[a] + 1e-6 && other.lo[a] <= self.hi[a] + 1e-6)
+    }
+}
+
+/// Side of the buckets that find the facets facing a facet (doubled grid units).
+const BUCKET: f64 = 16.0;
+/// Facets spanning more buckets than this are checked against every facet of their plane.
+const MAX_BUCKETS: i64 = 4096;
+
+/// Every piece of the complex: per plane, each facet on its negative side clipped by each
+/// cell on its positive side whose facet's bounding box meets it; on the six planes of the
+/// grid box, each facet faces [`OUTSIDE`].
+pub(super) fn pieces(
+    cells: &[Cell],
+    planes: &[[i64; 4]],
+    vt: &mut Vertices,
+) -> CoreResult<Vec<Piece>> {
+    let mut sides: Vec<[Vec<Facet>; 2]> = (0..planes.len()).map(|_| [vec![], vec![]]).collect();
+    for (ci, cell) in cells.iter().enumerate() {
+        let inc = Incidence::of(cell, planes, vt)?;
+        for &(q, s) in &cell.planes {
+            // facet_loop winds counter-clockwise seen from outside the cell, i.e. from the
+            // positive side of q when the cell is on the negative side.
+            let lp = facet_loop(cell, &inc, q as usize, planes, vt)?;
+            let lp = if s < 0 { lp } else { reversed(&lp) };
+            sides[q as usize][usize::from(s > 0)].push(Facet::new(ci, lp, vt));
+        }
+    }
+    let mut out = Vec::new();
+    for (q, [neg, pos]) in sides.into_iter().enumerate() {
+        if q < 6 {
+            for f in neg {
+                out.push(whole(q, [f.cell, OUTSIDE], f.lp, vt));
+            }
+            for f in pos {
+                out.push(whole(q, [OUTSIDE, f.cell], f.lp, vt));
+            }
+            continue;
+        }
+        let key = |x: f64| (x / BUCKET).floor() as i64;
+        let mut buckets: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+        let mut big = Vec::new();
+        for (n, f) in pos.iter().enumerate() {
+            let (lo, hi) = (f.lo.map(key), f.hi.map(key));
+            let count: i64 = (0..3).map(|a| hi[a] - lo[a] + 1).product();
+            if count > MAX_BUCKETS {
+                big.push(n);
+                continue;
+            }
+            for x in lo[0]..=hi[0] {
+                for y in lo[1]..=hi[1] {
+                    for z in lo[2]..=hi[2] {
+                        buckets.entry([x, y, z]).or_default().push(n);
+                    }
+                }
+            }
+        }
+        let mut near = Vec::new();
+        for a in &neg {
+            near.clear();
+            near.extend_from_slice(&big);
+            let (lo, hi) = (a.lo.map(key), a.hi.map(key));
+            let count: i64 = (0..3).map(|i| hi[i] - lo[i] + 1).product();
+            if count > MAX_BUCKETS {
+                near.extend(0..pos.len());
+            } else {
+                for x in lo[0]..=hi[0] {
+                    for y in lo[1]..=hi[1] {
+                        for z in lo[2]..=hi[2] {
+                            if let Some(list) = buckets.get(&[x, y, z]) {
+                                near.extend_from_slice(list);
+                            }
+                        }
+                    }
+                }
+            }
+            near.sort_unstable();
+            near.dedup();
+            for &n in &near {
+                let b = &pos[n];
+                if !a.overlaps(b) {
+                    continue;
+                }
+                if let Some(lp) = clip(&a.lp, &cells[b.cell as usize], q, planes, vt)? {
+                    let area = facet_area(&lp, vt);
+                    out.push(Piece {
+                        plane: q,
+                        cells: [a.cell, b.cell],
+                        lp,
+                        area,
+                    });
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn whole(q: usize, cells: [u32; 2], lp: Loop, vt: &Vertices) -> Piece {
+    let area = facet_area(&lp, vt);
+    Piece {
+        plane: q,
+        cells,
+        lp,
+        area,
+    }
+}
+
+/// The part of polygon `lp` (on plane `q`) inside the closed `cell`, if it has positive
+/// area (Sutherland-Hodgman, exact: new vertices are `q`, the crossed edge's plane and the
+/// cutting plane intersected; each new edge lies on the cutting plane).
+fn clip(
+    lp: &Loop,
+    cell: &Cell,
+    q: usize,
+    planes: &[[i64; 4]],
+    vt: &mut Vertices,
+) -> CoreResult<Option<Loop>> {
+    let mut cur = lp.clone();
+    let mut sides = Vec::with_capacity(lp.len() + 4);
+    for &(r, s) in &cell.planes {
+        let r = r as usize;
+        if r == q {
+            continue;
+        }
+        sides.clear();
+        for &(v, _) in &cur {
+            sides.push(vt.side(v, &planes[r])? * s);
+        }
+        if sides.iter().all(|&x| x >= 0) {
+            continue;
+        }
+        if sides.iter().all(|&x| x <= 0) {
+            // In the closed outer half-space: the polygons meet in an edge at most.
+            return Ok(None);
+        }
+        let n = cur.len();
+        let mut next = Vec::with_capacity(n + 2);
+        for i in 0..n {
+            let ((a, e), sa, sb) = (cur[i], sides[i], sides[(i + 1) % n]);
+            let cross = |vt: &mut Vertices| -> CoreResult<u32> {
+                let h =
+                    intersect(&planes[q], &planes[e as usize], &planes[r])?.ok_or_else(|| {
+                        crate::error::CoreError::Internal(
+                            "clipping: a parallel edge crosses".into(),
+                        )
+                    })?;
+                vt.get_or_insert(h)
+            };
+            if sa >= 0 {
+                if sb >= 0 {
+                    next.push((a, e));
+                } else if sa == 0 {
+                    next.push((a, r as u32));
+                } else {
+                    next.push((a, e));
+                    let x = cross(vt)?;
+                    next.push((x, r as u32));
+                }
+            } else if sb > 0 {
+                let x = cross(vt)?;
+                next.push((x, e));
+            }
+        }
+        if next.len() < 3 {
+            return Ok(None);
+        }
+        cur = next;
+    }
+    Ok(Some(cur))
+}

@@ -1,0 +1,217 @@
+"""Reading radiographs: ``VIEWS.json`` with its images (``.npy`` or TIFF).
+
+A ``VIEWS.json`` is an object::
+
+    {
+      "angles": "degrees",              # or "radians" (default degrees)
+      "pitch": 0.027,                   # default pixel pitch (one number or [du, dv])
+      "centre": [0.5, 0.5, 0.5],        # default: every detector centred on this point
+      "attenuation": 1.0,               # the images are mu * chord: divided by it
+      "views": [
+        {"image": "view1.npy", "theta": 45, "phi": 54.7356},
+        {"image": "view9.tif", "direction": [0, 0, 1], "origin": [-0.86, -0.86]},
+        ...
+      ]
+    }
+
+Each view has an ``image`` (a path relative to the JSON file: a 2-D ``.npy`` array or
+a one-page TIFF, indexed ``[i, j]`` along ``u`` and ``v``), a direction (``theta`` and
+``phi``, the thesis's (I.12), or a ``direction`` vector), and optionally its own
+``pitch`` and ``origin`` (detector coordinates of pixel ``[0, 0]``'s centre) or
+``centre``. Every image must have the same shape, finite values and a positive sum.
+The values are line integrals ``-log(I / I0)``; ``attenuation`` turns them into chord
+lengths.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from .geometry import Geometry, View
+
+IMAGE_SUFFIXES = (".npy", ".tif", ".tiff")
+
+
+@dataclass(frozen=True)
+class Radiographs:
+    """Projections and their geometry, as read from a ``VIEWS.json``.
+
+    Attributes
+    ----------
+    data : (views, nu, nv) float64
+        Chord lengths (images divided by the attenuation).
+    geometry : Geometry
+    images : tuple of Path
+    """
+
+    data: np.ndarray
+    geometry: Geometry
+    images: tuple[Path, ...]
+
+
+def read_image(path: Path) -> np.ndarray:
+    """Return a 2-D float64 image from a ``.npy`` or TIFF file."""
+    suffix = path.suffix.lower()
+    if suffix not in IMAGE_SUFFIXES:
+        raise InputError(
+            f"{path}: unknown image extension {path.suffix!r}; expected .npy, .tif or .tiff"
+        )
+    if not path.is_file():
+        raise InputError(f"{path}: no such image file")
+    try:
+        if suffix == ".npy":
+            image = np.load(path, allow_pickle=False)
+        else:
+            import tifffile
+
+            image = tifffile.imread(path)
+    except InputError:
+        raise
+    except Exception as err:  # noqa: BLE001 - any reader failure is a bad file
+        raise InputError(f"{path}: cannot read the image ({err})") from None
+    image = np.asarray(image)
+    if image.ndim == 3 and 1 in image.shape:
+        image = image.reshape([n for n in image.shape if n != 1] or [1])
+    if image.ndim != 2:
+        raise InputError(f"{path}: an image must be 2-D, got shape {image.shape}")
+    if not (np.issubdtype(image.dtype, np.number) or image.dtype == bool):
+        raise InputError(f"{path}: the image holds {image.dtype} values, not numbers")
+    image = image.astype(np.float64)
+    if not np.all(np.isfinite(image)):
+        raise InputError(f"{path}: the image holds NaN or infinite values")
+    return image
+
+
+def _number(value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise InputError(f"{what} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _vector(value: Any, length: int, what: str) -> np.ndarray:
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and length == 2:
+        value = [value, value]
+    if not isinstance(value, list) or len(value) != length:
+        raise InputError(f"{what} must be a list of {length} numbers, got {value!r}")
+    return np.array([_number(item, what) for item in value])
+
+
+def read_views(path: str | Path) -> Radiographs:
+    """Read a ``VIEWS.json`` and its images (see the module for the format).
+
+    Raises
+    ------
+    InputError
+        ``<file>: <problem>`` for a missing or unreadable file, bad JSON, a missing or
+        wrong field, images of different shapes, NaN values or empty images.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    try:
+        spec = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise InputError(f"{path}: not valid JSON ({err})") from None
+    try:
+        return _read_spec(spec, path)
+    except InputError as err:
+        message = str(err)
+        if message.startswith(str(path.parent)) or message.startswith(str(path)):
+            raise
+        raise InputError(f"{path}: {message}") from None
+
+
+def _read_spec(spec: Any, path: Path) -> Radiographs:
+    if not isinstance(spec, dict):
+        raise InputError("the file must hold a JSON object with a 'views' list")
+    views = spec.get("views")
+    if not isinstance(views, list) or not views:
+        raise InputError("'views' must be a non-empty list")
+    unit = spec.get("angles", "degrees")
+    if unit not in ("degrees", "radians"):
+        raise InputError(f"'angles' must be 'degrees' or 'radians', got {unit!r}")
+    factor = np.pi / 180 if unit == "degrees" else 1.0
+    attenuation = _number(spec.get("attenuation", 1.0), "'attenuation'")
+    if attenuation <= 0:
+        raise InputError(f"'attenuation' must be positive, got {attenuation}")
+    images, frames, paths = [], [], []
+    for number, item in enumerate(views, start=1):
+        where = f"view {number}"
+        if not isinstance(item, dict) or "image" not in item:
+            raise InputError(f"{where} must be an object with an 'image'")
+        if not isinstance(item["image"], str):
+            raise InputError(f"{where}: 'image' must be a path")
+        image_path = path.parent / item["image"]
+        image = read_image(image_path)
+        if images and image.shape != images[0].shape:
+            raise InputError(
+                f"{image_path}: the image has shape {image.shape}, view 1 has "
+                f"{images[0].shape}; every view must have the same size"
+            )
+        if image.sum() <= 0:
+            raise InputError(f"{image_path}: the image is empty (no positive values)")
+        images.append(image)
+        paths.append(image_path)
+        pitch = item.get("pitch", spec.get("pitch"))
+        if pitch is None:
+            raise InputError(f"{where}: no 'pitch' (give it per view or at the top)")
+        pitch = _vector(pitch, 2, f"{where}: 'pitch'")
+        if np.any(pitch <= 0):
+            raise InputError(f"{where}: 'pitch' must be positive, got {pitch.tolist()}")
+        if "direction" in item:
+            view = View.from_direction(
+                _vector(item["direction"], 3, f"{where}: 'direction'"),
+                origin=(0.0, 0.0),
+                pitch=pitch,
+                size=image.shape,
+            )
+        elif "theta" in item and "phi" in item:
+            view = View.from_angles(
+                _number(item["theta"], f"{where}: 'theta'") * factor,
+                _number(item["phi"], f"{where}: 'phi'") * factor,
+                origin=(0.0, 0.0),
+                pitch=pitch,
+                size=image.shape,
+            )
+        else:
+            raise InputError(f"{where}: give 'theta' and 'phi', or a 'direction'")
+        if "origin" in item:
+            origin = _vector(item["origin"], 2, f"{where}: 'origin'")
+        else:
+            centre = item.get("centre", spec.get("centre"))
+            if centre is None:
+                raise InputError(f"{where}: no 'origin' or 'centre' for the detector")
+            origin = view.centred(_vector(centre, 3, f"{where}: 'centre'"))
+        frames.append(View(view.direction, view.u, view.v, origin, view.pitch, view.size))
+    data = np.stack(images) / attenuation
+    return Radiographs(data, Geometry(tuple(frames)), tuple(paths))
+
+
+def write_views(
+    path: str | Path, data: np.ndarray, geometry: Geometry, *, stem: str = "view"
+) -> Path:
+    """Write projections as ``.npy`` images beside a ``VIEWS.json`` that `read_views` reads.
+
+    Returns the JSON's path. Each view is written with its ``direction`` and ``origin``.
+    """
+    path = Path(path)
+    views = []
+    for number, (image, view) in enumerate(zip(np.asarray(data), geometry.views), start=1):
+        name = f"{stem}{number}.npy"
+        np.save(path.parent / name, np.asarray(image, dtype=np.float64))
+        views.append(
+            {
+                "image": name,
+                "direction": view.direction.tolist(),
+                "origin": view.origin.tolist(),
+                "pitch": view.pitch.tolist(),
+            }
+        )
+    path.write_text(json.dumps({"views": views}, indent=2))
+    return path
