@@ -59,7 +59,15 @@ def test_a_face_pinched_at_a_vertex_is_split_into_its_parts() -> None:
     faces, planes = split_pinched_faces(square_pair, [[eight]], np.array([3]))
     assert sorted(sorted(f[0].tolist()) for f in faces) == [[0, 1, 2, 3], [2, 4, 5, 6]]
     assert planes.tolist() == [3, 3]
-    # A lobe turning the other way (a hole touching the boundary) is left alone.
+    # A lobe turning the other way outside the rest bounds no region: left alone.
     notch = np.array([0, 1, 2, 6, 5, 4, 2, 3])
     faces, _ = split_pinched_faces(square_pair, [[notch]], np.array([3]))
     assert len(faces) == 1 and faces[0][0].tolist() == notch.tolist()
+    # A hole touching the outer boundary at vertex 0 becomes a hole loop of the face.
+    square_with_hole = np.array(
+        [[0, 0, 0], [3, 0, 0], [3, 3, 0], [0, 3, 0], [2, 1, 0], [1, 2, 0]], float
+    )
+    touching = np.array([0, 1, 2, 3, 0, 5, 4])
+    faces, planes = split_pinched_faces(square_with_hole, [[touching]], np.array([7]))
+    assert [[lp.tolist() for lp in f] for f in faces] == [[[0, 1, 2, 3], [0, 5, 4]]]
+    assert planes.tolist() == [7]

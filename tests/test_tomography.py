@@ -501,3 +501,12 @@ def test_cli_bad_options(views_json: Path, tmp_path: Path) -> None:
     run = facetize("radiographs", views_json, "-o", tmp_path / "x.xyz")
     assert run.returncode == 2 and "unknown output extension" in run.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_docstring_examples() -> None:
+    import doctest
+    import importlib
+
+    module = importlib.import_module("facetize.tomography.projector")
+    failures, tried = doctest.testmod(module)
+    assert tried > 0 and failures == 0

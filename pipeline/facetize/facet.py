@@ -7,7 +7,6 @@ import numpy as np
 from . import _core
 from .types import DIRECTIONS, FacetModel, Segmentation, area_vector
 
-
 #: How far (in voxels) beyond its segment's box a segment's plane cuts the cells.
 REGION_MARGIN = 4
 
@@ -100,16 +99,29 @@ def _split_at_repeats(loop: np.ndarray) -> list[np.ndarray]:
     return [loop]
 
 
+def _inside_polygon(point: np.ndarray, polygon: np.ndarray, normal: np.ndarray) -> bool:
+    """Whether `point` lies inside the planar `polygon` (even-odd rule, seen along `normal`)."""
+    drop = int(np.argmax(np.abs(normal)))
+    u, v = [axis for axis in range(3) if axis != drop]
+    x, y = point[u], point[v]
+    xs, ys = polygon[:, u], polygon[:, v]
+    xn, yn = np.roll(xs, -1), np.roll(ys, -1)
+    crosses = (ys > y) != (yn > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        at = xs + (y - ys) * (xn - xs) / (yn - ys)
+    return bool(np.count_nonzero(crosses & (x < at)) % 2)
+
+
 def split_pinched_faces(
     vertices: np.ndarray, faces: list[list[np.ndarray]], face_plane: np.ndarray
 ) -> tuple[list[list[np.ndarray]], np.ndarray]:
-    """Split every hole-free face whose outer loop touches itself at a vertex.
+    """Split every face whose loops touch themselves at a vertex into simple loops.
 
-    A planar region of the arrangement can pinch at a vertex (two parts of a face meeting
-    at one point); a B-rep wire may not visit a vertex twice, so such a face becomes one
-    face per part, on the same plane, when every part turns the same way as the whole.
-    Faces with holes, and loops whose parts turn both ways (a hole touching the outer
-    boundary), are left as they are.
+    A planar region of the complex can pinch at a vertex: two parts of a face meeting at
+    one point, or a hole touching the outer boundary. A B-rep wire may not visit a vertex
+    twice, so each loop is cut at its repeated vertices into simple loops; those turning
+    like the face are outer boundaries, the others holes, each given to the outer loop
+    around it: one face per outer loop, on the same plane.
 
     Parameters
     ----------
@@ -127,16 +139,34 @@ def split_pinched_faces(
     """
     out_faces, out_planes = [], []
     for face, plane in zip(faces, face_plane.tolist()):
-        parts = _split_at_repeats(face[0]) if len(face) == 1 else [face[0]]
-        if len(parts) > 1:
-            whole = area_vector(vertices[face[0]])
-            if any(area_vector(vertices[p]) @ whole <= 0 for p in parts):
-                parts = [face[0]]
-        if len(parts) == 1:
+        parts = [part for loop in face for part in _split_at_repeats(loop)]
+        if len(parts) == len(face):
             out_faces.append(face)
             out_planes.append(plane)
             continue
-        for part in parts:
-            out_faces.append([part])
-            out_planes.append(plane)
+        normal = area_vector(vertices[face[0]])
+        turning = [area_vector(vertices[part]) @ normal for part in parts]
+        outers = [part for part, turn in zip(parts, turning) if turn > 0]
+        holes = [part for part, turn in zip(parts, turning) if turn <= 0]
+        grouped: list[list[np.ndarray]] = [[outer] for outer in outers]
+        for hole in holes:
+            centre = vertices[hole].mean(axis=0)
+            owner = next(
+                (
+                    n
+                    for n, outer in enumerate(outers)
+                    if _inside_polygon(centre, vertices[outer], normal)
+                ),
+                None,
+            )
+            if owner is None:
+                break
+            grouped[owner].append(hole)
+        else:
+            out_faces.extend(grouped)
+            out_planes.extend([plane] * len(grouped))
+            continue
+        # A lobe outside every outer loop: not a region's boundary; left as it is.
+        out_faces.append(face)
+        out_planes.append(plane)
     return out_faces, np.asarray(out_planes, dtype=np.int64)

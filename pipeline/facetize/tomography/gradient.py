@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from .geometry import Geometry
-from .project import Hits, check_mesh, view_hits
+from .projector import Hits, check_mesh, view_hits
 
 
 def data_term(

@@ -20,7 +20,7 @@ from .geometry import Geometry
 from .gradient import evaluate, rays_admissible
 from .init import ellipsoid_of_projections, harmonic_surface
 from .prior import smooth_prior
-from .project import check_mesh, view_hits
+from .projector import check_mesh, view_hits
 
 Energy = Callable[[np.ndarray], tuple[float, np.ndarray, bool]]
 Term = Callable[[np.ndarray], tuple[float, np.ndarray]]

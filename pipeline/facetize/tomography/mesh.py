@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .geometry import View
-from .project import check_mesh, view_hits
+from .projector import check_mesh, view_hits
 
 
 def box_mesh(lower: Sequence[float], upper: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
