@@ -211,11 +211,58 @@ fn split(
 /// The most cells the complex may reach before the planes are refused.
 pub(super) const MAX_CELLS: usize = 4_000_000;
 
+/// Side of the blocks that index the cells by position (doubled grid units).
+const BLOCK: f64 = 16.0;
+
+/// The cells by the blocks their bounding boxes meet. A split keeps one child in the
+/// parent's slot (its box lies in the parent's, so the parent's blocks still cover it) and
+/// appends the other, so no entry is ever removed; stale entries are filtered by
+/// [`Cell::meets`].
+struct BlockIndex {
+    dims: [i64; 3],
+    blocks: Vec<Vec<u32>>,
+}
+
+impl BlockIndex {
+    fn new(extent: [f64; 3]) -> BlockIndex {
+        let dims = extent.map(|e| (e / BLOCK).floor() as i64 + 1);
+        BlockIndex {
+            dims,
+            blocks: vec![Vec::new(); (dims[0] * dims[1] * dims[2]) as usize],
+        }
+    }
+
+    fn range(&self, lo: f64, hi: f64, axis: usize) -> std::ops::RangeInclusive<i64> {
+        let clamp = |x: f64| ((x / BLOCK).floor() as i64).clamp(0, self.dims[axis] - 1);
+        clamp(lo)..=clamp(hi)
+    }
+
+    fn for_each_block(&self, b: &[f64; 6], mut f: impl FnMut(usize)) {
+        for z in self.range(b[2], b[5], 2) {
+            for y in self.range(b[1], b[4], 1) {
+                for x in self.range(b[0], b[3], 0) {
+                    f((x + self.dims[0] * (y + self.dims[1] * z)) as usize);
+                }
+            }
+        }
+    }
+
+    fn insert(&mut self, id: usize, cell: &Cell) {
+        let b = [cell.lo[0], cell.lo[1], cell.lo[2], cell.hi[0], cell.hi[1], cell.hi[2]];
+        let mut slots = Vec::new();
+        self.for_each_block(&b, |n| slots.push(n));
+        for n in slots {
+            self.blocks[n].push(id as u32);
+        }
+    }
+}
+
 /// Cut the grid box (planes `0..6`: `X = 0`, `X = 2 nx`, `Y = 0`, ...) by the other planes
 /// in the order `order`; plane `p` cuts only the cells whose bounding box meets
 /// `regions[p]` (every cell when it is `None`). Every cut splits a whole convex cell, so
 /// the cells stay convex and tile the box; with every region `None` this is the full
-/// arrangement, whose `k` planes in general position make `O(k^3)` cells.
+/// arrangement, whose `k` planes in general position make `O(k^3)` cells. The cells near
+/// a region are found through a block index, so a plane costs what it cuts.
 pub(super) fn build_cells(
     planes: &[[i64; 4]],
     regions: &[Option<Region>],
@@ -235,16 +282,39 @@ pub(super) fn build_cells(
     // The box is on the positive side of X = 0 and the negative side of X - 2 nx = 0.
     let sides = [(0, 1), (1, -1), (2, 1), (3, -1), (4, 1), (5, -1)];
     let mut cells = vec![Cell::new(sides.to_vec(), verts, vt)];
+    let mut index = BlockIndex::new(cells[0].hi);
+    index.insert(0, &cells[0]);
+    let mut seen: Vec<u32> = vec![u32::MAX];
+    let mut near = Vec::new();
+    let mut parts = Vec::with_capacity(2);
     for &p in order {
-        let mut next = Vec::with_capacity(cells.len() + cells.len() / 4);
-        for cell in cells {
-            if regions[p].is_none_or(|r| cell.meets(&r)) {
-                split(cell, p, planes, vt, &mut next)?;
-            } else {
-                next.push(cell);
+        near.clear();
+        match regions[p] {
+            None => near.extend(0..cells.len()),
+            Some(r) => index.for_each_block(&r, |n| {
+                for &c in &index.blocks[n] {
+                    if seen[c as usize] != p as u32 {
+                        seen[c as usize] = p as u32;
+                        if cells[c as usize].meets(&r) {
+                            near.push(c as usize);
+                        }
+                    }
+                }
+            }),
+        }
+        near.sort_unstable();
+        for &c in &near {
+            let cell = std::mem::replace(&mut cells[c], Cell::new(Vec::new(), Vec::new(), vt));
+            parts.clear();
+            split(cell, p, planes, vt, &mut parts)?;
+            let mut children = parts.drain(..);
+            cells[c] = children.next().ok_or_else(|| internal("a split lost its cell"))?;
+            for child in children {
+                index.insert(cells.len(), &child);
+                cells.push(child);
+                seen.push(p as u32);
             }
         }
-        cells = next;
         if cells.len() > MAX_CELLS {
             return Err(CoreError::TooManyPlanes {
                 planes: planes.len() - 6,

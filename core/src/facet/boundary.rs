@@ -7,7 +7,7 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use crate::error::{CoreError, CoreResult};
 
 use super::arrangement::{Cell, Incidence};
-use super::exact::{cross, dot, normal, Vec3, Vertices};
+use super::exact::{cross, dot, normal, reduce, Vec3, Vertices};
 use super::overlay::{Piece, OUTSIDE};
 
 fn internal(msg: impl Into<String>) -> CoreError {
@@ -277,87 +277,103 @@ pub(super) fn extract(
     Ok(faces)
 }
 
-/// Side of the hash cells that find the vertices near an edge (doubled grid units).
-const HASH_CELL: f64 = 4.0;
+/// The line where planes `q` and `r` meet, canonically: its reduced direction `t` (first
+/// non-zero component positive) and its point with coordinate 0 along `t`'s largest
+/// component, as reduced homogeneous `(x_u, x_v, w)`, `w > 0`. Edges on one geometric line
+/// get one key, whichever planes define them.
+fn line_key(q: &[i64; 4], r: &[i64; 4]) -> CoreResult<([i128; 3], [i128; 3])> {
+    let mut t = reduce(cross(&normal(q), &normal(r))?);
+    if let Some(&first) = t.iter().find(|&&x| x != 0) {
+        if first < 0 {
+            t = t.map(|x| -x);
+        }
+    } else {
+        return Err(internal("an edge on two parallel planes"));
+    }
+    let axis = (0..3).max_by_key(|&i| t[i].unsigned_abs()).unwrap_or(0);
+    let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+    let [qu, qv, q3] = [q[u], q[v], q[3]].map(|x| x as i128);
+    let [ru, rv, r3] = [r[u], r[v], r[3]].map(|x| x as i128);
+    // [qu qv; ru rv] (x_u, x_v) = (-q3, -r3) by Cramer's rule; |entries| < 2^55.
+    let mut w = qu * rv - qv * ru;
+    let mut xu = qv * r3 - q3 * rv;
+    let mut xv = q3 * ru - qu * r3;
+    if w == 0 {
+        return Err(internal("a line without a point off its axis"));
+    }
+    if w < 0 {
+        (w, xu, xv) = (-w, -xu, -xv);
+    }
+    let g = super::exact::gcd(super::exact::gcd(w.unsigned_abs(), xu.unsigned_abs()), xv.unsigned_abs()) as i128;
+    Ok((t, [xu / g, xv / g, w / g]))
+}
+
+/// Sort `vs` along `t` exactly.
+fn sort_along(vs: &mut [u32], t: &Vec3, vt: &Vertices) -> CoreResult<()> {
+    let mut err = None;
+    vs.sort_by(|&x, &y| {
+        vt.cmp_along(x, y, t).unwrap_or_else(|e| {
+            err = Some(e);
+            Ordering::Equal
+        })
+    });
+    err.map_or(Ok(()), Err)
+}
 
 /// Where a vertex of one polygon lies inside an edge of another (cells on either side of a
 /// facet are cut differently, so their pieces meet in T-junctions), insert it into that
-/// edge, so that every edge is then shared whole. Exact: the vertex must lie on both planes
-/// of the edge and strictly between its ends.
+/// edge, so that every edge is then shared whole. The edges are grouped by their exact
+/// line; on a closed surface, the vertices inside an edge are the ends of the edges across
+/// it, on the same line.
 fn insert_t_vertices(
     groups: &mut BTreeMap<(usize, i8), Vec<Loop>>,
     planes: &[[i64; 4]],
     vt: &Vertices,
 ) -> CoreResult<()> {
-    let key = |x: [f64; 3]| x.map(|c| (c / HASH_CELL).floor() as i64);
-    let mut used: Vec<u32> = groups
-        .values()
-        .flatten()
-        .flat_map(|lp| lp.iter().map(|&(v, _)| v))
-        .collect();
-    used.sort_unstable();
-    used.dedup();
-    let mut hash: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
-    for &v in &used {
-        hash.entry(key(vt.approx[v as usize])).or_default().push(v);
+    type Key = ([i128; 3], [i128; 3]);
+    let mut lines: HashMap<Key, Vec<u32>> = HashMap::new();
+    let mut keys: Vec<Key> = Vec::new();
+    for (&(q, _), polys) in groups.iter() {
+        for lp in polys {
+            for (n, &(a, r)) in lp.iter().enumerate() {
+                let b = lp[(n + 1) % lp.len()].0;
+                let key = line_key(&planes[q], &planes[r as usize])?;
+                let on = lines.entry(key).or_default();
+                on.push(a);
+                on.push(b);
+                keys.push(key);
+            }
+        }
     }
-    let mut near = Vec::new();
-    for (&(q, _), polys) in groups.iter_mut() {
+    for ((t, _), vs) in lines.iter_mut() {
+        vs.sort_unstable();
+        vs.dedup();
+        sort_along(vs, t, vt)?;
+    }
+    let mut next_key = keys.iter();
+    for polys in groups.values_mut() {
         for lp in polys.iter_mut() {
             let mut out: Loop = Vec::with_capacity(lp.len());
             for (n, &(a, r)) in lp.iter().enumerate() {
                 out.push((a, r));
                 let b = lp[(n + 1) % lp.len()].0;
-                near.clear();
-                let (pa, pb) = (vt.approx[a as usize], vt.approx[b as usize]);
-                let length = (0..3).map(|i| (pb[i] - pa[i]).powi(2)).sum::<f64>().sqrt();
-                let steps = (length / (HASH_CELL / 2.0)).ceil() as usize + 1;
-                let mut last = [i64::MAX; 3];
-                for s in 0..=steps {
-                    let t = s as f64 / steps as f64;
-                    let k = key([0, 1, 2].map(|i| pa[i] + t * (pb[i] - pa[i])));
-                    if k == last {
-                        continue;
-                    }
-                    last = k;
-                    for dx in -1..=1 {
-                        for dy in -1..=1 {
-                            for dz in -1..=1 {
-                                if let Some(vs) = hash.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                                    near.extend_from_slice(vs);
-                                }
-                            }
-                        }
-                    }
+                let key = next_key.next().ok_or_else(|| internal("edge keys out of step"))?;
+                let vs = &lines[key];
+                if vs.len() == 2 {
+                    continue;
                 }
-                near.sort_unstable();
-                near.dedup();
-                let (pq, pr) = (&planes[q], &planes[r as usize]);
-                let t = vt.edge_dir(a, b, pq, pr)?;
-                let mut inner = Vec::new();
-                for &w in &near {
-                    if w == a || w == b || vt.side(w, pq)? != 0 || vt.side(w, pr)? != 0 {
-                        continue;
-                    }
-                    if vt.cmp_along(a, w, &t)? == Ordering::Less
-                        && vt.cmp_along(w, b, &t)? == Ordering::Less
-                    {
-                        inner.push(w);
-                    }
+                let (ia, ib) = (
+                    vs.iter().position(|&x| x == a),
+                    vs.iter().position(|&x| x == b),
+                );
+                let (Some(ia), Some(ib)) = (ia, ib) else {
+                    return Err(internal("an edge end missing from its line"));
+                };
+                if ia < ib {
+                    out.extend(vs[ia + 1..ib].iter().map(|&w| (w, r)));
+                } else {
+                    out.extend(vs[ib + 1..ia].iter().rev().map(|&w| (w, r)));
                 }
-                if inner.len() > 1 {
-                    let mut err = None;
-                    inner.sort_by(|&x, &y| {
-                        vt.cmp_along(x, y, &t).unwrap_or_else(|e| {
-                            err = Some(e);
-                            Ordering::Equal
-                        })
-                    });
-                    if let Some(e) = err {
-                        return Err(e);
-                    }
-                }
-                out.extend(inner.into_iter().map(|w| (w, r)));
             }
             *lp = out;
         }

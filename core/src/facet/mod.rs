@@ -218,9 +218,12 @@ fn cells_at(
     Ok(out)
 }
 
-/// Rounds of pinch repair, and the most voxel centres a cell may hold to be flipped.
+/// Rounds of pinch repair, the most voxel centres a cell may hold to be flipped, and the
+/// most flips tried in all (each is a whole extraction; a pinch left over is split into
+/// simple loops by the Python side, so this only tidies the common cases).
 const PINCH_REPAIRS: usize = 8;
 const PINCH_CELL_CENTRES: u64 = 4;
+const PINCH_TRIALS: usize = 32;
 
 /// Defects a B-rep cannot take: vertices where a face touches itself, non-manifold edges.
 fn defects(faces: &[boundary::Face]) -> usize {
@@ -242,6 +245,7 @@ fn repair_pinches(
     faces: &mut Vec<boundary::Face>,
 ) -> CoreResult<()> {
     let planes = &set.planes;
+    let mut trials = 0;
     for _ in 0..PINCH_REPAIRS {
         let pinched = boundary::pinched_vertices(faces);
         if pinched.is_empty() {
@@ -260,6 +264,10 @@ fn repair_pinches(
             }
             candidates.sort_by(|a, b| (a.0, a.1).partial_cmp(&(b.0, b.1)).unwrap_or(a.2.cmp(&b.2)));
             for (_, _, ci) in candidates {
+                if trials == PINCH_TRIALS {
+                    return Ok(());
+                }
+                trials += 1;
                 inside[ci] = !inside[ci];
                 let trial = boundary::extract(pieces, inside, planes, vt)?;
                 let enclosed = trial
