@@ -48,7 +48,7 @@ def test_curved_part_gives_a_valid_solid_and_the_full_arrangement_refuses_it() -
     report = result.report
     assert report["valid"] and report["closed"]
     assert report["segments"] > 64  # beyond what the full arrangement takes
-    assert report["faces"] <= report["segments"]
+    assert report["faces"] < 0.1 * report["surfels"]
     assert abs(report["volume_error"]) < 0.02
     with pytest.raises(ResourceError, match="planes"):
         facetize.build_facets(result.segmentation, margin=None)

@@ -83,7 +83,47 @@ def build_facets(segmentation: Segmentation, *, margin: int | None = REGION_MARG
         # The core orients loops counter-clockwise from outside; the plane follows them.
         if area_vector(xyz[face[0]]) @ model_planes[f, :3] < 0:
             model_planes[f] = -model_planes[f]
-    return FacetModel(xyz, faces, model_planes, face_plane.astype(np.int64))
+    model = FacetModel(xyz, faces, model_planes, face_plane.astype(np.int64))
+    return drop_crumbs(model, grid.pitch**3)
+
+
+def drop_crumbs(model: FacetModel, voxel_volume: float) -> FacetModel:
+    """Drop the shells that enclose less than one voxel, unless every shell does.
+
+    Where the voxel set is only edge- or vertex-connected, the cell labels can cut off a
+    sliver holding a voxel centre as a body of its own (or leave such a cavity): a crumb
+    smaller than a voxel, which no input feature explains and which a user would not want
+    as a separate solid.
+
+    Parameters
+    ----------
+    model : FacetModel
+        A watertight model.
+    voxel_volume : float
+        The volume of one voxel (pitch cubed).
+
+    Returns
+    -------
+    FacetModel
+        The model without those shells (the same object when nothing is dropped).
+    """
+    shells = model.shells()
+    if len(shells) < 2:
+        return model
+    volumes = [abs(sum(model._face_volume(f) for f in shell)) for shell in shells]
+    kept = [shell for shell, volume in zip(shells, volumes) if volume >= voxel_volume]
+    if not kept or len(kept) == len(shells):
+        return model
+    faces = sorted(f for shell in kept for f in shell)
+    used = np.unique(np.concatenate([loop for f in faces for loop in model.faces[f]]))
+    remap = np.full(len(model.vertices), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return FacetModel(
+        model.vertices[used],
+        [[remap[loop] for loop in model.faces[f]] for f in faces],
+        model.planes[faces],
+        model.segments[faces],
+    )
 
 
 def _split_at_repeats(loop: np.ndarray) -> list[np.ndarray]:

@@ -248,7 +248,9 @@ impl BlockIndex {
     }
 
     fn insert(&mut self, id: usize, cell: &Cell) {
-        let b = [cell.lo[0], cell.lo[1], cell.lo[2], cell.hi[0], cell.hi[1], cell.hi[2]];
+        let b = [
+            cell.lo[0], cell.lo[1], cell.lo[2], cell.hi[0], cell.hi[1], cell.hi[2],
+        ];
         let mut slots = Vec::new();
         self.for_each_block(&b, |n| slots.push(n));
         for n in slots {
@@ -308,7 +310,9 @@ pub(super) fn build_cells(
             parts.clear();
             split(cell, p, planes, vt, &mut parts)?;
             let mut children = parts.drain(..);
-            cells[c] = children.next().ok_or_else(|| internal("a split lost its cell"))?;
+            cells[c] = children
+                .next()
+                .ok_or_else(|| internal("a split lost its cell"))?;
             for child in children {
                 index.insert(cells.len(), &child);
                 cells.push(child);

@@ -304,7 +304,10 @@ fn line_key(q: &[i64; 4], r: &[i64; 4]) -> CoreResult<([i128; 3], [i128; 3])> {
     if w < 0 {
         (w, xu, xv) = (-w, -xu, -xv);
     }
-    let g = super::exact::gcd(super::exact::gcd(w.unsigned_abs(), xu.unsigned_abs()), xv.unsigned_abs()) as i128;
+    let g = super::exact::gcd(
+        super::exact::gcd(w.unsigned_abs(), xu.unsigned_abs()),
+        xv.unsigned_abs(),
+    ) as i128;
     Ok((t, [xu / g, xv / g, w / g]))
 }
 
@@ -357,7 +360,9 @@ fn insert_t_vertices(
             for (n, &(a, r)) in lp.iter().enumerate() {
                 out.push((a, r));
                 let b = lp[(n + 1) % lp.len()].0;
-                let key = next_key.next().ok_or_else(|| internal("edge keys out of step"))?;
+                let key = next_key
+                    .next()
+                    .ok_or_else(|| internal("edge keys out of step"))?;
                 let vs = &lines[key];
                 if vs.len() == 2 {
                     continue;

@@ -365,19 +365,11 @@ fn build(grid: &VoxelGrid, rows: &[[i64; 4]], regions: Option<&[Region]>) -> Cor
     let planes = &set.planes;
     let (cut_regions, order) = regions_and_order(&set, regions)?;
     let mut vt = Vertices::default();
-    let t0 = std::time::Instant::now();
     let cells = arrangement::build_cells(planes, &cut_regions, &order, &mut vt)?;
-    let t1 = t0.elapsed().as_secs_f64();
     let counts = arrangement::count_centres(&cells, planes, &vt, grid)?;
-    let t2 = t0.elapsed().as_secs_f64();
     let pieces = overlay::pieces(&cells, planes, &mut vt)?;
-    let t3 = t0.elapsed().as_secs_f64();
     let mut inside = arrangement::labels(&cells, &counts, &pieces, &vt, grid);
     let mut faces = boundary::extract(&pieces, &inside, planes, &vt)?;
-    let t4 = t0.elapsed().as_secs_f64();
-    if std::env::var_os("FACETIZE_DEBUG").is_some() {
-        eprintln!("cells {} ({t1:.3}s) counts {t2:.3} pieces {} {t3:.3} extract {} faces {t4:.3}", cells.len(), pieces.len(), faces.len());
-    }
     for _ in 0..MANIFOLD_REPAIRS {
         let edges = boundary::non_manifold_edges(&faces);
         if edges.is_empty() {
@@ -389,9 +381,6 @@ fn build(grid: &VoxelGrid, rows: &[[i64; 4]], regions: Option<&[Region]>) -> Cor
         faces = boundary::extract(&pieces, &inside, planes, &vt)?;
     }
     repair_pinches(&set, &cells, &pieces, &counts, &vt, &mut inside, &mut faces)?;
-    if std::env::var_os("FACETIZE_DEBUG").is_some() {
-        eprintln!("repairs done {:.3}", t0.elapsed().as_secs_f64());
-    }
     if faces
         .iter()
         .any(|f| set.input_row(f.plane, f.orient).is_none())

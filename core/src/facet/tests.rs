@@ -733,3 +733,114 @@ fn timings() {
         );
     }
 }
+
+/// Per plane, the box of the boundary voxels whose centres lie within one voxel of it
+/// (what a segment of that plane would hold), widened by `margin` voxels.
+fn local_regions(grid: &VoxelGrid, rows: &[[i64; 4]], margin: i64) -> Vec<Region> {
+    let [nx, ny, nz] = grid.shape.map(|n| n as i64);
+    let mut out = vec![[i64::MAX, i64::MAX, i64::MAX, i64::MIN, i64::MIN, i64::MIN]; rows.len()];
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                let boundary = grid.get(i, j, k)
+                    && [
+                        (1, 0, 0),
+                        (-1, 0, 0),
+                        (0, 1, 0),
+                        (0, -1, 0),
+                        (0, 0, 1),
+                        (0, 0, -1),
+                    ]
+                    .iter()
+                    .any(|&(a, b, c)| !grid.get(i + a, j + b, k + c));
+                if !boundary {
+                    continue;
+                }
+                let x = [2 * i + 1, 2 * j + 1, 2 * k + 1];
+                for (r, region) in rows.iter().zip(out.iter_mut()) {
+                    let value = (r[0] * x[0] + r[1] * x[1] + r[2] * x[2] + r[3]) as f64;
+                    let norm = ((r[0] * r[0] + r[1] * r[1] + r[2] * r[2]) as f64).sqrt();
+                    if value.abs() <= 2.0 * norm {
+                        for a in 0..3 {
+                            region[a] = region[a].min(x[a] - 1 - 2 * margin);
+                            region[3 + a] = region[3 + a].max(x[a] + 1 + 2 * margin);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // A plane no boundary voxel is near cuts nowhere in particular: give it a point.
+    for region in out.iter_mut().filter(|r| r[0] > r[3]) {
+        *region = [0, 0, 0, 0, 0, 0];
+    }
+    out
+}
+
+fn run_local(grid: &VoxelGrid, rows: &[[i64; 4]], regions: &[Region]) -> Built {
+    let b = build(grid, rows, Some(regions)).unwrap_or_else(|e| panic!("build failed: {e}"));
+    check(&b, rows);
+    assert_eq!(
+        build_facets_local(grid, rows, regions).unwrap(),
+        b.facets,
+        "deterministic"
+    );
+    b
+}
+
+/// Regions that cover the whole box give the full arrangement's solid (the same faces,
+/// up to vertex numbering: the same exact vertex set and the same volume).
+#[test]
+fn local_complex_with_whole_box_regions_is_the_arrangement() {
+    for n in [12, 20] {
+        let (grid, rows) = two_polytopes(n, 40, 1000.0);
+        let whole = vec![[-1000, -1000, -1000, 1000, 1000, 1000]; rows.len()];
+        let local = run_local(&grid, &rows, &whole);
+        let full = run(&grid, &rows);
+        let points = |b: &Built| b.exact.iter().copied().collect::<HashSet<_>>();
+        assert_eq!(points(&local), points(&full));
+        assert_eq!(local.facets.faces.len(), full.facets.faces.len());
+        assert!((volume(&local.facets) - volume(&full.facets)).abs() < 1e-6);
+    }
+}
+
+/// Far beyond the full arrangement's limit: 240 planes around a sphere, each cutting only
+/// near its own facet. The result keeps every guarantee (watertight, exactly planar on its
+/// rows, no degree-2 vertex), with about one face per plane and the voxel volume.
+#[test]
+fn local_complex_takes_hundreds_of_planes() {
+    for (n, size) in [(120, 40), (240, 56)] {
+        let (grid, rows) = sphere_polytope(n, size, 1000.0);
+        let err = build_facets(&grid, &rows).unwrap_err();
+        assert!(matches!(err, CoreError::TooManyPlanes { .. }), "{err}");
+        let regions = local_regions(&grid, &rows, 4);
+        let b = run_local(&grid, &rows, &regions);
+        let faces = b.facets.faces.len();
+        assert!(
+            faces >= n * 9 / 10 && faces <= n * 11 / 10,
+            "{n} planes: {faces} faces"
+        );
+        let err = (volume(&b.facets) - grid.count() as f64 * 8.0).abs();
+        assert!(
+            err < 0.03 * volume(&b.facets),
+            "{n} planes: volume off by {err}"
+        );
+    }
+    // The union of two polytopes (concave edges) with 160 planes.
+    let (grid, rows) = two_polytopes(160, 56, 1000.0);
+    let regions = local_regions(&grid, &rows, 4);
+    let b = run_local(&grid, &rows, &regions);
+    let err = (volume(&b.facets) - grid.count() as f64 * 8.0).abs();
+    assert!(err < 0.03 * volume(&b.facets), "union: volume off by {err}");
+}
+
+#[test]
+fn regions_must_match_the_planes() {
+    let rows = box_planes([2, 3, 1], [10, 8, 6]);
+    let grid = voxelise_planes([12, 11, 8], &rows);
+    let err = build_facets_local(&grid, &rows, &[[0; 6]; 2]).unwrap_err();
+    assert!(
+        matches!(&err, CoreError::InvalidInput(m) if m.contains("regions")),
+        "{err}"
+    );
+}

@@ -1,0 +1,60 @@
+"""Real voxel data made elsewhere (DGtal's samples) and a curved part: the local facet
+complex takes their thousands of planes and gives one valid, closed solid."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cadquery as cq
+import pytest
+
+import facetize
+
+SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "data" / "dgtal-samples"
+
+
+def test_dgtal_bust_is_one_valid_closed_solid(tmp_path: Path) -> None:
+    source = SAMPLES / "Al.100.vol"
+    assert source.exists(), f"missing data set {source}"
+    out, report_path = tmp_path / "al.step", tmp_path / "al.json"
+    run = subprocess.run(
+        [sys.executable, "-m", "facetize", "simplify", str(source), "-o", str(out)]
+        + ["--report", str(report_path), "--quiet"],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    report = json.loads(report_path.read_text())
+    assert report["valid"] and report["closed"]
+    assert report["segments"] > 1000  # far beyond the full arrangement's 64 planes
+    assert abs(report["volume_error"]) < 0.01
+    assert report["l1_fraction"] < 0.02
+    # The STEP file read back by OpenCascade: one valid solid.
+    solids = cq.importers.importStep(str(out)).solids().vals()
+    assert len(solids) == 1 and solids[0].isValid()
+
+
+def test_cylinder_with_a_dome_is_valid_within_the_bound() -> None:
+    part = cq.Workplane().cylinder(40, 15).union(cq.Workplane().sphere(15).translate((0, 0, 20)))
+    result = facetize.simplify(part, resolution=96, progress=False)
+    report = result.report
+    assert report["valid"] and report["closed"]
+    assert len(result.facets.solids()) == 1
+    # Far fewer faces than surfels (23 000) or a tessellation would give.
+    assert report["faces"] < 0.02 * report["surfels"]
+    assert abs(report["volume_error"]) < 0.01
+    assert report["distance_checked"] <= report["distance_bound"] + 1e-9
+    # The measured bound (nearest surfel centre plus half a voxel, at every vertex).
+    assert report["distance_bound"] <= 2.5 * report["pitch"]
+
+
+@pytest.mark.parametrize("margin", [1, 4])
+def test_faces_lie_on_their_segments_planes_whatever_the_margin(margin: int) -> None:
+    part = cq.Workplane().sphere(10)
+    result = facetize.simplify(part, resolution=40, progress=False)
+    model = facetize.build_facets(result.segmentation, margin=margin)
+    assert model.is_watertight()
+    assert model.max_plane_distance() < 1e-6 * result.report["pitch"] * 40
