@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from ..simplify import Result
 
 PRIORS = ("smooth", "planar")
 
@@ -19,11 +23,18 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         help="reconstruct a solid from a few parallel-beam radiographs",
         description="Reconstruct a closed polyhedron from parallel-beam radiographs "
         "(VIEWS.json: geometry and .npy/TIFF images) by the MAP of Soussen (2000), with "
-        "the smooth solid-angle prior or the piecewise-planar prior, then write its "
-        "planar proxy.",
+        "the smooth solid-angle prior (written as the polyhedron itself, one face per "
+        "triangle) or the piecewise-planar prior (written as its planar proxy: sharp faces "
+        "on the planes it found).",
     )
     parser.add_argument("input", metavar="VIEWS.json")
-    parser.add_argument("-o", "--output", required=True, metavar="OUT")
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUT",
+        help="the solid: .step .stp .brep .stl .obj",
+    )
     parser.add_argument(
         "--prior", choices=PRIORS, default="planar", help="the shape prior (default planar)"
     )
@@ -77,11 +88,39 @@ def _weight(text: str | None) -> float | None:
     return value
 
 
+def polyhedron_result(vertices: np.ndarray, triangles: np.ndarray) -> Result:
+    """Return the closed triangle mesh as a `Result` whose faces are its triangles.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+        Vertex positions.
+    triangles : (m, 3) int64
+        Outward-oriented triangles.
+    """
+    from ..brep import to_shape
+    from ..simplify import Result
+    from ..types import FacetModel, Mesh
+    from .mesh import volume
+
+    a, b, c = (vertices[triangles[:, k]] for k in range(3))
+    normals = np.cross(b - a, c - a)
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    planes = np.c_[normals, -np.einsum("ij,ij->i", normals, a)]
+    facets = FacetModel(
+        vertices,
+        [[np.asarray(t, dtype=np.int64)] for t in triangles],
+        planes,
+        np.full(len(triangles), -1, dtype=np.int64),
+    )
+    report = {"faces": len(triangles), "volume": volume(vertices, triangles)}
+    return Result(facets, to_shape(facets), report, Mesh(vertices, triangles))
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``facetize radiographs``; return the exit status."""
     from ..export import check_output_path, write_atomically, write_result
     from ..simplify import simplify
-    from ..types import Mesh
     from .io import read_views
     from .map import reconstruct
 
@@ -107,14 +146,22 @@ def run(args: argparse.Namespace) -> int:
         )
     except InputError as err:
         raise InputError(f"{args.input}: {err}") from None
-    mesh = Mesh(rec.vertices, rec.triangles)
+    result = None
     if args.prior == "planar" and len(rec.planes):
+        from ..errors import FacetizeError
         from .planar import planar_solid
 
         source = planar_solid(rec.vertices, rec.triangles, rec.planes, resolution=resolution)
-        result = simplify(source, progress=False)
-    else:
-        result = simplify(mesh, resolution=resolution, progress=False)
+        try:
+            result = simplify(source, progress=False)
+        except FacetizeError as err:
+            print(
+                f"facetize: warning: {args.input}: the planar proxy failed ({err}); "
+                "writing the reconstructed polyhedron instead",
+                file=sys.stderr,
+            )
+    if result is None:
+        result = polyhedron_result(rec.vertices, rec.triangles)
     result.report["radiographs"] = {
         "views": len(radiographs.geometry),
         "detector": list(radiographs.geometry.shape[1:]),

@@ -134,7 +134,7 @@ def harmonic_surface(
     data: np.ndarray,
     geometry: Geometry,
     *,
-    degree: int = 2,
+    degree: int = 3,
     subdivisions: int = 2,
     rho_min: float = 0.1,
     ellipsoid: Ellipsoid | None = None,
@@ -148,7 +148,7 @@ def harmonic_surface(
         The measured projections, one image per view.
     geometry : Geometry
         The views.
-    degree : int, default 2
+    degree : int, default 3
         Harmonics up to this degree: ``(degree + 1)^2`` coefficients (0: the ellipsoid).
     subdivisions : int, default 2
         The icosphere whose directions sample the surface (2: 162 vertices, 320

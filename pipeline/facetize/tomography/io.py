@@ -38,6 +38,10 @@ from .geometry import Geometry, View
 IMAGE_SUFFIXES = (".npy", ".tif", ".tiff")
 
 
+class _ImageError(InputError):
+    """An error that names an image file, not the ``VIEWS.json``."""
+
+
 @dataclass(frozen=True)
 class Radiographs:
     """Projections and their geometry, as read from a ``VIEWS.json``.
@@ -120,11 +124,10 @@ def read_views(path: str | Path) -> Radiographs:
         raise InputError(f"{path}: not valid JSON ({err})") from None
     try:
         return _read_spec(spec, path)
+    except _ImageError:
+        raise  # already names the image
     except InputError as err:
-        message = str(err)
-        if message.startswith(str(path.parent)) or message.startswith(str(path)):
-            raise
-        raise InputError(f"{path}: {message}") from None
+        raise InputError(f"{path}: {err}") from None
 
 
 def _read_spec(spec: Any, path: Path) -> Radiographs:
@@ -148,14 +151,17 @@ def _read_spec(spec: Any, path: Path) -> Radiographs:
         if not isinstance(item["image"], str):
             raise InputError(f"{where}: 'image' must be a path")
         image_path = path.parent / item["image"]
-        image = read_image(image_path)
+        try:
+            image = read_image(image_path)
+        except InputError as err:
+            raise _ImageError(str(err)) from None
         if images and image.shape != images[0].shape:
-            raise InputError(
+            raise _ImageError(
                 f"{image_path}: the image has shape {image.shape}, view 1 has "
                 f"{images[0].shape}; every view must have the same size"
             )
         if image.sum() <= 0:
-            raise InputError(f"{image_path}: the image is empty (no positive values)")
+            raise _ImageError(f"{image_path}: the image is empty (no positive values)")
         images.append(image)
         paths.append(image_path)
         pitch = item.get("pitch", spec.get("pitch"))

@@ -238,7 +238,7 @@ def reconstruct(
     prior: str = "smooth",
     lam: float | None = None,
     iterations: int = 40,
-    degree: int = 2,
+    degree: int = 3,
     subdivisions: int = 2,
     method: str = "lbfgs",
     planar_options: dict | None = None,
@@ -291,15 +291,9 @@ def reconstruct(
     if prior == "planar":
         from .planar import planar_refine
 
+        options = {"iterations": iterations, "method": method, **(planar_options or {})}
         vertices, planes, more = planar_refine(
-            vertices,
-            triangles,
-            geometry,
-            data,
-            lam=weight,
-            iterations=iterations,
-            method=method,
-            **(planar_options or {}),
+            vertices, triangles, geometry, data, lam=weight, **options
         )
         history += more
     return Reconstruction(

@@ -221,7 +221,7 @@ def planar_refine(
     weight: float | None = None,
     smooth_fraction: float = 0.1,
     resolution: int = 48,
-    min_fraction: float = 0.02,
+    min_fraction: float | tuple[float, ...] = (0.06, 0.04, 0.02),
     reach: float = 1.5,
 ) -> tuple[np.ndarray, np.ndarray, list[float]]:
     """Refine a mesh estimate under the piecewise-planar prior (see the module).
@@ -248,7 +248,11 @@ def planar_refine(
         Weight of the plane distances (default ``10 ||d||^2 / pitch``, with ``pitch``
         the detector pixel: a vertex one pixel off its plane costs about as much as
         the data term's total).
-    smooth_fraction, resolution, min_fraction, reach
+    min_fraction : float or tuple of float, default (0.06, 0.04, 0.02)
+        Smallest segment kept, per round (the last value for later rounds): large faces
+        first, so that the edges between them sharpen before smaller faces are let in
+        (a rounded edge's segments would otherwise become chamfers).
+    smooth_fraction, resolution, reach
         See the module and `fit_planes`.
 
     Returns
@@ -264,9 +268,14 @@ def planar_refine(
     history: list[float] = []
     planes = np.zeros((0, 4))
     n = len(vertices)
-    for _ in range(rounds):
+    fractions = np.asarray(min_fraction, dtype=np.float64).ravel()
+    for index in range(rounds):
         planes, pairs = fit_planes(
-            vertices, triangles, resolution=resolution, min_fraction=min_fraction, reach=reach
+            vertices,
+            triangles,
+            resolution=resolution,
+            min_fraction=float(fractions[min(index, len(fractions) - 1)]),
+            reach=reach,
         )
         base = map_energy(triangles, geometry, data, lam * smooth_fraction)
         k = len(planes)
