@@ -9,7 +9,16 @@ pitches (surface samples, exact point-to-shape distances by OpenCascade); the vo
 error; validity and closure; seconds. A part whose facet stage refuses it is listed with
 the reason.
 
+With `--source stl` each part is simplified from a fine STL-like tessellation (a tenth
+of a pitch) instead of its B-rep; with `--source noisy` from a scan-like mesh: that
+tessellation subdivided to edges under half a pitch, every vertex moved by Gaussian noise
+of standard deviation `--noise` pitches (0.25 by default), simplified with `--thickness`
+(2 by default for noisy input). The curved part (a cylinder with a domed top) has one
+planar face, so its ratio and matched area say little: its figures are the faces, the
+Hausdorff distance and the volume.
+
 Usage: python benchmarks/fidelity.py [--resolution 192] [--samples 4000]
+       [--source brep|stl|noisy] [--noise 0.25] [--thickness 2] [--parts NAME ...]
 """
 
 from __future__ import annotations
@@ -20,7 +29,7 @@ import time
 import cadquery as cq
 import numpy as np
 
-from facetize import FacetizeError, mesh_of, simplify
+from facetize import FacetizeError, Mesh, mesh_of, simplify
 from facetize.backends import ocp
 from facetize.demo import demo_part
 
@@ -161,13 +170,53 @@ def hausdorff(part, result, samples: int, rng) -> float:
     return float(max(there.max(), back.max()))
 
 
-def measure(name: str, resolution: int, samples: int) -> dict:
+def domed_cylinder() -> cq.Workplane:
+    """A cylinder with a hemispherical top, tilted: the issue's curved part."""
+    body = cq.Workplane().cylinder(40, 15).union(cq.Workplane().sphere(15).translate((0, 0, 20)))
+    return tilt(body)
+
+
+PARTS["domed cylinder"] = domed_cylinder
+
+
+def scan_of(part, pitch: float, noise: float, rng) -> Mesh:
+    """A scan-like mesh: fine tessellation, edges under pitch / 2, vertex noise."""
+    import trimesh
+
+    fine = mesh_of(part, deflection=pitch / 10)
+    vertices, triangles = trimesh.remesh.subdivide_to_size(
+        fine.vertices, fine.triangles, max_edge=pitch / 2
+    )
+    vertices = vertices + rng.normal(0.0, noise * pitch, vertices.shape)
+    return Mesh(vertices, triangles)
+
+
+def source_of(part, kind: str, pitch: float, noise: float, rng):
+    """The input given to `simplify`: the B-rep, a fine tessellation or a noisy scan."""
+    if kind == "brep":
+        return part
+    if kind == "stl":
+        return mesh_of(part, deflection=pitch / 10)
+    return scan_of(part, pitch, noise, rng)
+
+
+def measure(
+    name: str,
+    resolution: int,
+    samples: int,
+    kind: str = "brep",
+    noise: float = 0.25,
+    thickness: str = "1",
+) -> dict:
     part = PARTS[name]()
     rng = np.random.default_rng(1)
     planar = len(planar_faces(part))
+    box = part.val().BoundingBox()
+    pitch = max(box.xlen, box.ylen, box.zlen) / resolution
+    source = source_of(part, kind, pitch, noise, rng)
     start = time.perf_counter()
     try:
-        result = simplify(part, resolution=resolution, progress=False)
+        result = simplify(source, pitch=pitch, thickness=thickness, progress=False)
     except FacetizeError as err:
         return {"part": name, "planar faces": planar, "error": str(err)}
     seconds = time.perf_counter() - start
@@ -193,14 +242,18 @@ def main() -> None:
     parser.add_argument("--resolution", type=int, default=192)
     parser.add_argument("--samples", type=int, default=4000)
     parser.add_argument("--parts", nargs="*", default=list(PARTS))
+    parser.add_argument("--source", choices=("brep", "stl", "noisy"), default="brep")
+    parser.add_argument("--noise", type=float, default=0.25, help="pitches (noisy source)")
+    parser.add_argument("--thickness", default=None, help="default 1, or 2 for noisy")
     args = parser.parse_args()
+    thickness = args.thickness or ("2" if args.source == "noisy" else "1")
     columns = ["part", "planar faces", "faces out", "ratio", "area matched", "worst large face",
                "Hausdorff / pitch", "volume error %", "valid", "seconds"]  # fmt: skip
-    print(f"resolution {args.resolution}")
+    print(f"resolution {args.resolution}, source {args.source}, thickness {thickness}")
     print(" | ".join(columns))
     print("|".join("---" for _ in columns))
     for name in args.parts:
-        row = measure(name, args.resolution, args.samples)
+        row = measure(name, args.resolution, args.samples, args.source, args.noise, thickness)
         if "error" in row:
             print(f"{name} | {row['planar faces']} | error: {row['error']}")
             continue

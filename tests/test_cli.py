@@ -16,6 +16,7 @@ import pytest
 from conftest import DGTAL
 from parts import box, l_prism
 
+from facetize import ResourceError
 from facetize.backends import ocp
 
 
@@ -239,26 +240,31 @@ def test_unknown_output_extension(stl_file: Path, tmp_path: Path) -> None:
     assert_bad(run, "x.dwg", "unknown output extension", tmp_path)
 
 
-def test_failure_in_a_late_stage_leaves_nothing(tmp_path: Path) -> None:
-    # A sphere segments into far more planes than the arrangement allows: the facet
-    # stage fails after voxels and segments were made, and no file may appear.
-    inputs = tmp_path / "in"
-    inputs.mkdir()
-    sphere = inputs / "sphere.step"
-    cq.exporters.export(cq.Workplane().sphere(10), str(sphere))
+def test_failure_in_a_late_stage_leaves_nothing(
+    step_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    # The facet stage fails after voxels and segments were made (as when the cell complex
+    # would outgrow its limit): exit 2, one error line, and no file may appear.
+    from facetize.cli import main
+
+    # The module, not the function `facetize.simplify` that shadows it.
+    simplify_module = sys.modules["facetize.simplify"]
+
+    def too_many_cells(segmentation: object) -> None:
+        raise ResourceError("the cell complex would exceed 4000000 cells")
+
+    monkeypatch.setattr(simplify_module, "build_facets", too_many_cells)
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    run = facetize(
-        "simplify",
-        sphere,
-        "-o",
-        out_dir / "s.step",
-        "--resolution",
-        "48",
-        "--report",
-        out_dir / "s.json",
+    status = main(
+        ["simplify", str(step_file), "-o", str(out_dir / "s.step"), "--resolution", "24"]
+        + ["--report", str(out_dir / "s.json"), "--picture", str(out_dir / "s.png")]
     )
-    assert_bad(run, "sphere.step", "planes", out_dir)
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert status == 2
+    assert len(lines) == 1 and lines[0].startswith("facetize: error: "), lines
+    assert step_file.name in lines[0] and "cells" in lines[0], lines[0]
+    assert list(out_dir.iterdir()) == [], "a failed run left files behind"
 
 
 def test_demo_writes_its_four_files(tmp_path: Path) -> None:
