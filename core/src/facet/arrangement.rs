@@ -473,13 +473,53 @@ pub(super) fn cell_volume(cell: &Cell, planes: &[[i64; 4]], vt: &Vertices) -> Co
     Ok(volume)
 }
 
+/// Thin cells holding at most this many voxel centres are labelled by their neighbours.
+const WEAK_CENTRES: u64 = 2;
+/// A cell is thin when `3 V / A` (its inradius for a regular cell; 1.5 times the thickness
+/// of a wide slab) is below this, in doubled grid units: a slab thinner than half a voxel.
+/// A voxel-sized cube gives 1, so single-voxel features keep their own label.
+const THIN: f64 = 0.75;
+
+/// Per cell, whether it is thin (see [`THIN`]), from its pieces' areas and their
+/// distances to the cell's vertex centroid (rounded: it only chooses a labelling rule).
+fn thin_cells(cells: &[Cell], pieces: &[Piece], planes: &[[i64; 4]], vt: &Vertices) -> Vec<bool> {
+    let centroid = |cell: &Cell| {
+        let mut c = [0f64; 3];
+        for &v in &cell.verts {
+            for (ca, xa) in c.iter_mut().zip(vt.approx[v as usize]) {
+                *ca += xa / cell.verts.len() as f64;
+            }
+        }
+        c
+    };
+    let centres: Vec<[f64; 3]> = cells.iter().map(centroid).collect();
+    let (mut area, mut volume) = (vec![0f64; cells.len()], vec![0f64; cells.len()]);
+    for piece in pieces {
+        let p = planes[piece.plane].map(|x| x as f64);
+        let norm = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        for &c in piece.cells.iter().filter(|&&c| c != OUTSIDE) {
+            let x = centres[c as usize];
+            let height = (p[0] * x[0] + p[1] * x[1] + p[2] * x[2] + p[3]).abs() / norm;
+            area[c as usize] += piece.area;
+            volume[c as usize] += piece.area * height / 3.0;
+        }
+    }
+    (0..cells.len())
+        .map(|c| 3.0 * volume[c] < THIN * area[c])
+        .collect()
+}
+
 /// Inside iff more set than unset centres (ties outside).
 ///
-/// A cell without centres (a sliver thinner than a voxel) first takes the voxel holding its
-/// vertex centroid, then the label that minimises the area of the inside/outside boundary
+/// A weak cell, without centres or thin (see [`THIN`]) with at most [`WEAK_CENTRES`] (a sliver
+/// under half a voxel thick), first takes its majority (or, without centres, the voxel holding its vertex
+/// centroid), then the label that minimises the area of the inside/outside boundary
 /// around it: inside iff its facet pieces shared with inside cells outweigh (in area)
 /// those shared with outside cells or the box's outside, counting first only neighbours
-/// with centres, then, sweep after sweep until nothing changes, all neighbours. A single
+/// that are not weak, then, sweep after sweep until nothing changes, all neighbours. Two
+/// centres are weak evidence next to the area of a sliver's sides: with the majority rule
+/// alone, slivers along a curved surface became faces of their own (a sphere at 48: 523
+/// faces for 398 segments, 356 with this rule) and could open tunnels through thin places. A single
 /// voxel is coarse evidence at that scale (the centroid rule alone makes spurious slivers
 /// and non-manifold edges next to smooth convex solids); by the area rule, a sliver whose
 /// only inside neighbour is across one facet stays outside (a convex facet is smaller than
@@ -488,6 +528,7 @@ pub(super) fn labels(
     cells: &[Cell],
     counts: &[(u64, u64)],
     pieces: &[Piece],
+    planes: &[[i64; 4]],
     vt: &Vertices,
     grid: &VoxelGrid,
 ) -> Vec<bool> {
@@ -509,9 +550,12 @@ pub(super) fn labels(
             grid.get(idx[0], idx[1], idx[2])
         })
         .collect();
-    let empty: Vec<usize> = (0..cells.len())
-        .filter(|&c| counts[c].0 + counts[c].1 == 0)
-        .collect();
+    let thin = thin_cells(cells, pieces, planes, vt);
+    let weak = |c: usize| {
+        let centres = counts[c].0 + counts[c].1;
+        centres == 0 || (centres <= WEAK_CENTRES && thin[c])
+    };
+    let empty: Vec<usize> = (0..cells.len()).filter(|&c| weak(c)).collect();
     if empty.is_empty() {
         return inside;
     }
@@ -530,7 +574,7 @@ pub(super) fn labels(
             }
         }
     }
-    let has_centres = |c: u32| c == OUTSIDE || counts[c as usize].0 + counts[c as usize].1 > 0;
+    let has_centres = |c: u32| c == OUTSIDE || !weak(c as usize);
     for sweep in 0..100 {
         let mut changed = false;
         for (&ci, list) in empty.iter().zip(&around) {

@@ -368,7 +368,7 @@ fn build(grid: &VoxelGrid, rows: &[[i64; 4]], regions: Option<&[Region]>) -> Cor
     let cells = arrangement::build_cells(planes, &cut_regions, &order, &mut vt)?;
     let counts = arrangement::count_centres(&cells, planes, &vt, grid)?;
     let pieces = overlay::pieces(&cells, planes, &mut vt)?;
-    let mut inside = arrangement::labels(&cells, &counts, &pieces, &vt, grid);
+    let mut inside = arrangement::labels(&cells, &counts, &pieces, planes, &vt, grid);
     let mut faces = boundary::extract(&pieces, &inside, planes, &vt)?;
     for _ in 0..MANIFOLD_REPAIRS {
         let edges = boundary::non_manifold_edges(&faces);
