@@ -20,7 +20,7 @@ pd = pytest.importorskip("pandas")
 
 import facetize  # noqa: E402
 from facetize.backends import ocp  # noqa: E402
-from facetize.batch.inputs import file_sha256  # noqa: E402
+from facetize.batch.inputs import file_sha256, normalise_options  # noqa: E402
 from facetize.batch.run import BATCH_COLUMNS, JOURNAL, REPORT_KEYS  # noqa: E402
 from facetize.batch.task import run_part  # noqa: E402
 from facetize.cli import main  # noqa: E402
@@ -214,6 +214,11 @@ def test_cli_exit_status_resume_and_parquet(parts, tmp_path: Path, capsys) -> No
     third = pd.read_parquet(report).set_index("input")
     assert third.loc[str(changed.resolve()), "status"] == "ok"
     assert (third["status"] == "skipped").sum() == 3
+    coarser = [a if a != str(RESOLUTION) else "24" for a in args]
+    assert main(coarser + ["--resume", "--quiet"]) == 0
+    fourth = pd.read_parquet(report)
+    assert list(fourth["status"]) == ["ok"] * 4
+    assert all(json.loads(o)["resolution"] == 24 for o in fourth["options"])
 
 
 def test_bad_arguments_exit_2(parts, tmp_path: Path, capsys) -> None:
@@ -243,13 +248,21 @@ def test_bad_arguments_exit_2(parts, tmp_path: Path, capsys) -> None:
         error = capsys.readouterr().err
         assert error.startswith("facetize: error:") and message in error, (args, error)
     assert not (tmp_path / "o").exists()
+    with pytest.raises(facetize.InputError, match="unknown option 'colour'"):
+        facetize.batch(good[0], tmp_path / "o", colour="red")
+    with pytest.raises(facetize.InputError, match="resolution must be an integer"):
+        facetize.batch(good[0], tmp_path / "o", resolution=2)
 
 
 def test_manifest_options_and_outputs(parts, client, tmp_path: Path) -> None:
     _, good, _ = parts
     manifest = tmp_path / "parts.csv"
+    (tmp_path / "sub").mkdir()
+    local = tmp_path / "sub" / "here.step"
+    local.write_bytes(good[8].read_bytes())
     manifest.write_text(
         "input,output,resolution,pitch,fill\n"
+        "sub/here.step,,,,\n"
         f"{good[0]},custom/name.stl,24,,\n"
         f"{good[1]},,,2.5,parity\n"
         f"{good[2]},,,,\n"
@@ -258,8 +271,10 @@ def test_manifest_options_and_outputs(parts, client, tmp_path: Path) -> None:
     frame = facetize.batch(
         [], out, client=client, manifest=manifest, resolution=RESOLUTION, progress=False
     )
-    assert list(frame["status"]) == ["ok"] * 3
-    first, second, third = frame.to_dict("records")
+    assert list(frame["status"]) == ["ok"] * 4
+    here, first, second, third = frame.to_dict("records")
+    assert Path(here["input"]) == local.resolve()
+    assert Path(here["output"]) == (out / "sub" / "here.step").resolve()
     assert Path(first["output"]) == (out / "custom" / "name.stl").resolve()
     assert (out / "custom" / "name.stl").is_file()
     assert json.loads(first["options"])["resolution"] == 24
@@ -268,6 +283,33 @@ def test_manifest_options_and_outputs(parts, client, tmp_path: Path) -> None:
     assert second["pitch"] == 2.5 and second["fill"] == "parity"
     assert json.loads(third["options"])["resolution"] == RESOLUTION
     assert Path(third["output"]) == (out / good[2].with_suffix(".step").name).resolve()
+
+
+def test_options_apply_to_the_parts_they_fit(parts, client, tmp_path: Path) -> None:
+    import numpy as np
+
+    _, good, _ = parts
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    (inputs / "part.step").write_bytes(good[7].read_bytes())
+    volume = np.zeros((24, 20, 16), dtype=np.uint8)
+    volume[4:20, 3:17, 2:14] = 200
+    np.save(inputs / "scan.npy", volume)
+    frame = facetize.batch(
+        inputs,
+        tmp_path / "out",
+        client=client,
+        resolution=RESOLUTION,
+        threshold=100,
+        fill="parity",
+        progress=False,
+    )
+    rows = {Path(r["input"]).name: r for r in frame.to_dict("records")}
+    assert rows["part.step"]["status"] == "ok", rows["part.step"]["error"]
+    assert rows["scan.npy"]["status"] == "ok", rows["scan.npy"]["error"]
+    assert rows["scan.npy"]["threshold"] == 100 and rows["scan.npy"]["faces"] == 6
+    assert rows["scan.npy"]["volume_out"] == pytest.approx(16 * 14 * 12)
+    assert rows["part.step"]["fill"] == "parity" and pd.isna(rows["part.step"]["threshold"])
 
 
 def test_timeout_stops_the_part_and_the_worker_goes_on(parts, client, tmp_path: Path) -> None:
@@ -346,9 +388,10 @@ def test_local_worker_killed_mid_batch_is_retried(parts, tmp_path: Path) -> None
     killed: list = []
     old = {process.pid for process in psutil.Process().children(recursive=True)}
 
+    finished = threading.Event()
+
     def kill_one() -> None:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not killed:
+        while not finished.is_set() and not killed:
             workers = _part_workers(old)
             if len(list(out.glob("*.step"))) >= 2 and workers:
                 killed.extend(workers[0].children())
@@ -358,8 +401,11 @@ def test_local_worker_killed_mid_batch_is_retried(parts, tmp_path: Path) -> None
 
     killer = threading.Thread(target=kill_one)
     killer.start()
-    frame = facetize.batch(inputs, out, resolution=256, workers=2, retries=1, progress=False)
-    killer.join()
+    try:
+        frame = facetize.batch(inputs, out, resolution=256, workers=2, retries=1, progress=False)
+    finally:
+        finished.set()
+        killer.join()
     assert killed, "no worker was killed"
     assert len(frame) == 12 and frame["input"].is_unique
     assert list(frame["status"]) == ["ok"] * 12, frame[["error_type", "error"]]
@@ -370,6 +416,31 @@ def test_local_worker_killed_mid_batch_is_retried(parts, tmp_path: Path) -> None
         10,
         "the killed worker and its part process to exit",
     )
+
+
+def test_a_crashed_part_process_is_reported_and_replaced(parts, tmp_path: Path) -> None:
+    import threading
+
+    from facetize.batch import task
+
+    _, good, _ = parts
+    options = normalise_options({"resolution": RESOLUTION})
+    quick = {"input": str(good[6]), "output": str(tmp_path / "q.step"), "options": options}
+    assert run_part(quick)["status"] == "ok"
+    victim = task._IDLE[-1].process.pid
+    slow = {**quick, "output": str(tmp_path / "s.step"), "options": {**options, "resolution": 600}}
+    rows: list = []
+    thread = threading.Thread(target=lambda: rows.append(run_part(slow)))
+    thread.start()
+    time.sleep(1.0)
+    os.kill(victim, signal.SIGKILL)
+    thread.join(timeout=60)
+    (row,) = rows
+    assert row["status"] == "failed" and row["error_type"] == "ChildDied"
+    assert row["retryable"] and "signal 9" in row["error"]
+    assert not (tmp_path / "s.step").exists()
+    again = run_part({**quick, "output": str(tmp_path / "r.step")})  # a fresh part process
+    assert again["status"] == "ok" and task._IDLE[-1].process.pid != victim
 
 
 def _start(command: list[str], env: dict | None = None) -> subprocess.Popen:

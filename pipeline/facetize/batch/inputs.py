@@ -209,6 +209,25 @@ def normalise_options(
     return merged
 
 
+#: Options for voxel volume files only, and for meshes and B-reps only.
+VOLUME_ONLY = ("threshold", "raw_shape", "raw_dtype", "largest", "min_volume")
+SURFACE_ONLY = ("resolution", "fill")
+
+
+def applicable_options(path: str | Path, options: Mapping[str, Any]) -> dict[str, Any]:
+    """Return `options` without those that do not apply to the kind of file `path` is.
+
+    A batch's options are for the parts they apply to: a voxel volume gets no
+    `resolution` or `fill` (it keeps its own voxels), a mesh or B-rep no `threshold`,
+    `raw_shape`, `raw_dtype`, `largest` or `min_volume`; these take their defaults.
+    """
+    from ..io import VOLUME_SUFFIXES
+
+    volume = Path(path).suffix.lower() in VOLUME_SUFFIXES
+    dropped = SURFACE_ONLY if volume else VOLUME_ONLY
+    return {k: (DEFAULT_OPTIONS[k] if k in dropped else v) for k, v in options.items()}
+
+
 def _has_magic(text: str) -> bool:
     return glob.has_magic(text)
 
@@ -340,7 +359,8 @@ def read_manifest(
     manifest : str or Path
         A ``.csv`` file with a header: ``input`` (required; relative paths are relative to
         the manifest's folder), ``output`` (optional; relative paths are relative to
-        `out_dir`, empty for the default) and any `simplify` option (``pitch``,
+        `out_dir`; empty: the input's path relative to the manifest's folder, under
+        `out_dir`, with `suffix`) and any `simplify` option (``pitch``,
         ``resolution``, ``thickness``, ``fill``, ``max_memory``, ``convex``, ``largest``,
         ``min_volume``, ``threshold``, ``shape``, ``dtype``); an empty cell takes the
         batch's option.
@@ -396,7 +416,9 @@ def read_manifest(
                         + " ".join(OUTPUT_SUFFIXES)
                     )
             else:
-                target = output_for(Path(path.name), out_dir, suffix)
+                base = manifest.parent.resolve()
+                relative = path.relative_to(base) if _is_under(path, base) else Path(path.name)
+                target = output_for(relative, out_dir, suffix)
             extra = {k: v for k, v in row.items() if k not in ("input", "output")}
             try:
                 part_options = normalise_options(extra, options)

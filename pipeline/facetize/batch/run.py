@@ -312,6 +312,15 @@ class _Progress:
             self.bar.close()
 
 
+def _journal_rows(out_dir: Path, resume: bool, rows: Mapping[int, Mapping[str, Any]]) -> _Journal:
+    """Open the journal (appending on resume) and write the rows already known."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    journal = _Journal(out_dir / JOURNAL, append=resume)
+    for index in sorted(rows):
+        journal.write(rows[index])
+    return journal
+
+
 def _key(part: Part) -> str:
     return f"facetize-{part.input.stem}-{uuid.uuid4().hex[:12]}"
 
@@ -337,7 +346,7 @@ def run_parts(
     parts : sequence of Part
         What to do.
     out_dir : Path
-        The output folder (created); it holds the journal.
+        The output folder (created once the cluster is reached); it holds the journal.
     client : distributed.Client, optional
         A client to use as is (not closed).
     scheduler : str, optional
@@ -365,7 +374,6 @@ def run_parts(
         `parts`; ``attrs["seconds"]`` is the wall time.
     """
     start = time.perf_counter()
-    out_dir.mkdir(parents=True, exist_ok=True)
     previous = read_previous(out_dir, report_path) if resume else {}
     rows: dict[int, dict[str, Any]] = {}
     todo: list[int] = []
@@ -376,32 +384,30 @@ def run_parts(
             rows[index] = {**before, "status": "skipped"}
         else:
             todo.append(index)
-    journal = _Journal(out_dir / JOURNAL, append=resume)
-    bar = _Progress(len(parts), False)
-    try:
-        for index in sorted(rows):
-            journal.write(rows[index])
-        if todo:
-            with cluster_client(
-                client=client,
-                scheduler=scheduler,
-                workers=workers,
-                max_memory=max(int(parts[i].options["max_memory"]) for i in todo),
-                retries=retries,
-            ) as (dask_client, local):
-                link = dashboard_link(dask_client)
-                if link and on_dashboard is not None:
-                    on_dashboard(link)
-                bar = _Progress(len(parts), progress)
-                bar.update(done=len(rows))
-                threads = None
-                if local:
-                    per_worker = max(1, default_workers() // max(1, len(dask_client.nthreads())))
-                    threads = per_worker
+    if not todo:
+        _journal_rows(out_dir, resume, rows).close()
+    else:
+        with cluster_client(
+            client=client,
+            scheduler=scheduler,
+            workers=workers,
+            max_memory=max(int(parts[i].options["max_memory"]) for i in todo),
+            retries=retries,
+        ) as (dask_client, local):
+            journal = _journal_rows(out_dir, resume, rows)  # once the cluster is there
+            link = dashboard_link(dask_client)
+            if link and on_dashboard is not None:
+                on_dashboard(link)
+            bar = _Progress(len(parts), progress)
+            bar.update(done=len(rows))
+            threads = None
+            if local:
+                threads = max(1, default_workers() // max(1, len(dask_client.nthreads())))
+            try:
                 _collect(dask_client, parts, todo, rows, journal, bar, timeout, retries, threads)
-    finally:
-        bar.close()
-        journal.close()
+            finally:
+                bar.close()
+                journal.close()
     frame = report_frame([rows[i] for i in sorted(rows)])
     frame.attrs["seconds"] = round(time.perf_counter() - start, 3)
     if report_path is not None:

@@ -22,6 +22,8 @@ import threading
 import time
 from typing import Any
 
+from .inputs import applicable_options
+
 #: A file larger than the worker's memory over this factor is refused before loading.
 FILE_SIZE_FACTOR = 4
 
@@ -55,7 +57,12 @@ class _Child:
         self.threads = threads
         self._buffer = b""
         self.peak_seen = 0
-        answer = self.receive(time.monotonic() + _START_TIMEOUT, None)
+        try:
+            answer = self.receive(time.monotonic() + _START_TIMEOUT, None)
+        except TimeoutError:
+            raise ChildDiedError(
+                f"the part process did not start within {_START_TIMEOUT:g} s"
+            ) from None
         if "ready" not in answer:
             self.kill()
             raise ChildDiedError(f"the part process did not start: {answer}")
@@ -215,7 +222,7 @@ def run_part(job: dict[str, Any]) -> dict[str, Any]:
     child_job = {
         "input": path,
         "output": job["output"],
-        "options": job["options"],
+        "options": applicable_options(path, job["options"]),
         "max_memory": grid_budget,
     }
     timeout = job.get("timeout")
