@@ -332,11 +332,25 @@ def test_samples_clean_counts(name, threshold):
     assert largest.count() <= grid.count() <= cleaned.count() + report["components"] * 8
 
 
-@pytest.mark.parametrize(("name", "threshold"), [("lobster.vol", 40), ("bunny-128.vol", 1)])
-def test_samples_are_refused_by_the_facet_stage_today(name, threshold, tmp_path):
-    # Curved scans need more than the facet stage's 64 planes: a later issue. The
-    # refusal must be a clear ResourceError that names the file and writes nothing.
-    with pytest.raises(ResourceError, match=rf"{name}: \d+ planes exceed"):
+def test_bunny_scan_gives_one_valid_closed_solid() -> None:
+    # 2 000 planes and more: the local facet complex takes them.
+    result = facetize.simplify(
+        DGTAL / "bunny-128.vol", threshold=1, largest=True, min_volume=8, progress=False
+    )
+    report = result.report
+    assert report["valid"] and report["closed"]
+    assert report["segments"] > 1000
+    assert len(result.facets.solids()) == 1
+    assert abs(report["volume_error"]) < 0.01
+    assert report["l1_fraction"] < 0.02
+
+
+def test_lobster_scan_beyond_the_cell_limit_is_a_clear_error(tmp_path: Path) -> None:
+    # The lobster's 6 000 planes would cut more than the facet stage's 4 M cells: a
+    # ResourceError that names the file and what to change, and no output.
+    out = tmp_path / "lobster.step"
+    with pytest.raises(ResourceError, match=r"lobster.vol: \d+ planes would cut more than"):
         facetize.simplify(
-            DGTAL / name, threshold=threshold, largest=True, min_volume=8, progress=False
-        )
+            DGTAL / "lobster.vol", threshold=40, largest=True, min_volume=8, progress=False
+        ).export(out)
+    assert not out.exists()

@@ -25,9 +25,9 @@ impl From<CoreError> for PyErr {
         let message = err.to_string();
         match err {
             CoreError::InvalidInput(_) => InputError::new_err(message),
-            CoreError::TooManyPlanes { .. } | CoreError::Overflow(_) => {
-                ResourceError::new_err(message)
-            }
+            CoreError::TooManyPlanes { .. }
+            | CoreError::TooManyCells { .. }
+            | CoreError::Overflow(_) => ResourceError::new_err(message),
             CoreError::Internal(_) => InternalError::new_err(message),
         }
     }

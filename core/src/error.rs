@@ -14,6 +14,11 @@ pub enum CoreError {
     /// The facet stage was given more planes than its arrangement can afford.
     #[error("{planes} planes exceed the arrangement limit of {limit}; use a coarser pitch or a thicker plane")]
     TooManyPlanes { planes: usize, limit: usize },
+    /// The facet stage's local cell complex would outgrow its limit.
+    #[error(
+        "{planes} planes would cut more than {limit} cells; use a coarser pitch or a thicker plane"
+    )]
+    TooManyCells { planes: usize, limit: usize },
     /// A result failed its own consistency check (a bug, reported instead of returned).
     #[error("internal consistency check failed: {0}")]
     Internal(String),

@@ -320,7 +320,7 @@ pub(super) fn build_cells(
             }
         }
         if cells.len() > MAX_CELLS {
-            return Err(CoreError::TooManyPlanes {
+            return Err(CoreError::TooManyCells {
                 planes: planes.len() - 6,
                 limit: MAX_CELLS,
             });
