@@ -562,3 +562,4 @@ def test_scheduler_kill_a_worker_then_resume(parts, tmp_path: Path) -> None:
                 process.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 os.killpg(process.pid, signal.SIGKILL)
+                process.wait(timeout=20)
