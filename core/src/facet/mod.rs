@@ -223,7 +223,7 @@ fn cells_at(
 /// simple loops by the Python side, so this only tidies the common cases).
 const PINCH_REPAIRS: usize = 8;
 const PINCH_CELL_CENTRES: u64 = 4;
-const PINCH_TRIALS: usize = 32;
+const PINCH_TRIALS: usize = 8;
 
 /// Defects a B-rep cannot take: vertices where a face touches itself, non-manifold edges.
 fn defects(faces: &[boundary::Face]) -> usize {
