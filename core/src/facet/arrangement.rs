@@ -20,14 +20,7 @@ pub(super) struct Cell {
 
 impl Cell {
     fn new(planes: Vec<(u32, i8)>, verts: Vec<u32>, vt: &Vertices) -> Cell {
-        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        for &v in &verts {
-            let x = vt.approx[v as usize];
-            for a in 0..3 {
-                lo[a] = lo[a].min(x[a]);
-                hi[a] = hi[a].max(x[a]);
-            }
-        }
+        let (lo, hi) = vt.bounds(verts.iter().copied());
         Cell {
             planes,
             verts,
@@ -372,7 +365,6 @@ fn count_range(words: &[u64], lo: usize, hi: usize) -> u64 {
 pub(super) fn count_centres(
     cells: &[Cell],
     planes: &[[i64; 4]],
-    vt: &Vertices,
     grid: &VoxelGrid,
 ) -> CoreResult<Vec<(u64, u64)>> {
     let [nx, ny, nz] = grid.shape;
@@ -385,14 +377,7 @@ pub(super) fn count_centres(
     };
     let mut out = Vec::with_capacity(cells.len());
     for cell in cells {
-        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        for &v in &cell.verts {
-            let x = vt.approx[v as usize];
-            for a in 0..3 {
-                lo[a] = lo[a].min(x[a]);
-                hi[a] = hi[a].max(x[a]);
-            }
-        }
+        let (lo, hi) = (cell.lo, cell.hi);
         let (i0, i1) = span(lo[0], hi[0], nx);
         let (j0, j1) = span(lo[1], hi[1], ny);
         let (k0, k1) = span(lo[2], hi[2], nz);
@@ -453,13 +438,7 @@ pub(super) fn facet_area(lp: &[(u32, u32)], vt: &Vertices) -> f64 {
 /// Approximate volume of a cell (f64, from its facets' areas and heights): only used to
 /// choose between cells, never to decide geometry.
 pub(super) fn cell_volume(cell: &Cell, planes: &[[i64; 4]], vt: &Vertices) -> CoreResult<f64> {
-    let n = cell.verts.len().max(1) as f64;
-    let mut c = [0f64; 3];
-    for &v in &cell.verts {
-        for (ca, xa) in c.iter_mut().zip(vt.approx[v as usize]) {
-            *ca += xa / n;
-        }
-    }
+    let c = vt.centroid(&cell.verts);
     let mut volume = 0.0;
     let inc = Incidence::of(cell, planes, vt)?;
     for q in cell.plane_ids() {
@@ -483,16 +462,7 @@ const THIN: f64 = 0.75;
 /// Per cell, whether it is thin (see [`THIN`]), from its pieces' areas and their
 /// distances to the cell's vertex centroid (rounded: it only chooses a labelling rule).
 fn thin_cells(cells: &[Cell], pieces: &[Piece], planes: &[[i64; 4]], vt: &Vertices) -> Vec<bool> {
-    let centroid = |cell: &Cell| {
-        let mut c = [0f64; 3];
-        for &v in &cell.verts {
-            for (ca, xa) in c.iter_mut().zip(vt.approx[v as usize]) {
-                *ca += xa / cell.verts.len() as f64;
-            }
-        }
-        c
-    };
-    let centres: Vec<[f64; 3]> = cells.iter().map(centroid).collect();
+    let centres: Vec<[f64; 3]> = cells.iter().map(|c| vt.centroid(&c.verts)).collect();
     let (mut area, mut volume) = (vec![0f64; cells.len()], vec![0f64; cells.len()]);
     for piece in pieces {
         let p = planes[piece.plane].map(|x| x as f64);
@@ -539,14 +509,7 @@ pub(super) fn labels(
             if set + unset > 0 {
                 return set > unset;
             }
-            let mut c = [0f64; 3];
-            for &v in &cell.verts {
-                for (ca, xa) in c.iter_mut().zip(vt.approx[v as usize]) {
-                    *ca += xa;
-                }
-            }
-            let n = cell.verts.len() as f64;
-            let idx = c.map(|ca| (ca / n / 2.0).floor() as i64);
+            let idx = vt.centroid(&cell.verts).map(|ca| (ca / 2.0).floor() as i64);
             grid.get(idx[0], idx[1], idx[2])
         })
         .collect();
@@ -574,13 +537,13 @@ pub(super) fn labels(
             }
         }
     }
-    let has_centres = |c: u32| c == OUTSIDE || !weak(c as usize);
+    let strong = |c: u32| c == OUTSIDE || !weak(c as usize);
     for sweep in 0..100 {
         let mut changed = false;
         for (&ci, list) in empty.iter().zip(&around) {
             let (mut yes, mut no) = (0f64, 0f64);
             for &(nb, area) in list {
-                if sweep == 0 && !has_centres(nb) {
+                if sweep == 0 && !strong(nb) {
                     continue;
                 }
                 if nb != OUTSIDE && inside[nb as usize] {

@@ -155,6 +155,31 @@ impl Vertices {
         Ok(v)
     }
 
+    /// The bounding box `(lo, hi)` of vertices `vs`, from their rounded coordinates.
+    pub fn bounds(&self, vs: impl IntoIterator<Item = u32>) -> ([f64; 3], [f64; 3]) {
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for v in vs {
+            let x = self.approx[v as usize];
+            for a in 0..3 {
+                lo[a] = lo[a].min(x[a]);
+                hi[a] = hi[a].max(x[a]);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// The mean of vertices `vs` (rounded coordinates; the origin for none).
+    pub fn centroid(&self, vs: &[u32]) -> [f64; 3] {
+        let mut c = [0f64; 3];
+        for &v in vs {
+            for (ca, xa) in c.iter_mut().zip(self.approx[v as usize]) {
+                *ca += xa;
+            }
+        }
+        let n = vs.len().max(1) as f64;
+        c.map(|ca| ca / n)
+    }
+
     /// The sign of plane `p` at vertex `v`: `0` on it, `1` on its positive side, `-1` on its
     /// negative side.
     #[inline]

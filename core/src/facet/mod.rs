@@ -366,7 +366,7 @@ fn build(grid: &VoxelGrid, rows: &[[i64; 4]], regions: Option<&[Region]>) -> Cor
     let (cut_regions, order) = regions_and_order(&set, regions)?;
     let mut vt = Vertices::default();
     let cells = arrangement::build_cells(planes, &cut_regions, &order, &mut vt)?;
-    let counts = arrangement::count_centres(&cells, planes, &vt, grid)?;
+    let counts = arrangement::count_centres(&cells, planes, grid)?;
     let pieces = overlay::pieces(&cells, planes, &mut vt)?;
     let mut inside = arrangement::labels(&cells, &counts, &pieces, planes, &vt, grid);
     let mut faces = boundary::extract(&pieces, &inside, planes, &vt)?;

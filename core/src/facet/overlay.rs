@@ -40,14 +40,7 @@ struct Facet {
 
 impl Facet {
     fn new(cell: usize, lp: Loop, vt: &Vertices) -> Facet {
-        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        for &(v, _) in &lp {
-            let x = vt.approx[v as usize];
-            for a in 0..3 {
-                lo[a] = lo[a].min(x[a]);
-                hi[a] = hi[a].max(x[a]);
-            }
-        }
+        let (lo, hi) = vt.bounds(lp.iter().map(|&(v, _)| v));
         Facet {
             cell: cell as u32,
             lp,

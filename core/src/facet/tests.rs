@@ -591,7 +591,7 @@ fn arrangement_cells_tile_the_box() {
         "{total} vs {box_volume}"
     );
     let grid = voxelise(shape, |x, y, _| (x + y) % 3 == 0);
-    let counts = count_centres(&cells, &set.planes, &vt, &grid).unwrap();
+    let counts = count_centres(&cells, &set.planes, &grid).unwrap();
     let set_total: u64 = counts.iter().map(|c| c.0).sum();
     let all: u64 = counts.iter().map(|c| c.0 + c.1).sum();
     assert_eq!(all, grid.len() as u64);
