@@ -452,13 +452,16 @@ def _collect(
     capacity = max(1, sum(client.nthreads().values()) or 1)
     last_look = 0.0
     bar.update(running=min(pending, capacity))
-    completed = as_completed(futures)
+    # Results are fetched on the client's event loop by as_completed itself: calling
+    # future.result() from this thread after a worker died with the result in its memory
+    # (the scheduler recomputes it) raised "bound to a different event loop".
+    completed = as_completed(futures, with_results=True, raise_errors=False)
     try:
-        for future in completed:
+        for future, result in completed:
             index, attempt = owner.pop(future.key)
             part = parts[index]
             if future.status == "error":
-                error = future.exception()
+                error = result[1] if isinstance(result, tuple) else result
                 if isinstance(error, KilledWorker):
                     outcome = {
                         "status": "failed",
@@ -479,7 +482,7 @@ def _collect(
                     "error_type": "Cancelled",
                 }
             else:
-                outcome = future.result()
+                outcome = result
             future.release()
             if outcome.get("retryable") and attempt <= retries:
                 completed.add(submit(index, attempt + 1))
