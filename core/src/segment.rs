@@ -43,7 +43,7 @@ use std::collections::{BTreeSet, BinaryHeap, VecDeque};
 use rayon::prelude::*;
 
 use crate::error::{CoreError, CoreResult};
-use crate::plane::SurfelPlaneRecognizer;
+use crate::plane::{rational_normal, SurfelPlaneRecognizer};
 use crate::surface::{Surfels, DIRECTIONS};
 
 /// One segment's plane.
@@ -113,6 +113,18 @@ const MAX_BATCH: usize = 1024;
 /// `CORE_MIN` core surfels to compete.
 const CORE_DIST: u32 = 2;
 const CORE_MIN: usize = 8;
+
+/// A segment keeps the simplest normal of its preimage when it is within this angle
+/// (radians) of the least-squares normal of its surfels.
+const SNAP_ANGLE: f64 = 0.5 * std::f64::consts::PI / 180.0;
+
+/// The least-squares fit uses the surfels farther than `CORE_DIST` from the segment's
+/// boundary when there are at least this many.
+const FIT_CORE_MIN: usize = 64;
+
+/// Otherwise its normal is the simplest one of the preimage within this angle of the
+/// least-squares normal.
+const NEAR_ANGLE: f64 = 0.05 * std::f64::consts::PI / 180.0;
 
 /// Integer normal of a core, its unit vector, and the estimated half-space `N . v <= c`.
 type CorePlane = ([i64; 3], [f64; 3], f64);
@@ -401,17 +413,12 @@ impl State<'_> {
         Ok((rec, (nn, nf.map(|c| c / len), top + 0.5)))
     }
 
-    /// Reassignment: rebuild every segment with a large enough core from that core, then
-    /// let the cores compete for all other surfels, best first: a surfel whose outer voxel
-    /// leaves the core's estimated half-space while its inner voxel is in it comes first,
-    /// then by agreement of its smoothed normal with the core's normal. Surfels nobody
-    /// takes stay in their segment when it accepts them, else they are grown into new
-    /// segments. Every segment is finally split into connected components.
-    fn reassign(&mut self) -> CoreResult<()> {
+    /// Bel distance of each surfel to the nearest surfel of another segment (0 on a
+    /// segment's boundary; `u32::MAX` for a segment that is the whole surface).
+    fn boundary_distance(&self) -> Vec<u32> {
         let n = self.labels.len();
         let nb = &self.surfels.neighbours;
         let labels = &self.labels;
-        // Bel distance to the nearest surfel of another segment.
         let mut dist = vec![u32::MAX; n];
         let mut queue = VecDeque::new();
         for s in 0..n {
@@ -428,6 +435,19 @@ impl State<'_> {
                 }
             }
         }
+        dist
+    }
+
+    /// Reassignment: rebuild every segment with a large enough core from that core, then
+    /// let the cores compete for all other surfels, best first: a surfel whose outer voxel
+    /// leaves the core's estimated half-space while its inner voxel is in it comes first,
+    /// then by agreement of its smoothed normal with the core's normal. Surfels nobody
+    /// takes stay in their segment when it accepts them, else they are grown into new
+    /// segments. Every segment is finally split into connected components.
+    fn reassign(&mut self) -> CoreResult<()> {
+        let n = self.labels.len();
+        let nb = &self.surfels.neighbours;
+        let dist = self.boundary_distance();
         let nseg = self.recs.len();
         let mut new_labels = vec![NONE; n];
         let mut core_rec: Vec<Option<SurfelPlaneRecognizer>> = vec![None; nseg];
@@ -796,6 +816,93 @@ impl State<'_> {
         }
     }
 
+    /// The normal of a segment: the simplest normal of its preimage when that is within
+    /// [`SNAP_ANGLE`] of the least-squares normal of the surfel centres `fitted` (its
+    /// core when `has_core`, else all its surfels) (design intent:
+    /// axis-aligned and simple faces come out exact), else the simplest normal within
+    /// [`NEAR_ANGLE`] of the least-squares one (a thick preimage spans degrees; its
+    /// simplest normal would tilt a noisy face; for thick planes and a segment with a core
+    /// the least-squares normal may also be outside the preimage, its bound is then
+    /// measured), else the simplest.
+    fn fitted_normal(
+        &self,
+        rec: &SurfelPlaneRecognizer,
+        fitted: &[u32],
+        has_core: bool,
+    ) -> Option<[i64; 3]> {
+        let simplest = rec.simplest_normal()?;
+        let Some(fit) = self.least_squares_normal(fitted, &simplest) else {
+            return Some(simplest);
+        };
+        let s = simplest.map(|c| c as f64);
+        let cos = dot3(&s, &fit) / dot3(&s, &s).sqrt();
+        if cos >= SNAP_ANGLE.cos() {
+            return Some(simplest);
+        }
+        if self.num > self.den && has_core {
+            // Thick planes are for noisy input, where extreme points (and the strip of a
+            // neighbouring face a thick plane takes along an edge) tilt the preimage away
+            // from the face: the least-squares normal of the core wins, inside the
+            // preimage or not, with the digital bound it needs (`digital_plane_spanning`).
+            if let Some(n) = rational_normal(fit, NEAR_ANGLE) {
+                return Some(n);
+            }
+        }
+        if let Some(near) = rec.normal_near(fit, NEAR_ANGLE) {
+            return Some(near);
+        }
+        Some(simplest)
+    }
+
+    /// Unit least-squares normal of the surfel centres of `members`, on the side of
+    /// `towards`: the fit `X_k = alpha X_i + beta X_j + c` along the dominant axis `k` of
+    /// `towards` (the axis the digital plane is functional along). `None` when the centres
+    /// do not span a plane.
+    fn least_squares_normal(&self, members: &[u32], towards: &[i64; 3]) -> Option<[f64; 3]> {
+        let k = (0..3)
+            .max_by_key(|&a| towards[a].abs())
+            .expect("three axes");
+        let (i, j) = [(1, 2), (0, 2), (0, 1)][k];
+        // Centred moments of (X_i, X_j, X_k) in doubled coordinates.
+        let centre = |s: u32| {
+            let (p, d) = self.points[s as usize];
+            let e = DIRECTIONS[d as usize];
+            [0, 1, 2].map(|a| (2 * p[a] + 1 + e[a]) as f64)
+        };
+        let count = members.len() as f64;
+        let mut mean = [0.0; 3];
+        for &s in members {
+            let x = centre(s);
+            for a in 0..3 {
+                mean[a] += x[a] / count;
+            }
+        }
+        let (mut sii, mut sij, mut sjj, mut sik, mut sjk) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &s in members {
+            let x = centre(s);
+            let (u, v, w) = (x[i] - mean[i], x[j] - mean[j], x[k] - mean[k]);
+            sii += u * u;
+            sij += u * v;
+            sjj += v * v;
+            sik += u * w;
+            sjk += v * w;
+        }
+        let det = sii * sjj - sij * sij;
+        if det.is_nan() || det <= 1e-9 * (sii * sjj).max(1.0) {
+            return None;
+        }
+        let alpha = (sik * sjj - sjk * sij) / det;
+        let beta = (sjk * sii - sik * sij) / det;
+        // The plane's normal is (-alpha, -beta, 1) in (i, j, k), turned to `towards`.
+        let sign = towards[k].signum() as f64;
+        let mut n = [0.0; 3];
+        n[i] = -alpha * sign;
+        n[j] = -beta * sign;
+        n[k] = sign;
+        let len = dot3(&n, &n).sqrt();
+        Some(n.map(|c| c / len))
+    }
+
     /// Step 5: renumber by decreasing size and fit one plane per segment.
     fn finish(self) -> CoreResult<Segmentation> {
         let mut live: Vec<u32> = (0..self.recs.len() as u32)
@@ -811,6 +918,7 @@ impl State<'_> {
         live.sort_by_key(|&g| (std::cmp::Reverse(self.members[g as usize].len()), first(g)));
         let mut relabel = vec![NONE; self.recs.len()];
         let mut planes = Vec::with_capacity(live.len());
+        let dist = self.boundary_distance();
         for (new, &g) in live.iter().enumerate() {
             relabel[g as usize] = new as u32;
             let members = &self.members[g as usize];
@@ -825,13 +933,26 @@ impl State<'_> {
                     members.len()
                 )));
             }
-            let (digital, bound) = rec
-                .digital_plane()
+            // The fit leaves out the rim when there is a core: on a scan the surfels near
+            // an edge are rounded off, and a thick plane takes a strip of the neighbouring
+            // face along it; both would tilt the plane.
+            let core: Vec<u32> = members
+                .iter()
+                .copied()
+                .filter(|&s| dist[s as usize] > CORE_DIST)
+                .collect();
+            let has_core = core.len() >= FIT_CORE_MIN;
+            let fitted = if has_core { &core[..] } else { members };
+            let (digital, bound) = self
+                .fitted_normal(rec, fitted, has_core)
+                .and_then(|n| rec.digital_plane_spanning(n))
                 .ok_or_else(|| CoreError::Internal(format!("segment {g} has no normal")))?;
             let normal = [digital[0], digital[1], digital[2]];
-            // offset = -round(mean of normal . (2 voxel + 1 + d)), rounding half up.
+            // offset = -round(mean of normal . (2 voxel + 1 + d)), rounding half up, over
+            // the members (the core for thick planes, see above).
+            let placed = if self.num > self.den { fitted } else { members };
             let mut sum: i128 = 0;
-            for &s in members {
+            for &s in placed {
                 let (p, d) = self.points[s as usize];
                 let e = DIRECTIONS[d as usize];
                 for a in 0..3 {
@@ -841,7 +962,7 @@ impl State<'_> {
                         .ok_or(OVERFLOW)?;
                 }
             }
-            let cnt = members.len() as i128;
+            let cnt = placed.len() as i128;
             let mean = (2 * sum + cnt).div_euclid(2 * cnt);
             let offset = i64::try_from(-mean).map_err(|_| OVERFLOW)?;
             planes.push(SegmentPlane {
@@ -1355,8 +1476,10 @@ mod tests {
         h
     }
 
-    /// Digests of the segmentations of the fixture cases as computed by the original
-    /// (unoptimised) implementation: the optimisations must not change any result.
+    /// Digests of the segmentations of the fixture cases: the labels as computed by the
+    /// original (unoptimised) implementation, which the optimisations must not change, and
+    /// the planes of the least-squares fit (checked when it came in to leave every label
+    /// as it was).
     const REFERENCE_DIGESTS: &[(&str, u32, u32, u64)] = &[
         ("box", 1, 1, 0x7235c8f0bfacbc05),
         ("box", 2, 1, 0xd766a6dc10f96d05),
@@ -1367,42 +1490,42 @@ mod tests {
         ("voxel", 1, 1, 0x9c71c477f96bc934),
         ("voxel", 2, 1, 0x30b83050c76821b4),
         ("voxel", 3, 2, 0x30b83050c76821b4),
-        ("cutbox", 1, 1, 0xc386e9e92f819940),
-        ("cutbox", 2, 1, 0x73048053a90ec097),
-        ("cutbox", 3, 2, 0x057a5b4c0546cd7b),
+        ("cutbox", 1, 1, 0xe3903c145c225a68),
+        ("cutbox", 2, 1, 0x9fad431a7a932012),
+        ("cutbox", 3, 2, 0x02aae34a7666923f),
         ("hex", 1, 1, 0xc30854b13161aef2),
-        ("hex", 2, 1, 0x69b068cf397970c6),
-        ("hex", 3, 2, 0x4b5d58e9ecdcc04a),
-        ("sphere12", 1, 1, 0x8680383d10f3549f),
-        ("sphere12", 2, 1, 0xb821abdb34431e1a),
-        ("sphere12", 3, 2, 0x7057f95527217bef),
-        ("sphere30", 1, 1, 0xc7bdf9fb398962da),
-        ("sphere30", 2, 1, 0x02232b4e64d2be2d),
-        ("sphere30", 3, 2, 0x23dc9356acb776bc),
-        ("blob1", 1, 1, 0x680ffa269eac3006),
-        ("blob1", 2, 1, 0x2653719345064030),
-        ("blob1", 3, 2, 0x58caf68ecb37d74a),
-        ("blob2", 1, 1, 0x7a5936fac8819141),
-        ("blob2", 2, 1, 0x8c4008c570212d2b),
-        ("blob2", 3, 2, 0x3942cd0ebb39ccb6),
-        ("blob3", 1, 1, 0x2e58876829b5cfb3),
-        ("blob3", 2, 1, 0x0247b5cb66dac076),
-        ("blob3", 3, 2, 0xbe6d222646548e9d),
-        ("blob4", 1, 1, 0x889a3bb21077be44),
-        ("blob4", 2, 1, 0xbeb13217212e7b83),
-        ("blob4", 3, 2, 0xcf8eb02d87c12f59),
-        ("blob5", 1, 1, 0x3ed8a2df9eeb18b6),
-        ("blob5", 2, 1, 0xc5aef0f1d5ab284c),
-        ("blob5", 3, 2, 0x100850162fef221f),
-        ("blob6", 1, 1, 0x50c26a028b7c4d96),
-        ("blob6", 2, 1, 0x7296415bf921f29d),
-        ("blob6", 3, 2, 0x8a7c989b8d46eb47),
-        ("bracket64", 1, 1, 0x2d6f177d6f64ed8f),
-        ("bracket64", 2, 1, 0x3c98b5dfc23a1404),
-        ("bracket64", 3, 2, 0x847f9b2fd2d82b0c),
-        ("bracket128", 1, 1, 0x8845235c15cd17dc),
-        ("bracket128", 2, 1, 0xf9481b19d325a767),
-        ("bracket128", 3, 2, 0x510dda769b11164b),
+        ("hex", 2, 1, 0x653a22eb6ba10e6e),
+        ("hex", 3, 2, 0xd2e77c1989ebd951),
+        ("sphere12", 1, 1, 0xe1f081f19930754b),
+        ("sphere12", 2, 1, 0x29f210f3da314e03),
+        ("sphere12", 3, 2, 0xcc7419d66b98f628),
+        ("sphere30", 1, 1, 0x19416b2bb57354a1),
+        ("sphere30", 2, 1, 0xb559300134290389),
+        ("sphere30", 3, 2, 0x462a968fb2a2e4f1),
+        ("blob1", 1, 1, 0x65e3532f3f583b65),
+        ("blob1", 2, 1, 0x5d34132b8fbfde15),
+        ("blob1", 3, 2, 0x4174eeb728fee34d),
+        ("blob2", 1, 1, 0x837a1b87f436c331),
+        ("blob2", 2, 1, 0x6c06fc85434e5b3e),
+        ("blob2", 3, 2, 0x4d757e25d898c80b),
+        ("blob3", 1, 1, 0x266a0dbbe5bdb785),
+        ("blob3", 2, 1, 0x131ea3ee5cad5bf0),
+        ("blob3", 3, 2, 0x96beff85d751fb51),
+        ("blob4", 1, 1, 0xdf15b4f74e1cd47d),
+        ("blob4", 2, 1, 0xac93693b7cf17971),
+        ("blob4", 3, 2, 0xfd0167075f6736d0),
+        ("blob5", 1, 1, 0x89279272f7800e0c),
+        ("blob5", 2, 1, 0xcd8dc35615967db6),
+        ("blob5", 3, 2, 0xdb0de2b211a1621d),
+        ("blob6", 1, 1, 0xf883dfc9db2f18ae),
+        ("blob6", 2, 1, 0x59104858dba7a0f3),
+        ("blob6", 3, 2, 0x8fd9b98cc7538bc3),
+        ("bracket64", 1, 1, 0xc7e000638729fe71),
+        ("bracket64", 2, 1, 0xd73cfd7041a7afe0),
+        ("bracket64", 3, 2, 0x6fc7ea0b49011cc5),
+        ("bracket128", 1, 1, 0xfeb3485426235939),
+        ("bracket128", 2, 1, 0x32e7a8ec44c453d0),
+        ("bracket128", 3, 2, 0xb142ba4b2f73af98),
     ];
 
     #[test]

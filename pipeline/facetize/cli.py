@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import re
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import NoReturn
 
@@ -349,38 +351,46 @@ def _simplify(args: argparse.Namespace) -> int:
         min_volume = _min_volume(args.min_volume)
     except InputError as err:
         raise InputError(f"{args.input}: {err}") from None
-    result = simplify(
-        args.input,
-        pitch=pitch,
-        resolution=resolution,
-        thickness=args.thickness,
-        max_memory=max_memory,
-        fill=args.fill,
-        progress=not args.quiet,
-        convex=args.convex,
-        largest=args.largest,
-        min_volume=min_volume,
-        **volume_options,
-    )
+    with _warnings_to_stderr(args.input):
+        result = simplify(
+            args.input,
+            pitch=pitch,
+            resolution=resolution,
+            thickness=args.thickness,
+            max_memory=max_memory,
+            fill=args.fill,
+            progress=not args.quiet,
+            convex=args.convex,
+            largest=args.largest,
+            min_volume=min_volume,
+            **volume_options,
+        )
     write_result(result, output, report_path=report_path, picture_path=picture_path)
     if not args.quiet:
         print(summary_table(result.report))
     return 0
 
 
-def _egi(args: argparse.Namespace) -> int:
-    import warnings
+@contextlib.contextmanager
+def _warnings_to_stderr(name: object) -> Iterator[None]:
+    """Print the warnings raised inside as ``facetize: warning: <name>: <message>``."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            for warning in caught:
+                print(f"facetize: warning: {name}: {warning.message}", file=sys.stderr)
 
+
+def _egi(args: argparse.Namespace) -> int:
     from .egi.cli import egi_result, egi_summary
     from .export import check_output_path, write_result
 
     output = check_output_path(args.output)
     report_path = check_output_path(args.report, (".json",)) if args.report else None
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with _warnings_to_stderr(args.input):
         result = egi_result(args.input, method=args.method, merge=args.merge_duplicates)
-    for warning in caught:
-        print(f"facetize: warning: {args.input}: {warning.message}", file=sys.stderr)
     write_result(result, output, report_path=report_path)
     if not args.quiet:
         print(egi_summary(result.report))

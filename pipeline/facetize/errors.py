@@ -27,6 +27,10 @@ class InternalError(FacetizeError, RuntimeError):
     """A stage of the core failed its own consistency check (a bug: please report it)."""
 
 
+class FacetizeWarning(UserWarning):
+    """A result was made, but not as well as asked (the message says what and why)."""
+
+
 def named(source: object, error: FacetizeError) -> FacetizeError:
     """Return `error` of the same class with its message prefixed by ``source:``.
 

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from . import _core
-from .types import DIRECTIONS, FacetModel, Segmentation, area_vector
+from .regularise import MIN_SEGMENT_SIZE, share_planes
+from .errors import FacetizeWarning, InputError
+from .types import DIRECTIONS, FacetModel, Segmentation, area_vector, model_planes
 
 #: How far (in voxels) beyond its segment's box a segment's plane cuts the cells.
 REGION_MARGIN = 4
@@ -39,6 +43,83 @@ def segment_regions(segmentation: Segmentation, margin: int = REGION_MARGIN) -> 
     return np.hstack([2 * (lo - margin), 2 * (hi + 1 + margin)])
 
 
+def supported_groups(segmentation: Segmentation, group: np.ndarray) -> np.ndarray:
+    """Return the first segments of the groups whose planes the facet stage uses.
+
+    A group of fewer than `MIN_SEGMENT_SIZE` surfels in all is a speck that no plane
+    near it explains (on a scan: noise); its plane would cut cells far beyond it at an
+    arbitrary angle, so it is left out and the cells around it are labelled by their
+    voxel centres like any other. When every group is a speck (a part of a few voxels)
+    all are used.
+
+    Parameters
+    ----------
+    segmentation : Segmentation
+        The segments.
+    group : (s,) int64
+        First segment of each segment's group (:func:`~facetize.regularise.share_planes`).
+
+    Returns
+    -------
+    (r,) int64
+        The first segments of the groups used, increasing.
+    """
+    roots = np.flatnonzero(group == np.arange(len(group)))
+    sizes = np.bincount(group, weights=segmentation.sizes, minlength=len(group))[roots]
+    kept = roots[sizes >= MIN_SEGMENT_SIZE]
+    return kept if len(kept) else roots
+
+
+def voxel_box_rows(segmentation: Segmentation) -> np.ndarray:
+    """Return the six planes of the set voxels' box (doubled grid coordinates, outward).
+
+    Parameters
+    ----------
+    segmentation : Segmentation
+        The segments; their surfels reach every side of the voxels' box.
+
+    Returns
+    -------
+    (6, 4) int64
+        ``normal . X + offset == 0`` on the box's sides, normals outward.
+    """
+    voxels = segmentation.surfels.voxel.astype(np.int64)
+    lo, hi = voxels.min(axis=0), voxels.max(axis=0) + 1
+    rows = []
+    for axis in range(3):
+        normal = np.zeros(3, dtype=np.int64)
+        normal[axis] = 1
+        rows.append([*(-normal), 2 * lo[axis]])
+        rows.append([*normal, -2 * hi[axis]])
+    return np.array(rows, dtype=np.int64)
+
+
+def group_regions(regions: np.ndarray, group: np.ndarray, roots: np.ndarray) -> np.ndarray:
+    """Return the box of each group of segments sharing a plane (the union of theirs).
+
+    Parameters
+    ----------
+    regions : (s, 6) int64
+        Box of each segment, as :func:`segment_regions`.
+    group : (s,) int64
+        First segment of each segment's group (:func:`~facetize.regularise.share_planes`).
+    roots : (r,) int64
+        The first segments of the groups wanted, increasing (others are left out).
+
+    Returns
+    -------
+    (r, 6) int64
+        One box per group, in the order of `roots`.
+    """
+    member = np.isin(group, roots)
+    index = np.searchsorted(roots, group[member])
+    lo = np.full((len(roots), 3), np.iinfo(np.int64).max, dtype=np.int64)
+    hi = np.full((len(roots), 3), np.iinfo(np.int64).min, dtype=np.int64)
+    np.minimum.at(lo, index, regions[member, :3])
+    np.maximum.at(hi, index, regions[member, 3:])
+    return np.ascontiguousarray(np.hstack([lo, hi]))
+
+
 def build_facets(segmentation: Segmentation, *, margin: int | None = REGION_MARGIN) -> FacetModel:
     """Build the watertight planar solid bounded by the segments' planes.
 
@@ -66,24 +147,49 @@ def build_facets(segmentation: Segmentation, *, margin: int | None = REGION_MARG
         When the cells would be too many (more than 64 planes without `margin`).
     """
     grid = segmentation.surfels.grid
-    rows = np.column_stack([segmentation.normals, segmentation.offsets]).astype(np.int64)
-    regions = None if margin is None else segment_regions(segmentation, margin)
-    vertices, loop_vertices, loop_starts, face_loop_starts, face_plane = _core.build_facets(
-        grid.words, grid.shape, np.ascontiguousarray(rows), regions
-    )
+    boxes = None if margin is None else segment_regions(segmentation, margin)
+    group = share_planes(segmentation)
+    roots = supported_groups(segmentation, group)
+    rows = np.column_stack([segmentation.normals, segmentation.offsets]).astype(np.int64)[roots]
+    regions = None if boxes is None else group_regions(boxes, group, roots)
+    try:
+        built = _core.build_facets(grid.words, grid.shape, np.ascontiguousarray(rows), regions)
+    except InputError as err:
+        if "do not enclose" not in str(err):
+            raise
+        # Thick planes can swallow the sides of a part thinner than they are: close it
+        # with the planes of the voxels' box (each a face only where a side is missing).
+        p, q = segmentation.thickness
+        warnings.warn(
+            f"planes {p}/{q} times as thick as naive ones swallowed a side of the part "
+            "(a feature thinner than them): it is closed by the planes of the voxels' box; "
+            "a smaller thickness keeps its sides",
+            FacetizeWarning,
+            stacklevel=2,
+        )
+        box_rows = voxel_box_rows(segmentation)
+        rows = np.vstack([rows, box_rows])
+        if regions is not None:
+            whole = np.array([[0, 0, 0, *(2 * np.asarray(grid.shape))]], dtype=np.int64)
+            regions = np.vstack([regions, np.repeat(whole, len(box_rows), axis=0)])
+        built = _core.build_facets(grid.words, grid.shape, np.ascontiguousarray(rows), regions)
+    vertices, loop_vertices, loop_starts, face_loop_starts, face_plane = built
+    face_plane = face_plane.astype(np.int64)
     xyz = grid.to_model(vertices)
     loops = [
         loop_vertices[loop_starts[n] : loop_starts[n + 1]].astype(np.int64)
         for n in range(len(loop_starts) - 1)
     ]
     faces = [loops[face_loop_starts[f] : face_loop_starts[f + 1]] for f in range(len(face_plane))]
-    faces, face_plane = split_pinched_faces(xyz, faces, face_plane.astype(np.int64))
-    model_planes = segmentation.planes()[face_plane.astype(np.int64)]
+    faces, face_plane = split_pinched_faces(xyz, faces, face_plane)
+    # The segment of each face: the first of its plane's group, -1 on a box plane.
+    segment_of_row = np.concatenate([roots, np.full(len(rows) - len(roots), -1)])
+    planes = model_planes(rows[:, :3], rows[:, 3], grid)[face_plane]
     for f, face in enumerate(faces):
         # The core orients loops counter-clockwise from outside; the plane follows them.
-        if area_vector(xyz[face[0]]) @ model_planes[f, :3] < 0:
-            model_planes[f] = -model_planes[f]
-    model = FacetModel(xyz, faces, model_planes, face_plane.astype(np.int64))
+        if area_vector(xyz[face[0]]) @ planes[f, :3] < 0:
+            planes[f] = -planes[f]
+    model = FacetModel(xyz, faces, planes, segment_of_row[face_plane])
     return drop_crumbs(model, grid.pitch**3)
 
 

@@ -333,7 +333,7 @@ def distance_bound(segmentation: Segmentation, facets: FacetModel) -> tuple[floa
     """Return ``(bound, checked)``: the guaranteed distance and the measured vertex distance.
 
     Each surfel centre lies within ``t + 1/2`` voxels of its segment's plane (``t`` the
-    plane thickness) and the input surface within half a voxel of every surfel centre,
+    plane thickness, or the widest segment's own bound where a thick segment needs more) and the input surface within half a voxel of every surfel centre,
     so each face's plane stays within ``(t + 1) * pitch`` of the input around its segment.
     ``checked`` bounds the distance of every output vertex from the input surface (the
     distance to the nearest surfel centre plus half a voxel); the bound is raised to it
@@ -343,7 +343,11 @@ def distance_bound(segmentation: Segmentation, facets: FacetModel) -> tuple[floa
 
     pitch = segmentation.surfels.grid.pitch
     p, q = segmentation.thickness
-    bound = (p / q + 1.0) * pitch
+    # A thick segment's plane may need more than the thickness asked for (a least-squares
+    # normal outside its preimage): its own bound over its largest component says how much.
+    widest = segmentation.bounds / np.abs(segmentation.normals).max(axis=1)
+    thickness = max(p / q, float(widest.max())) if len(widest) else p / q
+    bound = (thickness + 1.0) * pitch
     tree = cKDTree(segmentation.surfels.centres())
     gaps, _ = tree.query(facets.vertices)
     checked = float(gaps.max()) + pitch / 2.0 if len(gaps) else 0.0
@@ -381,6 +385,7 @@ def _report(
         "segments": len(segmentation),
         "faces_in": faces_in,
         "faces": len(facets),
+        "box_faces": int((facets.segments == -1).sum()),
         "volume_in": float(volume_in),
         "volume_out": volume_out,
         "volume_error": abs(volume_out - volume_in) / volume_in if volume_in else math.inf,

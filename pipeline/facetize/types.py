@@ -295,12 +295,20 @@ class Segmentation:
 
         A point ``x`` is on plane ``s`` iff ``planes[s, :3] . x + planes[s, 3] == 0``.
         """
-        grid = self.surfels.grid
-        n = self.normals.astype(np.float64)
-        # normal . (2 (x - origin) / pitch) + offset = 0, rescaled to a unit normal.
-        d = self.offsets - (2.0 / grid.pitch) * (n @ grid.origin)
-        scale = (2.0 / grid.pitch) * np.linalg.norm(n, axis=1)
-        return np.column_stack([n * (2.0 / grid.pitch), d]) / scale[:, None]
+        return model_planes(self.normals, self.offsets, self.surfels.grid)
+
+
+def model_planes(normals: np.ndarray, offsets: np.ndarray, grid: VoxelGrid) -> np.ndarray:
+    """Return the (s, 4) unit planes in model space of planes in doubled grid coordinates.
+
+    Plane ``s`` is ``normals[s] . X + offsets[s] == 0`` with voxel corner ``i`` at
+    ``X = 2 i``; in model space ``planes[s, :3] . x + planes[s, 3] == 0``.
+    """
+    n = np.asarray(normals, dtype=np.float64)
+    # normal . (2 (x - origin) / pitch) + offset = 0, rescaled to a unit normal.
+    d = np.asarray(offsets) - (2.0 / grid.pitch) * (n @ grid.origin)
+    scale = (2.0 / grid.pitch) * np.linalg.norm(n, axis=1)
+    return np.column_stack([n * (2.0 / grid.pitch), d]) / scale[:, None]
 
 
 def area_vector(points: np.ndarray) -> np.ndarray:

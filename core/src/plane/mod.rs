@@ -16,7 +16,9 @@
 
 pub mod preimage;
 
-pub use preimage::{SurfelPlaneRecognizer, NO_DIRECTION, SIMPLEST_NORMAL_MAX_DENOMINATOR};
+pub use preimage::{
+    rational_normal, SurfelPlaneRecognizer, NO_DIRECTION, SIMPLEST_NORMAL_MAX_DENOMINATOR,
+};
 
 use crate::error::CoreResult;
 

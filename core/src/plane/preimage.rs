@@ -54,6 +54,9 @@ use crate::surface::DIRECTIONS as DIRS;
 /// [`SurfelPlaneRecognizer::simplest_normal`] before it falls back to an interior rational point.
 pub const SIMPLEST_NORMAL_MAX_DENOMINATOR: i64 = 1 << 20;
 
+/// Largest dominant component tried by [`SurfelPlaneRecognizer::normal_near`].
+pub const NEAR_NORMAL_MAX_DENOMINATOR: i64 = 1 << 14;
+
 /// A direction value that adds no orientation constraint: with it the recogniser decides
 /// plain point sets (both signs of every axis stay feasible).
 pub const NO_DIRECTION: u8 = 6;
@@ -909,6 +912,74 @@ impl SurfelPlaneRecognizer {
         Ok(None)
     }
 
+    /// An integer outward normal, gcd-reduced, strictly inside the preimage and within
+    /// `tolerance` radians of the real direction `target` (for example a least-squares
+    /// fit of noisy data, which the simplest normal of a thick preimage can miss by
+    /// degrees): the one with the smallest dominant component `q`, found by rounding
+    /// `target` to multiples of `1 / q` for `q = 1, 2, ...` up to
+    /// [`NEAR_NORMAL_MAX_DENOMINATOR`]. When `target` lies outside the preimage of its
+    /// orientation, the preimage point nearest to it (pulled slightly inside) is aimed at
+    /// instead. `None` when the orientation of `target` is infeasible, no such normal
+    /// exists, or on overflow.
+    ///
+    /// Cost: O(q* #vertices) plus O(n) per candidate verified.
+    pub fn normal_near(&self, target: [f64; 3], tolerance: f64) -> Option<[i64; 3]> {
+        self.near(target, tolerance).ok().flatten()
+    }
+
+    fn near(&self, target: [f64; 3], tolerance: f64) -> CoreResult<Option<[i64; 3]>> {
+        let k = (0..3)
+            .max_by(|&a, &b| target[a].abs().total_cmp(&target[b].abs()))
+            .expect("three axes");
+        if self.voxels.is_empty()
+            || target[k] == 0.0
+            || !target[k].is_finite()
+            || !tolerance.is_finite()
+        {
+            return Ok(None);
+        }
+        let o = 2 * k + usize::from(target[k] < 0.0);
+        let Some(pre) = self.pre[o].as_ref() else {
+            return Ok(None);
+        };
+        let fr = Frame::of(o);
+        let lift = |x: f64, y: f64| {
+            let mut v = [0.0; 3];
+            v[fr.i] = x;
+            v[fr.j] = y;
+            v[fr.k] = fr.s as f64;
+            v
+        };
+        let aim = nearest_inside(
+            pre,
+            [target[fr.i], target[fr.j]].map(|c| c / target[k].abs()),
+        );
+        let goal = lift(aim[0], aim[1]);
+        let cos_tol = tolerance.min(std::f64::consts::FRAC_PI_2).cos();
+        for q in 1..=NEAR_NORMAL_MAX_DENOMINATOR {
+            let qf = q as f64;
+            let (m0, n0) = ((aim[0] * qf).round() as i64, (aim[1] * qf).round() as i64);
+            let mut cands: Vec<(f64, i64, i64)> = Vec::with_capacity(9);
+            for dm in -1..=1 {
+                for dn in -1..=1 {
+                    let (m, n) = (m0 + dm, n0 + dn);
+                    let c = lift(m as f64 / qf, n as f64 / qf);
+                    let cos = cosine(&c, &goal);
+                    if cos >= cos_tol {
+                        cands.push((-cos, m, n));
+                    }
+                }
+            }
+            cands.sort_by(|a, b| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2))));
+            for (_, m, n) in cands {
+                if strictly_inside(pre, m, n, q)? && self.verify(o, m, n, q)? {
+                    return Ok(Some(fr.normal(m, n, q)));
+                }
+            }
+        }
+        Ok(None)
+    }
+
     /// Whether `(alpha, beta) = (m / q, n / q)` in orientation `o` satisfies every
     /// constraint exactly (thickness over all stored voxels, orientation of all directions).
     fn verify(&self, o: usize, m: i64, n: i64, q: i64) -> CoreResult<bool> {
@@ -942,7 +1013,38 @@ impl SurfelPlaneRecognizer {
     /// `0 <= a x + b y + c z + mu < bound` for every stored voxel, `mu = -min`, and
     /// `bound = ceil(t max(|a|, |b|, |c|))`. `None` when `simplest_normal` is `None`.
     pub fn digital_plane(&self) -> Option<([i64; 4], i64)> {
-        let n = self.simplest_normal()?;
+        self.digital_plane_of(self.simplest_normal()?)
+    }
+
+    /// `([a, b, c, mu], bound)` for any normal `n`: the thinnest digital plane of normal
+    /// `n` holding every stored voxel, `bound = max(ceil(t max |n_i|), hi - lo + 1)` (the
+    /// bound of [`Self::digital_plane_of`] when `n` is in the preimage, more when it is
+    /// not). `None` for an empty recogniser, a zero normal or on overflow.
+    pub fn digital_plane_spanning(&self, n: [i64; 3]) -> Option<([i64; 4], i64)> {
+        let mut lo = i128::MAX;
+        let mut hi = i128::MIN;
+        for p in &self.voxels {
+            let mut g = 0i128;
+            for a in 0..3 {
+                g = g.checked_add((n[a] as i128).checked_mul(p[a] as i128)?)?;
+            }
+            lo = lo.min(g);
+            hi = hi.max(g);
+        }
+        let big = n.iter().map(|c| c.unsigned_abs()).max()? as i128;
+        if big == 0 || lo > hi {
+            return None;
+        }
+        let (num, den) = (self.num as i128, self.den as i128);
+        let bound = ((num.checked_mul(big)? + den - 1) / den).max(hi - lo + 1);
+        let mu = i64::try_from(-lo).ok()?;
+        Some(([n[0], n[1], n[2], mu], i64::try_from(bound).ok()?))
+    }
+
+    /// `([a, b, c, mu], bound)` as [`Self::digital_plane`] for the normal `n`, which must
+    /// be in the preimage (from [`Self::simplest_normal`] or [`Self::normal_near`]);
+    /// `None` when it is not (or on overflow).
+    pub fn digital_plane_of(&self, n: [i64; 3]) -> Option<([i64; 4], i64)> {
         let dot = |p: &[i64; 3]| -> Option<i128> {
             let mut s = 0i128;
             for a in 0..3 {
@@ -961,7 +1063,7 @@ impl SurfelPlaneRecognizer {
         let (num, den) = (self.num as i128, self.den as i128);
         let bound = (num.checked_mul(big)? + den - 1) / den;
         if hi - lo >= bound {
-            return None; // cannot happen: the normal was verified against every voxel
+            return None; // not in the preimage
         }
         let mu = i64::try_from(-lo).ok()?;
         Some(([n[0], n[1], n[2], mu], i64::try_from(bound).ok()?))
@@ -1050,6 +1152,96 @@ fn dir_mask(points: &[([i64; 3], u8)]) -> CoreResult<u8> {
 
 /// All `(m, n)` with `(m / q, n / q)` in the closed square and strictly inside the data
 /// lines of `pre` (exact). `swap`: enumerate `n` in the outer loop (narrower axis).
+/// The integer normal with the smallest largest component within `tolerance` radians of
+/// the direction `target` (rounding `target` to multiples of `1 / q` along its dominant
+/// axis for `q = 1, 2, ...` up to [`NEAR_NORMAL_MAX_DENOMINATOR`]), gcd-reduced; `None`
+/// for a zero or non-finite target or when no `q` is close enough.
+pub fn rational_normal(target: [f64; 3], tolerance: f64) -> Option<[i64; 3]> {
+    let k = (0..3).max_by(|&a, &b| target[a].abs().total_cmp(&target[b].abs()))?;
+    if target[k] == 0.0 || target.iter().any(|c| !c.is_finite()) {
+        return None;
+    }
+    let fr = Frame::of(2 * k + usize::from(target[k] < 0.0));
+    let (alpha, beta) = (
+        target[fr.i] / target[k].abs(),
+        target[fr.j] / target[k].abs(),
+    );
+    let cos_tol = tolerance.min(std::f64::consts::FRAC_PI_2).cos();
+    for q in 1..=NEAR_NORMAL_MAX_DENOMINATOR {
+        let (m, n) = (
+            (alpha * q as f64).round() as i64,
+            (beta * q as f64).round() as i64,
+        );
+        let c = fr.normal(m, n, q).map(|c| c as f64);
+        if cosine(&c, &target) >= cos_tol {
+            return Some(fr.normal(m, n, q));
+        }
+    }
+    None
+}
+
+fn cosine(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    let dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let na = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+    let nb = (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+    dot / (na * nb)
+}
+
+/// Whether `(m / q, n / q)` is in the open preimage polygon (exactly).
+fn strictly_inside(pre: &Preimage, m: i64, n: i64, q: i64) -> CoreResult<bool> {
+    for l in &pre.lines {
+        let lhs = add(mul(l.u as i128, m as i128)?, mul(l.v as i128, n as i128)?)?;
+        if lhs >= mul(l.w as i128, q as i128)? {
+            return Ok(false);
+        }
+    }
+    Ok(true)
+}
+
+/// `point` when it is inside the polygon (floating point), else the nearest point of the
+/// polygon's boundary moved a hundredth of the way towards the vertex centroid (so that
+/// lattice points around it can be strictly inside).
+fn nearest_inside(pre: &Preimage, point: [f64; 2]) -> [f64; 2] {
+    let verts: Vec<[f64; 2]> = pre
+        .verts
+        .iter()
+        .map(|v| [v.a as f64 / v.d as f64, v.b as f64 / v.d as f64])
+        .collect();
+    let m = verts.len();
+    let inside = (0..m).all(|e| {
+        let (p, r) = (verts[e], verts[(e + 1) % m]);
+        (r[0] - p[0]) * (point[1] - p[1]) - (r[1] - p[1]) * (point[0] - p[0]) >= 0.0
+    });
+    if inside {
+        return point;
+    }
+    let mut best = (f64::INFINITY, point);
+    for e in 0..m {
+        let (p, r) = (verts[e], verts[(e + 1) % m]);
+        let d = [r[0] - p[0], r[1] - p[1]];
+        let len2 = d[0] * d[0] + d[1] * d[1];
+        let t = if len2 > 0.0 {
+            (((point[0] - p[0]) * d[0] + (point[1] - p[1]) * d[1]) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let c = [p[0] + t * d[0], p[1] + t * d[1]];
+        let dist = (c[0] - point[0]).powi(2) + (c[1] - point[1]).powi(2);
+        if dist < best.0 {
+            best = (dist, c);
+        }
+    }
+    let centre = [
+        verts.iter().map(|v| v[0]).sum::<f64>() / m as f64,
+        verts.iter().map(|v| v[1]).sum::<f64>() / m as f64,
+    ];
+    let c = best.1;
+    [
+        c[0] + 0.01 * (centre[0] - c[0]),
+        c[1] + 0.01 * (centre[1] - c[1]),
+    ]
+}
+
 fn lattice_points(pre: &Preimage, q: i64, swap: bool) -> CoreResult<Vec<(i64, i64)>> {
     let q = q as i128;
     let (mut lo, mut hi) = (i128::MAX, i128::MIN);

@@ -1,0 +1,159 @@
+"""Noisy scans: thick planes, least-squares planes and plane sharing give one face per face.
+
+A scan-like mesh is a fine tessellation (edges under half a voxel) whose vertices move by
+Gaussian noise of a quarter voxel, as the segmentation issue's fidelity target states.
+"""
+
+from __future__ import annotations
+
+import random
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+from parts import box, l_prism
+
+import facetize
+from facetize.backends import ocp
+from facetize.errors import FacetizeWarning
+from facetize.regularise import share_planes, sharing_tolerance
+from facetize.segment import segment_planes
+from facetize.surface import surfels
+from facetize.types import Mesh, Segmentation
+from facetize.voxel import voxelise
+
+RESOLUTION = 96
+NOISE = 0.25  # pitches
+
+
+def scan_of(part, pitch: float, seed: int) -> Mesh:
+    """A fine tessellation of `part` (edges under half a pitch) with vertex noise."""
+    mesh = ocp.mesh_of(part, deflection=pitch / 10)
+    vertices, triangles = trimesh.remesh.subdivide_to_size(
+        mesh.vertices, mesh.triangles, max_edge=pitch / 2
+    )
+    noise = np.random.default_rng(seed).normal(0.0, NOISE * pitch, vertices.shape)
+    return Mesh(vertices + noise, triangles)
+
+
+def tilted(shape: str, seed: int):
+    rng = random.Random(seed)
+    axis = tuple(rng.uniform(-1, 1) for _ in range(3))
+    part = box() if shape == "box" else l_prism()
+    return part.rotate((0, 0, 0), axis, rng.uniform(0, 180))
+
+
+def pitch_of(part) -> float:
+    bbox = part.val().BoundingBox()
+    return max(bbox.xlen, bbox.ylen, bbox.zlen) / RESOLUTION
+
+
+@pytest.mark.parametrize(("seed", "shape"), [(1, "box"), (2, "l_prism"), (3, "l_prism")])
+def test_noisy_scan_gives_one_face_per_face(seed: int, shape: str) -> None:
+    part = tilted(shape, seed)
+    pitch = pitch_of(part)
+    scan = scan_of(part, pitch, seed)
+    result = facetize.simplify(scan, pitch=pitch, thickness=3, progress=False)
+    expected = 6 if shape == "box" else 8
+    assert result.report["faces"] <= 1.5 * expected  # the issue's target for noisy scans
+    checked = ocp.shape_report(result.shape)
+    assert checked["valid"] and checked["closed"] and checked["solids"] == 1
+    assert abs(checked["volume"] - ocp.shape_report(part)["volume"]) < 0.015 * checked["volume"]
+    # Every output plane is within 2 degrees of a face of the original, and every face of
+    # the original has an output plane within 2 degrees (least-squares planes: the
+    # simplest normal of a thick preimage misses tilted faces by degrees).
+    normals = ocp.plane_normals(part)[0]
+    cosines = np.array([[plane[:3] @ n for n in normals] for plane in result.facets.planes])
+    limit = np.cos(np.radians(2.0))
+    assert (cosines.max(axis=1) > limit).all()
+    assert (cosines.max(axis=0) > limit).all()
+
+
+def _segmentation_of(part, pitch: float, thickness: int) -> Segmentation:
+    grid = voxelise(ocp.mesh_of(part, deflection=pitch / 10), pitch=pitch)
+    return segment_planes(surfels(grid), thickness=thickness)
+
+
+def _with_labels(segmentation: Segmentation, labels: np.ndarray, keep: np.ndarray) -> Segmentation:
+    """The segmentation relabelled: segment ``g`` keeps the plane of ``keep[g]``."""
+    return Segmentation(
+        segmentation.surfels,
+        labels.astype(np.uint32),
+        segmentation.normals[keep],
+        segmentation.offsets[keep],
+        segmentation.digital[keep],
+        segmentation.bounds[keep],
+        np.bincount(labels, minlength=len(keep)).astype(np.int64),
+        segmentation.thickness,
+    )
+
+
+def test_a_face_split_in_two_shares_one_plane() -> None:
+    part = tilted("box", 4)
+    segmentation = _segmentation_of(part, pitch_of(part), 1)
+    assert len(segmentation) == 6
+    # Split the largest face in two halves along its surfel order: same plane twice.
+    labels = segmentation.labels.astype(np.int64).copy()
+    first = np.flatnonzero(labels == 0)
+    centres = segmentation.surfels.centres()[first]
+    spread = centres - centres.mean(axis=0)
+    axis = np.linalg.svd(spread, full_matrices=False)[2][0]
+    labels[first[spread @ axis > 0]] = 6
+    split = _with_labels(segmentation, labels, np.array([0, 1, 2, 3, 4, 5, 0]))
+    group = share_planes(split)
+    assert group[6] == 0 and (group[:6] == np.arange(6)).all()
+    result = facetize.build_facets(split)
+    assert len(result.faces) == 6  # one face, not two, on the shared plane
+
+
+def test_a_shifted_plane_beyond_the_tolerance_is_not_shared() -> None:
+    part = tilted("box", 4)
+    segmentation = _segmentation_of(part, pitch_of(part), 1)
+    labels = segmentation.labels.astype(np.int64).copy()
+    first = np.flatnonzero(labels == 0)
+    labels[first[: len(first) // 3]] = 6
+    split = _with_labels(segmentation, labels, np.array([0, 1, 2, 3, 4, 5, 0]))
+    # Move the new segment's plane by more than the tolerance (in doubled units).
+    tolerance = sharing_tolerance(split)
+    length = np.linalg.norm(split.normals[6])
+    split.offsets[6] += int(np.ceil(2 * (tolerance + 1) * length))
+    assert share_planes(split)[6] == 0  # its surfels are still on plane 0: it joins
+    shifted = split.offsets.copy()
+    shifted[0] += int(np.ceil(2 * (tolerance + 1) * length))
+    moved = Segmentation(
+        split.surfels,
+        split.labels,
+        split.normals,
+        shifted,
+        split.digital,
+        split.bounds,
+        split.sizes,
+        split.thickness,
+    )
+    assert share_planes(moved)[6] == 6  # plane 0 is now off its surfels: no sharing
+
+
+def test_the_two_faces_of_a_thin_plate_keep_their_planes() -> None:
+    import cadquery as cq
+
+    plate = cq.Workplane().box(40, 40, 1.2).rotate((0, 0, 0), (1, 2, 3), 20)
+    pitch = 0.5  # the plate is about 2.4 voxels thick, within twice the tolerance
+    segmentation = _segmentation_of(plate, pitch, 3)
+    group = share_planes(segmentation)
+    assert sharing_tolerance(segmentation) == 2.0
+    big = np.flatnonzero(segmentation.sizes > 1000)
+    assert len(big) == 2 and len(set(group[big])) == 2
+    # The thick planes of the two faces swallow the plate's sides (2.4 voxels tall): the
+    # facet stage closes the solid with the planes of the voxels' box.
+    with pytest.warns(FacetizeWarning, match="swallowed a side"):
+        result = facetize.simplify(plate, pitch=pitch, thickness=3, progress=False)
+    assert result.report["valid"] and result.report["closed"]
+    assert result.report["box_faces"] == (result.facets.segments == -1).sum() > 0
+    assert result.report["volume_error"] < 0.5  # coarse, as the warning says
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # naive planes keep the sides: no warning
+        naive = facetize.simplify(plate, pitch=pitch, progress=False)
+    assert naive.report["box_faces"] == 0 and naive.report["faces"] == 6
+    top = [n for n, s in zip(result.facets.planes, result.facets.segments) if s in group[big]]
+    assert len(top) == 2 and top[0][:3] @ top[1][:3] < -0.999
