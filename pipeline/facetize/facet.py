@@ -7,8 +7,8 @@ import warnings
 import numpy as np
 
 from . import _core
-from .regularise import MIN_SEGMENT_SIZE, share_planes
 from .errors import FacetizeWarning, InputError
+from .regularise import MIN_SEGMENT_SIZE, share_planes
 from .types import DIRECTIONS, FacetModel, Segmentation, area_vector, model_planes
 
 #: How far (in voxels) beyond its segment's box a segment's plane cuts the cells.

@@ -43,10 +43,12 @@ def share_planes(segmentation: Segmentation, tolerance: float | None = None) -> 
     Segments are visited largest first (the order of their labels); each joins the group
     of an already visited segment when all its surfel centres are within `tolerance`
     voxels of that group's plane (the plane of the group's first, largest, segment) and
-    its surfels face the plane's side (not required of specks under `MIN_SEGMENT_SIZE`), trying the largest such group first; otherwise it
-    starts a group of its own. The candidates are the groups of adjacent segments and of
-    nearly parallel segments whose boxes (widened as the facet stage widens them) overlap. A segment is never moved onto a plane it is not within `tolerance` of, so there
-    is no drift along chains of nearly coplanar pieces.
+    its surfels face the plane's side (not required of specks under `MIN_SEGMENT_SIZE`),
+    trying the largest such group first; otherwise it starts a group of its own. The
+    candidates are the groups of adjacent segments and of nearly parallel ones anywhere
+    (a plane cuts every cell its box meets, however far the cell reaches). A segment is
+    never moved onto a plane it is not within `tolerance` of, so there is no drift along
+    chains of nearly coplanar pieces.
 
     Parameters
     ----------
@@ -71,9 +73,9 @@ def share_planes(segmentation: Segmentation, tolerance: float | None = None) -> 
     surfels = segmentation.surfels
     labels = segmentation.labels.astype(np.int64)
     # Surfel centres in doubled grid coordinates, grouped by segment.
-    centres = (
-        2 * surfels.voxel.astype(np.int64) + 1 + DIRECTIONS[surfels.direction]
-    ).astype(np.float64)
+    centres = (2 * surfels.voxel.astype(np.int64) + 1 + DIRECTIONS[surfels.direction]).astype(
+        np.float64
+    )
     order = np.argsort(labels, kind="stable")
     starts = np.searchsorted(labels[order], np.arange(count + 1))
     normals = segmentation.normals.astype(np.float64)
