@@ -334,7 +334,8 @@ def distance_bound(segmentation: Segmentation, facets: FacetModel) -> tuple[floa
 
     Each surfel centre lies within ``t + 1/2`` voxels of its segment's plane (``t`` the
     plane thickness, or the widest segment's own bound where a thick segment needs more)
-    and the input surface within half a voxel of every surfel centre, so each face's plane stays within ``(t + 1) * pitch`` of the input around its segment.
+    and the input surface within half a voxel of every surfel centre, so each face's plane
+    stays within ``(t + 1) * pitch`` of the input around its segment.
     ``checked`` bounds the distance of every output vertex from the input surface (the
     distance to the nearest surfel centre plus half a voxel); the bound is raised to it
     where a vertex strays further.
