@@ -345,12 +345,27 @@ def test_bunny_scan_gives_one_valid_closed_solid() -> None:
     assert report["l1_fraction"] < 0.02
 
 
-def test_lobster_scan_beyond_the_cell_limit_is_a_clear_error(tmp_path: Path) -> None:
-    # The lobster's 6 000 planes would cut more than the facet stage's 4 M cells: a
-    # ResourceError that names the file and what to change, and no output.
+def test_lobster_scan_comes_out_valid_and_closed(tmp_path: Path) -> None:
+    # The lobster (8 765 segments after --largest) exceeded the 4 M cells of the facet
+    # stage before coplanar segments shared their planes; now it fits. Its thin legs still
+    # come apart into several solids (a limit the README states).
     out = tmp_path / "lobster.step"
-    with pytest.raises(ResourceError, match=r"lobster.vol: \d+ planes would cut more than"):
-        facetize.simplify(
-            DGTAL / "lobster.vol", threshold=40, largest=True, min_volume=8, progress=False
-        ).export(out)
-    assert not out.exists()
+    result = facetize.simplify(
+        DGTAL / "lobster.vol", threshold=40, largest=True, min_volume=8, progress=False
+    )
+    report = result.report
+    assert report["valid"] and report["closed"] and report["box_faces"] == 0
+    assert abs(report["volume_error"]) < 0.02 and report["l1_fraction"] < 0.1
+    result.export(out)
+    assert ocp.shape_report(ocp.read_shape(out))["valid"]
+
+
+def test_more_cells_than_allowed_is_a_clear_error() -> None:
+    # The cell limit (4 M by default) refuses a job before it runs out of memory: a
+    # ResourceError that says how many planes and which limit.
+    result = facetize.simplify(
+        DGTAL / "bunny-128.vol", threshold=1, largest=True, min_volume=8, progress=False
+    )
+    with pytest.raises(ResourceError, match=r"\d+ planes would cut more than 20000"):
+        facetize.build_facets(result.segmentation, max_cells=20_000)
+    assert len(facetize.build_facets(result.segmentation).faces) == result.report["faces"]

@@ -31,7 +31,10 @@ def test_dgtal_bust_is_one_valid_closed_solid(tmp_path: Path) -> None:
     assert report["valid"] and report["closed"]
     assert report["segments"] > 1000  # far beyond the full arrangement's 64 planes
     assert abs(report["volume_error"]) < 0.01
-    assert report["l1_fraction"] < 0.03
+    # Plane sharing and leaving specks to the cell labels trade a little L1 (2.4 % with a
+    # plane per segment) for far fewer faces (4 300 with a plane per segment).
+    assert report["l1_fraction"] < 0.04
+    assert report["faces"] < 1.5 * report["segments"]
     # The STEP file read back by OpenCascade: one valid solid.
     solids = cq.importers.importStep(str(out)).solids().vals()
     assert len(solids) == 1 and solids[0].isValid()

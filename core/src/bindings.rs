@@ -263,20 +263,22 @@ type FacetArrays<'py> = (
 /// `face_loop_starts[f]:face_loop_starts[f + 1]`. With `regions`, plane `n` only cuts the
 /// cells meeting box `regions[n]` (doubled grid coordinates): the local complex.
 #[pyfunction]
-#[pyo3(signature = (words, shape, planes, regions=None))]
+#[pyo3(signature = (words, shape, planes, regions=None, max_cells=None))]
 fn build_facets<'py>(
     py: Python<'py>,
     words: PyReadonlyArray1<'py, u64>,
     shape: [usize; 3],
     planes: PyReadonlyArray2<'py, i64>,
     regions: Option<PyReadonlyArray2<'py, i64>>,
+    max_cells: Option<usize>,
 ) -> PyResult<FacetArrays<'py>> {
     let grid = grid_from(&words, shape)?;
     let planes = rows::<4, i64>(&planes)?;
     let regions = regions.as_ref().map(rows::<6, i64>).transpose()?;
+    let limit = max_cells.unwrap_or(crate::facet::MAX_CELLS);
     let facets = py.detach(|| match &regions {
         None => crate::facet::build_facets(&grid, &planes),
-        Some(r) => crate::facet::build_facets_local(&grid, &planes, r),
+        Some(r) => crate::facet::build_facets_limited(&grid, &planes, r, limit),
     })?;
     let mut loop_vertices = Vec::new();
     let mut loop_starts = vec![0u64];

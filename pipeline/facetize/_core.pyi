@@ -34,6 +34,7 @@ def build_facets(
     shape: tuple[int, int, int],
     planes: npt.NDArray[np.int64],
     regions: npt.NDArray[np.int64] | None = None,
+    max_cells: int | None = None,
 ) -> tuple[
     npt.NDArray[np.float64],
     npt.NDArray[np.uint32],

@@ -9,10 +9,13 @@ import numpy as np
 from . import _core
 from .errors import FacetizeWarning, InputError
 from .regularise import MIN_SEGMENT_SIZE, share_planes
-from .types import DIRECTIONS, FacetModel, Segmentation, area_vector, model_planes
+from .types import DIRECTIONS, FacetModel, Segmentation, VoxelGrid, area_vector, model_planes
 
 #: How far (in voxels) beyond its segment's box a segment's plane cuts the cells.
 REGION_MARGIN = 4
+
+#: Empty voxel layers the facet stage keeps around the set voxels (see `padded_grid`).
+FACET_MARGIN = 3
 
 
 def segment_regions(segmentation: Segmentation, margin: int = REGION_MARGIN) -> np.ndarray:
@@ -70,20 +73,50 @@ def supported_groups(segmentation: Segmentation, group: np.ndarray) -> np.ndarra
     return kept if len(kept) else roots
 
 
-def voxel_box_rows(segmentation: Segmentation) -> np.ndarray:
-    """Return the six planes of the set voxels' box (doubled grid coordinates, outward).
+def padded_grid(segmentation: Segmentation) -> tuple[VoxelGrid, np.ndarray]:
+    """Return the segmentation's grid with `FACET_MARGIN` empty layers around its voxels.
+
+    A shared plane passes up to the sharing tolerance outside a segment's surfels; where
+    the voxels come within a layer of the grid's box (a volume file cut close to the
+    part) it could leave the box, and the cells beyond it would have no side there.
 
     Parameters
     ----------
     segmentation : Segmentation
-        The segments; their surfels reach every side of the voxels' box.
+        The segments and their grid.
+
+    Returns
+    -------
+    grid : VoxelGrid
+        The grid itself when it has the layers, else a padded copy.
+    shift : (3,) int64
+        Voxels added before index 0 on each axis (a grid index ``i`` becomes
+        ``i + shift``).
+    """
+    grid = segmentation.surfels.grid
+    voxels = segmentation.surfels.voxel
+    shape = np.asarray(grid.shape, dtype=np.int64)
+    before = np.maximum(0, FACET_MARGIN - voxels.min(axis=0).astype(np.int64))
+    after = np.maximum(0, FACET_MARGIN - (shape - 1 - voxels.max(axis=0).astype(np.int64)))
+    if not (before.any() or after.any()):
+        return grid, np.zeros(3, dtype=np.int64)
+    occupancy = np.pad(grid.occupancy, list(zip(before.tolist(), after.tolist())))
+    return VoxelGrid(grid.origin - before * grid.pitch, grid.pitch, occupancy), before
+
+
+def voxel_box_rows(voxels: np.ndarray) -> np.ndarray:
+    """Return the six planes of the box of `voxels` (doubled grid coordinates, outward).
+
+    Parameters
+    ----------
+    voxels : (n, 3) int64
+        Voxel indices (the surfels' inner voxels reach every side of the set's box).
 
     Returns
     -------
     (6, 4) int64
         ``normal . X + offset == 0`` on the box's sides, normals outward.
     """
-    voxels = segmentation.surfels.voxel.astype(np.int64)
     lo, hi = voxels.min(axis=0), voxels.max(axis=0) + 1
     rows = []
     for axis in range(3):
@@ -120,7 +153,12 @@ def group_regions(regions: np.ndarray, group: np.ndarray, roots: np.ndarray) -> 
     return np.ascontiguousarray(np.hstack([lo, hi]))
 
 
-def build_facets(segmentation: Segmentation, *, margin: int | None = REGION_MARGIN) -> FacetModel:
+def build_facets(
+    segmentation: Segmentation,
+    *,
+    margin: int | None = REGION_MARGIN,
+    max_cells: int | None = None,
+) -> FacetModel:
     """Build the watertight planar solid bounded by the segments' planes.
 
     The grid box is cut by the segment planes into convex cells (exactly, in integer
@@ -135,6 +173,9 @@ def build_facets(segmentation: Segmentation, *, margin: int | None = REGION_MARG
     margin : int or None
         How far beyond its segment's box each plane cuts, in voxels; ``None`` cuts the
         whole box by every plane (the full arrangement, at most 64 planes).
+    max_cells : int, optional
+        Largest number of cells of the local complex (default 4 000 000, about 7 GB at
+        most on a detailed scan); beyond it a `ResourceError`.
 
     Returns
     -------
@@ -144,16 +185,22 @@ def build_facets(segmentation: Segmentation, *, margin: int | None = REGION_MARG
     Raises
     ------
     ResourceError
-        When the cells would be too many (more than 64 planes without `margin`).
+        When the cells would be too many (more than `max_cells`, or more than 64 planes
+        without `margin`).
     """
-    grid = segmentation.surfels.grid
-    boxes = None if margin is None else segment_regions(segmentation, margin)
+    grid, shift = padded_grid(segmentation)
+    boxes = (
+        None if margin is None else segment_regions(segmentation, margin) + 2 * np.tile(shift, 2)
+    )
     group = share_planes(segmentation)
     roots = supported_groups(segmentation, group)
     rows = np.column_stack([segmentation.normals, segmentation.offsets]).astype(np.int64)[roots]
+    rows[:, 3] -= 2 * rows[:, :3] @ shift  # X = X' - 2 shift in the padded grid
     regions = None if boxes is None else group_regions(boxes, group, roots)
     try:
-        built = _core.build_facets(grid.words, grid.shape, np.ascontiguousarray(rows), regions)
+        built = _core.build_facets(
+            grid.words, grid.shape, np.ascontiguousarray(rows), regions, max_cells
+        )
     except InputError as err:
         if "do not enclose" not in str(err):
             raise
@@ -167,12 +214,14 @@ def build_facets(segmentation: Segmentation, *, margin: int | None = REGION_MARG
             FacetizeWarning,
             stacklevel=2,
         )
-        box_rows = voxel_box_rows(segmentation)
+        box_rows = voxel_box_rows(segmentation.surfels.voxel.astype(np.int64) + shift)
         rows = np.vstack([rows, box_rows])
         if regions is not None:
             whole = np.array([[0, 0, 0, *(2 * np.asarray(grid.shape))]], dtype=np.int64)
             regions = np.vstack([regions, np.repeat(whole, len(box_rows), axis=0)])
-        built = _core.build_facets(grid.words, grid.shape, np.ascontiguousarray(rows), regions)
+        built = _core.build_facets(
+            grid.words, grid.shape, np.ascontiguousarray(rows), regions, max_cells
+        )
     vertices, loop_vertices, loop_starts, face_loop_starts, face_plane = built
     face_plane = face_plane.astype(np.int64)
     xyz = grid.to_model(vertices)

@@ -202,7 +202,7 @@ fn split(
 }
 
 /// The most cells the complex may reach before the planes are refused.
-pub(super) const MAX_CELLS: usize = 4_000_000;
+pub const MAX_CELLS: usize = 4_000_000;
 
 /// Side of the blocks that index the cells by position (doubled grid units).
 const BLOCK: f64 = 16.0;
@@ -262,6 +262,7 @@ pub(super) fn build_cells(
     planes: &[[i64; 4]],
     regions: &[Option<Region>],
     order: &[usize],
+    max_cells: usize,
     vt: &mut Vertices,
 ) -> CoreResult<Vec<Cell>> {
     let mut verts = Vec::with_capacity(8);
@@ -312,10 +313,10 @@ pub(super) fn build_cells(
                 seen.push(p as u32);
             }
         }
-        if cells.len() > MAX_CELLS {
+        if cells.len() > max_cells {
             return Err(CoreError::TooManyCells {
                 planes: planes.len() - 6,
-                limit: MAX_CELLS,
+                limit: max_cells,
             });
         }
     }

@@ -20,6 +20,8 @@ use crate::grid::VoxelGrid;
 
 use exact::{canonical, Vertices};
 
+pub use arrangement::MAX_CELLS;
+
 /// The most distinct planes `build_facets` accepts without regions (the six planes of the
 /// grid box come on top and are not counted, unless an input plane coincides with one):
 /// each of them cuts the whole box, so the cells grow with the cube of their number.
@@ -73,13 +75,13 @@ pub struct Facets {
 /// Cost: `k` planes make `O(k^3)` cells; splitting is `O(cells * vertices^2)` per plane,
 /// labelling `O(bounding-box rows * planes)` per cell, the boundary `O(faces log faces)`.
 pub fn build_facets(grid: &VoxelGrid, planes: &[[i64; 4]]) -> CoreResult<Facets> {
-    build(grid, planes, None).map(|b| b.facets)
+    build(grid, planes, None, MAX_CELLS).map(|b| b.facets)
 }
 
 /// [`build_facets`] where plane `n` only cuts the cells that meet `regions[n]` (in
 /// practice its segment's box, widened by a few voxels): the local complex, whose size
 /// grows with the planes that meet near each point rather than with the cube of all of
-/// them, so any number of planes is accepted (up to [`arrangement::MAX_CELLS`] cells).
+/// them, so any number of planes is accepted (up to [`MAX_CELLS`] cells).
 ///
 /// The guarantees are those of [`build_facets`]: cells stay convex and tile the box, since
 /// each cut splits a whole cell; where the two sides of a facet are cut differently, the
@@ -89,7 +91,18 @@ pub fn build_facets_local(
     planes: &[[i64; 4]],
     regions: &[Region],
 ) -> CoreResult<Facets> {
-    build(grid, planes, Some(regions)).map(|b| b.facets)
+    build_facets_limited(grid, planes, regions, MAX_CELLS)
+}
+
+/// [`build_facets_local`] with a limit of `max_cells` cells instead of
+/// [`MAX_CELLS`] ([`CoreError::TooManyCells`] beyond).
+pub fn build_facets_limited(
+    grid: &VoxelGrid,
+    planes: &[[i64; 4]],
+    regions: &[Region],
+    max_cells: usize,
+) -> CoreResult<Facets> {
+    build(grid, planes, Some(regions), max_cells).map(|b| b.facets)
 }
 
 /// The distinct planes: `0..6` the grid box (`X = 0`, `X = 2 nx`, `Y = 0`, ...), then the
@@ -330,7 +343,12 @@ fn regions_and_order(
     Ok((out, order))
 }
 
-fn build(grid: &VoxelGrid, rows: &[[i64; 4]], regions: Option<&[Region]>) -> CoreResult<Built> {
+fn build(
+    grid: &VoxelGrid,
+    rows: &[[i64; 4]],
+    regions: Option<&[Region]>,
+    max_cells: usize,
+) -> CoreResult<Built> {
     if grid.shape.contains(&0) {
         return Err(CoreError::InvalidInput(format!(
             "empty grid shape {:?}",
@@ -365,7 +383,7 @@ fn build(grid: &VoxelGrid, rows: &[[i64; 4]], regions: Option<&[Region]>) -> Cor
     let planes = &set.planes;
     let (cut_regions, order) = regions_and_order(&set, regions)?;
     let mut vt = Vertices::default();
-    let cells = arrangement::build_cells(planes, &cut_regions, &order, &mut vt)?;
+    let cells = arrangement::build_cells(planes, &cut_regions, &order, max_cells, &mut vt)?;
     let counts = arrangement::count_centres(&cells, planes, grid)?;
     let pieces = overlay::pieces(&cells, planes, &mut vt)?;
     let mut inside = arrangement::labels(&cells, &counts, &pieces, planes, &vt, grid);

@@ -4,7 +4,7 @@
 use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
-use super::arrangement::{build_cells, count_centres, Incidence};
+use super::arrangement::{build_cells, count_centres, Incidence, MAX_CELLS};
 use super::boundary::facet_loop;
 use super::exact::{eval, Vertices};
 use super::*;
@@ -120,7 +120,7 @@ fn check(b: &Built, rows: &[[i64; 4]]) {
 }
 
 fn run(grid: &VoxelGrid, rows: &[[i64; 4]]) -> Built {
-    let b = build(grid, rows, None).unwrap_or_else(|e| panic!("build failed: {e}"));
+    let b = build(grid, rows, None, MAX_CELLS).unwrap_or_else(|e| panic!("build failed: {e}"));
     check(&b, rows);
     assert_eq!(build_facets(grid, rows).unwrap(), b.facets, "deterministic");
     b
@@ -357,7 +357,7 @@ fn random_unions_of_boxes() {
             .iter()
             .flat_map(|(lo, hi)| box_planes(*lo, *hi))
             .collect();
-        match build(&grid, &rows, None) {
+        match build(&grid, &rows, None, MAX_CELLS) {
             Ok(b) if has_checkerboard_edge(&grid) => {
                 // Repaired: the voxels plus the slivers filled to join them at the edges.
                 check(&b, &rows);
@@ -546,7 +546,7 @@ fn arrangement_cells_tile_the_box() {
     let mut vt = Vertices::default();
     let regions = vec![None; set.planes.len()];
     let order: Vec<usize> = (6..set.planes.len()).collect();
-    let cells = build_cells(&set.planes, &regions, &order, &mut vt).unwrap();
+    let cells = build_cells(&set.planes, &regions, &order, MAX_CELLS, &mut vt).unwrap();
     assert!(cells.len() > 60, "{} cells", cells.len());
     let mut total = 0.0;
     for cell in &cells {
@@ -718,7 +718,7 @@ fn timings() {
             two_polytopes(n, size, (1 << 19) as f64)
         };
         let t = Instant::now();
-        let b = build(&grid, &rows, None).unwrap();
+        let b = build(&grid, &rows, None, MAX_CELLS).unwrap();
         let dt = t.elapsed();
         check(&b, &rows);
         let rel = volume(&b.facets) / (grid.count() as f64 * 8.0) - 1.0;
@@ -778,7 +778,7 @@ fn local_regions(grid: &VoxelGrid, rows: &[[i64; 4]], margin: i64) -> Vec<Region
 }
 
 fn run_local(grid: &VoxelGrid, rows: &[[i64; 4]], regions: &[Region]) -> Built {
-    let b = build(grid, rows, Some(regions)).unwrap_or_else(|e| panic!("build failed: {e}"));
+    let b = build(grid, rows, Some(regions), MAX_CELLS).unwrap_or_else(|e| panic!("build failed: {e}"));
     check(&b, rows);
     assert_eq!(
         build_facets_local(grid, rows, regions).unwrap(),
