@@ -54,7 +54,7 @@ def test_noisy_scan_gives_one_face_per_face(seed: int, shape: str) -> None:
     part = tilted(shape, seed)
     pitch = pitch_of(part)
     scan = scan_of(part, pitch, seed)
-    result = facetize.simplify(scan, pitch=pitch, thickness=3, progress=False)
+    result = facetize.simplify(scan, pitch=pitch, thickness=2, progress=False)
     expected = 6 if shape == "box" else 8
     assert result.report["faces"] <= 1.5 * expected  # the issue's target for noisy scans
     checked = ocp.shape_report(result.shape)
@@ -68,6 +68,12 @@ def test_noisy_scan_gives_one_face_per_face(seed: int, shape: str) -> None:
     limit = np.cos(np.radians(2.0))
     assert (cosines.max(axis=1) > limit).all()
     assert (cosines.max(axis=0) > limit).all()
+    # Design intent: the faces of a box or an L-prism are pairwise parallel or orthogonal,
+    # and the regularised integer normals make them exactly so (to rounding of the unit
+    # vectors), where the fitted planes alone are a few tenths of a degree off.
+    units = result.facets.planes[:, :3]
+    dots = np.abs(units @ units.T)
+    assert np.all((dots < 1e-12) | (dots > 1 - 1e-12)), dots
 
 
 def _segmentation_of(part, pitch: float, thickness: int) -> Segmentation:
@@ -114,13 +120,12 @@ def test_a_shifted_plane_beyond_the_tolerance_is_not_shared() -> None:
     first = np.flatnonzero(labels == 0)
     labels[first[: len(first) // 3]] = 6
     split = _with_labels(segmentation, labels, np.array([0, 1, 2, 3, 4, 5, 0]))
-    # Move the new segment's plane by more than the tolerance (in doubled units).
-    tolerance = sharing_tolerance(split)
-    length = np.linalg.norm(split.normals[6])
-    split.offsets[6] += int(np.ceil(2 * (tolerance + 1) * length))
-    assert share_planes(split)[6] == 0  # its surfels are still on plane 0: it joins
+    assert share_planes(split)[6] == 0
+    # Move plane 0 by more than the tolerance (doubled units): segment 6's surfels, close
+    # to their own plane, are now off plane 0, so it keeps its own.
+    length = np.linalg.norm(split.normals[0])
     shifted = split.offsets.copy()
-    shifted[0] += int(np.ceil(2 * (tolerance + 1) * length))
+    shifted[0] += int(np.ceil(2 * (sharing_tolerance(split) + 1) * length))
     moved = Segmentation(
         split.surfels,
         split.labels,
@@ -131,7 +136,7 @@ def test_a_shifted_plane_beyond_the_tolerance_is_not_shared() -> None:
         split.sizes,
         split.thickness,
     )
-    assert share_planes(moved)[6] == 6  # plane 0 is now off its surfels: no sharing
+    assert share_planes(moved)[6] == 6
 
 
 def test_the_two_faces_of_a_thin_plate_keep_their_planes() -> None:
@@ -157,3 +162,25 @@ def test_the_two_faces_of_a_thin_plate_keep_their_planes() -> None:
     assert naive.report["box_faces"] == 0 and naive.report["faces"] == 6
     top = [n for n, s in zip(result.facets.planes, result.facets.segments) if s in group[big]]
     assert len(top) == 2 and top[0][:3] @ top[1][:3] < -0.999
+
+
+def test_orthogonal_lattice_basis_and_nearest_orthogonal_normal() -> None:
+    from facetize.regularise import REGULARISE_ANGLE, _orthogonal_basis, _orthogonal_near, _reduced
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        m = rng.integers(-300, 300, 3)
+        if not m.any():
+            continue
+        m = m // np.gcd.reduce(np.abs(m))
+        u, v = _reduced(*_orthogonal_basis(*map(int, m)))
+        # Orthogonal to m, and a basis of all such integer vectors: u x v = +-m.
+        assert u @ m == 0 and v @ m == 0
+        assert (np.abs(np.cross(u, v)) == np.abs(m)).all()
+        assert u @ u <= v @ v and 2 * abs(u @ v) <= u @ u  # Lagrange-reduced
+        target = rng.normal(size=3)
+        near = _orthogonal_near(m, target)
+        assert near @ m == 0
+        projected = target - (target @ m) / (m @ m) * m
+        cosine = near @ projected / np.linalg.norm(near) / np.linalg.norm(projected)
+        assert cosine >= np.cos(np.radians(REGULARISE_ANGLE / 10))

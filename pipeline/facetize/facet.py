@@ -8,7 +8,7 @@ import numpy as np
 
 from . import _core
 from .errors import FacetizeWarning, InputError
-from .regularise import MIN_SEGMENT_SIZE, share_planes
+from .regularise import MIN_SEGMENT_SIZE, regularise_planes, share_planes
 from .types import DIRECTIONS, FacetModel, Segmentation, VoxelGrid, area_vector, model_planes
 
 #: How far (in voxels) beyond its segment's box a segment's plane cuts the cells.
@@ -194,7 +194,7 @@ def build_facets(
     )
     group = share_planes(segmentation)
     roots = supported_groups(segmentation, group)
-    rows = np.column_stack([segmentation.normals, segmentation.offsets]).astype(np.int64)[roots]
+    rows = regularise_planes(segmentation, group, roots)
     rows[:, 3] -= 2 * rows[:, :3] @ shift  # X = X' - 2 shift in the padded grid
     regions = None if boxes is None else group_regions(boxes, group, roots)
     try:

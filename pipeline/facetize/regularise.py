@@ -12,6 +12,8 @@ so the distance bound of the result does not grow.
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 
 from .types import DIRECTIONS, Segmentation
@@ -42,7 +44,8 @@ def share_planes(segmentation: Segmentation, tolerance: float | None = None) -> 
 
     Segments are visited largest first (the order of their labels); each joins the group
     of an already visited segment when all its surfel centres are within `tolerance`
-    voxels of that group's plane (the plane of the group's first, largest, segment) and
+    voxels of that group's plane (the plane of the group's first, largest, segment; or as
+    close as they are to their own plane, for a noisy segment spread wider) and
     its surfels face the plane's side (not required of specks under `MIN_SEGMENT_SIZE`),
     trying the largest such group first; otherwise it starts a group of its own. The
     candidates are the groups of adjacent segments and of nearly parallel ones anywhere
@@ -87,6 +90,15 @@ def share_planes(segmentation: Segmentation, tolerance: float | None = None) -> 
     facing = np.zeros((count, 3), dtype=np.float64)  # sum of the surfel directions
     np.add.at(facing, labels, DIRECTIONS[surfels.direction].astype(np.float64))
     units = normals / lengths[:, None]
+    # A noisy segment's own surfels can spread beyond the tolerance around its own plane:
+    # a plane that keeps them as close is as good.
+    spread = np.array(
+        [
+            np.abs(centres[order[starts[g] : starts[g + 1]]] @ normals[g] + offsets[g]).max()
+            / lengths[g]
+            for g in range(count)
+        ]
+    )
     for g in range(1, count):
         mine = centres[order[starts[g] : starts[g + 1]]]
         roots = {int(group[a]) for a in neighbours[g] if a < g}
@@ -99,7 +111,7 @@ def share_planes(segmentation: Segmentation, tolerance: float | None = None) -> 
             if facing[g] @ normals[root] <= 0.0 and segmentation.sizes[g] >= MIN_SEGMENT_SIZE:
                 continue  # the other side of a thin wall (a speck facing away is noise)
             gaps = np.abs(mine @ normals[root] + offsets[root]) / lengths[root]
-            if gaps.max() <= limit:
+            if gaps.max() <= max(limit, spread[g]):
                 group[g] = root
                 break
     return group
@@ -112,3 +124,184 @@ def _adjacent_segments(labels: np.ndarray, neighbours: np.ndarray, count: int) -
     pairs = np.unique(np.column_stack([first, second])[first != second], axis=0)
     starts = np.searchsorted(pairs[:, 0], np.arange(count + 1))
     return [pairs[starts[g] : starts[g + 1], 1] for g in range(count)]
+
+
+#: Planes whose normals are within this angle (degrees) of parallel or orthogonal to a
+#: larger plane's are made exactly parallel or orthogonal to it, when their surfels allow.
+REGULARISE_ANGLE = 1.0
+
+#: Largest component of a regularised integer normal (the facet stage's exact arithmetic
+#: is sized for normals of this order).
+MAX_NORMAL = 1 << 20
+
+
+def regularise_planes(
+    segmentation: Segmentation,
+    group: np.ndarray,
+    roots: np.ndarray,
+    tolerance: float | None = None,
+) -> np.ndarray:
+    """Return the planes of the groups `roots`, made parallel or orthogonal where they nearly are.
+
+    Groups are visited largest first. A group's normal is replaced, in this order of
+    preference, by the normal of a larger group within `REGULARISE_ANGLE` of parallel
+    (same or opposite orientation), by the cross product of two larger groups' normals
+    it is nearly orthogonal to, or by its own normal projected exactly orthogonal to one
+    larger group's normal (a small integer vector orthogonal to it); the first candidate
+    whose refitted plane (mean offset) moves no surfel centre of the group by more than
+    half of `tolerance` voxels is taken, else the group keeps its plane. Integer normals
+    keep the relations exact: parallel planes share a normal, orthogonal ones have a zero
+    dot product (CGAL's shape regularisation does the same in floating point).
+
+    Parameters
+    ----------
+    segmentation : Segmentation
+        The segments and their planes.
+    group : (s,) int64
+        First segment of each segment's group (:func:`share_planes`).
+    roots : (r,) int64
+        The groups to regularise (their first segments, increasing, so largest first).
+    tolerance : float, optional
+        In voxels; default :func:`sharing_tolerance`.
+
+    Returns
+    -------
+    (r, 4) int64
+        ``normal . X + offset == 0`` per group in doubled grid coordinates, normals
+        gcd-reduced.
+    """
+    if tolerance is None:
+        tolerance = sharing_tolerance(segmentation)
+    rows = np.column_stack([segmentation.normals, segmentation.offsets]).astype(np.int64)[roots]
+    if len(roots) < 2:
+        return rows
+    surfels = segmentation.surfels
+    centres = 2 * surfels.voxel.astype(np.int64) + 1 + DIRECTIONS[surfels.direction]
+    index = np.full(len(group), -1, dtype=np.int64)
+    index[roots] = np.arange(len(roots))
+    member = index[group[segmentation.labels.astype(np.int64)]]
+    order = np.argsort(member, kind="stable")
+    starts = np.searchsorted(member[order], np.arange(len(roots) + 1))
+    cos_near = np.cos(np.radians(REGULARISE_ANGLE))
+    sin_near = np.sin(np.radians(REGULARISE_ANGLE))
+    units = rows[:, :3] / np.linalg.norm(rows[:, :3], axis=1)[:, None]
+    for r in range(1, len(roots)):
+        mine = centres[order[starts[r] : starts[r + 1]]]
+        cosines = units[:r] @ units[r]
+        candidates = [
+            rows[e, :3] * np.sign(cosines[e]) for e in np.flatnonzero(np.abs(cosines) >= cos_near)
+        ]
+        square = np.flatnonzero(np.abs(cosines) <= sin_near)[:8]
+        for i, e in enumerate(square):
+            for f in square[i + 1 :]:
+                candidates.append(np.cross(rows[e, :3], rows[f, :3]))
+        candidates += [_orthogonal_near(rows[e, :3], rows[r, :3]) for e in square]
+        for candidate in candidates:
+            plane = _refit(candidate, rows[r], mine, tolerance / 2)
+            if plane is not None:
+                rows[r] = plane
+                units[r] = plane[:3] / np.linalg.norm(plane[:3])
+                break
+    return rows
+
+
+def _orthogonal_near(normal: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Return a short integer vector exactly orthogonal to `normal`, near `target`.
+
+    The integer vectors orthogonal to a primitive ``m = (a, b, c)`` form a plane lattice
+    with the basis ``(b / g, -a / g, 0)`` and ``(-c x, -c y, g)``, ``g = gcd(a, b) =
+    a x + b y``; Lagrange-reduced, short vectors near any direction have small
+    coordinates, found as the best rational approximations of the ratio of the
+    coordinates of `target`'s projection, until the direction is within a tenth of
+    `REGULARISE_ANGLE` of it (a zero vector if none is up to `MAX_NORMAL`, which `_refit`
+    refuses).
+    """
+    m = np.asarray(normal, dtype=np.int64) // max(1, int(np.gcd.reduce(np.abs(normal))))
+    basis = _reduced(*_orthogonal_basis(int(m[0]), int(m[1]), int(m[2])))
+    t = np.asarray(target, dtype=np.float64)
+    t = t - (t @ m) / float(m @ m) * m
+    cx, cy = np.linalg.lstsq(basis.T.astype(np.float64), t, rcond=None)[0]
+    cos_goal = np.cos(np.radians(REGULARISE_ANGLE / 10.0))
+    # The direction cx u + cy v by the best rational approximations of the ratio of its
+    # coordinates (continued fractions): shortest lattice vectors first.
+    swap = abs(cy) > abs(cx)
+    lead, ratio = (cy, cx / cy) if swap else (cx, cy / cx)
+    limit = 1
+    while limit * np.abs(basis).max() <= MAX_NORMAL:
+        f = Fraction(ratio).limit_denominator(limit)
+        x, y = (f.numerator, f.denominator) if swap else (f.denominator, f.numerator)
+        candidate = int(np.sign(lead)) * (x * basis[0] + y * basis[1])
+        length = np.linalg.norm(candidate)
+        if length > 0 and candidate @ t / (length * np.linalg.norm(t)) >= cos_goal:
+            return candidate
+        limit *= 2
+    return np.zeros(3, dtype=np.int64)
+
+
+def _orthogonal_basis(a: int, b: int, c: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return a basis of the integer vectors orthogonal to the primitive ``(a, b, c)``."""
+    if a == 0 and b == 0:
+        return np.array([1, 0, 0], dtype=np.int64), np.array([0, 1, 0], dtype=np.int64)
+    g, x, y = _extended_gcd(a, b)
+    first = np.array([b // g, -a // g, 0], dtype=np.int64)
+    second = np.array([-c * x, -c * y, g], dtype=np.int64)
+    return first, second
+
+
+def _extended_gcd(a: int, b: int) -> tuple[int, int, int]:
+    """Return ``(g, x, y)`` with ``g = gcd(a, b) = a x + b y``, ``g > 0``."""
+    old, r, old_x, x, old_y, y = a, b, 1, 0, 0, 1
+    while r:
+        q = old // r
+        old, r = r, old - q * r
+        old_x, x = x, old_x - q * x
+        old_y, y = y, old_y - q * y
+    if old < 0:
+        old, old_x, old_y = -old, -old_x, -old_y
+    return old, old_x, old_y
+
+
+def _reduced(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Lagrange-reduce the plane lattice basis ``(u, v)``: shortest vectors first."""
+    u, v = u.copy(), v.copy()
+    if u @ u > v @ v:
+        u, v = v, u
+    while True:
+        q = int(np.round((u @ v) / (u @ u)))
+        v = v - q * u
+        if v @ v >= u @ u:
+            return np.array([u, v])
+        u, v = v, u
+
+
+def _refit(
+    normal: np.ndarray, plane: np.ndarray, centres: np.ndarray, shift: float
+) -> np.ndarray | None:
+    """Return the plane of `normal` through the mean of `centres`, or None if it is off.
+
+    The plane is ``[a, b, c, offset]``, `normal` reduced and turned to `plane`'s; None
+    unless the normal is within `REGULARISE_ANGLE` of `plane`'s, small enough
+    (`MAX_NORMAL`), and no centre is `shift` voxels nearer to or farther from it than
+    from `plane`: the face moves by at most that much.
+    """
+    normal = np.asarray(normal, dtype=np.int64)
+    divisor = np.gcd.reduce(np.abs(normal))
+    if divisor == 0:
+        return None
+    normal = normal // divisor
+    towards = plane[:3]
+    if normal @ towards < 0:
+        normal = -normal
+    if np.abs(normal).max() > MAX_NORMAL:
+        return None
+    length = float(np.linalg.norm(normal))
+    cosine = float(normal @ towards) / (length * float(np.linalg.norm(towards)))
+    if cosine < np.cos(np.radians(REGULARISE_ANGLE)):
+        return None
+    values = centres @ normal
+    offset = -int(np.floor(values.mean() + 0.5))
+    before = (centres @ towards + plane[3]) / np.linalg.norm(towards)
+    after = (values + offset) / length
+    if np.abs(after - before).max() > 2.0 * shift:  # doubled units
+        return None
+    return np.array([*normal, offset], dtype=np.int64)
