@@ -13,12 +13,12 @@ With `--source stl` each part is simplified from a fine STL-like tessellation (a
 of a pitch) instead of its B-rep; with `--source noisy` from a scan-like mesh: that
 tessellation subdivided to edges under half a pitch, every vertex moved by Gaussian noise
 of standard deviation `--noise` pitches (0.25 by default), simplified with `--thickness`
-(3 by default for noisy input). The curved part (a cylinder with a domed top) has one
+(2 by default for noisy input). The curved part (a cylinder with a domed top) has one
 planar face, so its ratio and matched area say little: its figures are the faces, the
 Hausdorff distance and the volume.
 
 Usage: python benchmarks/fidelity.py [--resolution 192] [--samples 4000]
-       [--source brep|stl|noisy] [--noise 0.25] [--thickness 3] [--parts NAME ...]
+       [--source brep|stl|noisy] [--noise 0.25] [--thickness 2] [--parts NAME ...]
 """
 
 from __future__ import annotations
@@ -244,9 +244,9 @@ def main() -> None:
     parser.add_argument("--parts", nargs="*", default=list(PARTS))
     parser.add_argument("--source", choices=("brep", "stl", "noisy"), default="brep")
     parser.add_argument("--noise", type=float, default=0.25, help="pitches (noisy source)")
-    parser.add_argument("--thickness", default=None, help="default 1, or 3 for noisy")
+    parser.add_argument("--thickness", default=None, help="default 1, or 2 for noisy")
     args = parser.parse_args()
-    thickness = args.thickness or ("3" if args.source == "noisy" else "1")
+    thickness = args.thickness or ("2" if args.source == "noisy" else "1")
     columns = ["part", "planar faces", "faces out", "ratio", "area matched", "worst large face",
                "Hausdorff / pitch", "volume error %", "valid", "seconds"]  # fmt: skip
     print(f"resolution {args.resolution}, source {args.source}, thickness {thickness}")

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import cadquery as cq
+import numpy as np
 import pytest
 
 import facetize
@@ -61,3 +62,32 @@ def test_faces_lie_on_their_segments_planes_whatever_the_margin(margin: int) -> 
     model = facetize.build_facets(result.segmentation, margin=margin)
     assert model.is_watertight()
     assert model.max_plane_distance() < 1e-6 * result.report["pitch"] * 40
+
+
+def test_a_sphere_is_one_solid_without_stray_pieces() -> None:
+    # At 48 the planes around the sphere once left a 30-voxel piece as a second body:
+    # shells the voxel surface does not have, under 1 % of the volume, are dropped.
+    from facetize.facet import drop_strays
+    from facetize.surface import surface_components
+
+    result = facetize.simplify(cq.Workplane().sphere(10), resolution=48, progress=False)
+    assert result.report["valid"] and result.report["closed"]
+    _, components = surface_components(result.segmentation.surfels)
+    assert len(result.facets.shells()) == len(components) == 1
+    assert abs(result.report["volume_error"]) < 0.01
+    # A copy moved aside is a shell the surface does not have: dropped when small (scaled
+    # to a tenth, a thousandth of the volume), kept when as large as the first.
+    model = result.facets
+    for scale, shells in ((0.1, 1), (1.0, 2)):
+        copy = model.vertices * scale + [50.0, 0.0, 0.0]
+        planes = model.planes.copy()
+        planes[:, 3] = scale * planes[:, 3] - 50.0 * planes[:, 0]
+        count = len(model.vertices)
+        both = type(model)(
+            np.vstack([model.vertices, copy]),
+            list(model.faces) + [[loop + count for loop in face] for face in model.faces],
+            np.vstack([model.planes, planes]),
+            np.concatenate([model.segments, model.segments]),
+        )
+        assert len(both.shells()) == 2
+        assert len(drop_strays(both, result.segmentation.surfels).shells()) == shells

@@ -91,7 +91,7 @@ def _simplify_arguments(parser: argparse.ArgumentParser) -> None:
         default="1",
         metavar="P/Q",
         help="plane thickness as a multiple of the naive one: 1, 2, 3/2 "
-        "(thicker for noisy input; default 1)",
+        "(default 1; 2 for scans with surface noise of about a quarter voxel)",
     )
     parser.add_argument(
         "--fill",

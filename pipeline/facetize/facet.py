@@ -9,7 +9,15 @@ import numpy as np
 from . import _core
 from .errors import FacetizeWarning, InputError
 from .regularise import MIN_SEGMENT_SIZE, regularise_planes, share_planes
-from .types import DIRECTIONS, FacetModel, Segmentation, VoxelGrid, area_vector, model_planes
+from .types import (
+    DIRECTIONS,
+    FacetModel,
+    Segmentation,
+    Surfels,
+    VoxelGrid,
+    area_vector,
+    model_planes,
+)
 
 #: How far (in voxels) beyond its segment's box a segment's plane cuts the cells.
 REGION_MARGIN = 4
@@ -239,7 +247,7 @@ def build_facets(
         if area_vector(xyz[face[0]]) @ planes[f, :3] < 0:
             planes[f] = -planes[f]
     model = FacetModel(xyz, faces, planes, segment_of_row[face_plane])
-    return drop_crumbs(model, grid.pitch**3)
+    return drop_strays(drop_crumbs(model, grid.pitch**3), segmentation.surfels)
 
 
 def drop_crumbs(model: FacetModel, voxel_volume: float) -> FacetModel:
@@ -269,6 +277,58 @@ def drop_crumbs(model: FacetModel, voxel_volume: float) -> FacetModel:
     kept = [shell for shell, volume in zip(shells, volumes) if volume >= voxel_volume]
     if not kept or len(kept) == len(shells):
         return model
+    return _keep_shells(model, kept)
+
+
+#: An extra shell (beyond the voxel surface's components) is dropped when it encloses less
+#: than this share of the model's volume.
+STRAY_SHARE = 0.01
+
+
+def drop_strays(model: FacetModel, surface: Surfels) -> FacetModel:
+    """Drop small shells the voxel surface does not have: the solid keeps its components.
+
+    Where planes meet at a curved or thin place, the cell labels can leave a piece of a
+    few dozen voxels as a body (or a cavity) of its own. The voxel surface says how many
+    bodies and cavities there are (`surface_components`); beyond that count, the
+    smallest shells of each kind are dropped while each encloses less than
+    `STRAY_SHARE` of the volume (a larger one is kept: it is more likely a part the
+    planes cut off than noise).
+
+    Parameters
+    ----------
+    model : FacetModel
+        A watertight model.
+    surface : Surfels
+        The digital surface it was built from.
+
+    Returns
+    -------
+    FacetModel
+        The model without those shells (the same object when nothing is dropped).
+    """
+    from .surface import surface_components
+
+    shells = model.shells()
+    if len(shells) < 2:
+        return model
+    _, components = surface_components(surface)
+    volumes = np.array([sum(model._face_volume(f) for f in shell) for shell in shells])
+    total = float(volumes.sum())
+    dropped: set[int] = set()
+    for cavity in (False, True):
+        want = sum(1 for c in components if c.cavity == cavity)
+        mine = [i for i in range(len(shells)) if (volumes[i] < 0) == cavity]
+        mine.sort(key=lambda i: abs(volumes[i]))
+        while len(mine) > want and abs(volumes[mine[0]]) < STRAY_SHARE * total:
+            dropped.add(mine.pop(0))
+    if not dropped:
+        return model
+    return _keep_shells(model, [s for i, s in enumerate(shells) if i not in dropped])
+
+
+def _keep_shells(model: FacetModel, kept: list) -> FacetModel:
+    """Return the model of the faces of the shells `kept` (vertices renumbered)."""
     faces = sorted(f for shell in kept for f in shell)
     used = np.unique(np.concatenate([loop for f in faces for loop in model.faces[f]]))
     remap = np.full(len(model.vertices), -1, dtype=np.int64)
