@@ -325,7 +325,10 @@ def test_timeout_stops_the_part_and_the_worker_goes_on(parts, client, tmp_path: 
     slow, quick = frame.to_dict("records")
     assert slow["status"] == "failed" and slow["error_type"] == "Timeout"
     assert "timed out after 0.5 s" in slow["error"]
-    assert slow["seconds"] < 3  # the part process was killed, not waited for
+    # The part process was killed, not waited for (the whole part at 600 takes far
+    # longer); the margin covers a loaded machine (4.5 s seen with the suite running
+    # beside other jobs).
+    assert slow["seconds"] < 10
     assert slow["attempts"] == 2  # retried once
     assert not Path(slow["output"]).exists()
     assert quick["status"] == "ok" and Path(quick["output"]).is_file()

@@ -452,16 +452,13 @@ def _collect(
     capacity = max(1, sum(client.nthreads().values()) or 1)
     last_look = 0.0
     bar.update(running=min(pending, capacity))
-    # Results are fetched on the client's event loop by as_completed itself: calling
-    # future.result() from this thread after a worker died with the result in its memory
-    # (the scheduler recomputes it) raised "bound to a different event loop".
-    completed = as_completed(futures, with_results=True, raise_errors=False)
+    completed = as_completed(futures)
     try:
-        for future, result in completed:
+        for future in completed:
             index, attempt = owner.pop(future.key)
             part = parts[index]
             if future.status == "error":
-                error = result[1] if isinstance(result, tuple) else result
+                error = future.exception()
                 if isinstance(error, KilledWorker):
                     outcome = {
                         "status": "failed",
@@ -482,7 +479,7 @@ def _collect(
                     "error_type": "Cancelled",
                 }
             else:
-                outcome = result
+                outcome = _result_of(future, part)
             future.release()
             if outcome.get("retryable") and attempt <= retries:
                 completed.add(submit(index, attempt + 1))
@@ -502,6 +499,25 @@ def _collect(
     except BaseException:
         client.cancel(list(completed.futures))
         raise
+
+
+def _result_of(future: Any, part: Part) -> dict[str, Any]:
+    """Return the row a finished task returned, or a retryable failure if it is lost.
+
+    A worker that dies holding a finished part's result loses it; the scheduler then
+    recomputes the key, and fetching it from here has raised "bound to a different event
+    loop" inside distributed. The part is then run again (its output is written
+    atomically, so a second write replaces the first whole).
+    """
+    try:
+        return future.result()
+    except Exception as err:  # noqa: BLE001 - any failure to fetch is a lost result
+        return {
+            "status": "failed",
+            "error": f"{part.input}: its result was lost with its worker ({err})",
+            "error_type": "LostResult",
+            "retryable": True,
+        }
 
 
 def report_frame(rows: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
