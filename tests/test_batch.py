@@ -566,3 +566,25 @@ def test_scheduler_kill_a_worker_then_resume(parts, tmp_path: Path) -> None:
             except subprocess.TimeoutExpired:
                 os.killpg(process.pid, signal.SIGKILL)
                 process.wait(timeout=20)
+
+
+def test_a_result_that_cannot_be_fetched_is_a_retryable_failure(tmp_path: Path) -> None:
+    # A worker that dies holding a finished part's result loses it; fetching it has
+    # raised inside distributed. The part is reported as retryable, never crashes the
+    # batch; a fetched result is passed through.
+    from facetize.batch.inputs import Part
+    from facetize.batch.run import _result_of
+
+    class Lost:
+        def result(self) -> dict:
+            raise RuntimeError("<asyncio.locks.Event> is bound to a different event loop")
+
+    class Kept:
+        def result(self) -> dict:
+            return {"status": "ok"}
+
+    part = Part(tmp_path / "a.step", tmp_path / "out" / "a.step", {})
+    row = _result_of(Lost(), part)
+    assert row["status"] == "failed" and row["retryable"] and row["error_type"] == "LostResult"
+    assert str(part.input) in row["error"] and "different event loop" in row["error"]
+    assert _result_of(Kept(), part) == {"status": "ok"}
