@@ -60,7 +60,10 @@ fn rational_normal_is_the_smallest_within_the_tolerance() {
     for target in targets {
         for tolerance in [1e-2, 1e-3, 1e-4] {
             let n = rational_normal(target, tolerance).unwrap();
-            assert!(cosine(n, target) >= tolerance.cos(), "{target:?} {tolerance}");
+            assert!(
+                cosine(n, target) >= tolerance.cos(),
+                "{target:?} {tolerance}"
+            );
             assert_eq!(gcd(gcd(n[0], n[1]), n[2]), 1, "{n:?} not reduced");
             let big = n.iter().map(|c| c.abs()).max().unwrap();
             // Brute force: no normal with a smaller largest component is close enough.
@@ -101,7 +104,10 @@ fn normal_near_stays_in_the_preimage() {
     // to the aim than the simplest normal.
     let off = unit([0.29 + 0.35, -0.17, 0.94]);
     let aimed = rec.normal_near(off, 0.05).unwrap();
-    assert!(rec.digital_plane_of(aimed).is_some(), "{aimed:?} not in the preimage");
+    assert!(
+        rec.digital_plane_of(aimed).is_some(),
+        "{aimed:?} not in the preimage"
+    );
     let simplest = rec.simplest_normal().unwrap();
     assert!(cosine(aimed, off) >= cosine(simplest, off) - 1e-9);
     // A normal of the other orientation is refused.

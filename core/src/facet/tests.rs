@@ -778,7 +778,8 @@ fn local_regions(grid: &VoxelGrid, rows: &[[i64; 4]], margin: i64) -> Vec<Region
 }
 
 fn run_local(grid: &VoxelGrid, rows: &[[i64; 4]], regions: &[Region]) -> Built {
-    let b = build(grid, rows, Some(regions), MAX_CELLS).unwrap_or_else(|e| panic!("build failed: {e}"));
+    let b =
+        build(grid, rows, Some(regions), MAX_CELLS).unwrap_or_else(|e| panic!("build failed: {e}"));
     check(&b, rows);
     assert_eq!(
         build_facets_local(grid, rows, regions).unwrap(),

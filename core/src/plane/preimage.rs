@@ -73,6 +73,10 @@ const SUPER: usize = 64;
 const FAST_COEF: i128 = 1 << 40;
 const FAST_COORD: i64 = 1 << 20;
 
+/// Largest coefficient for which a block's extremes of `d f` are computed in `f64`
+/// (with `FAST_COORD`: every product below `2^51`, every sum below `2^53`, so exact).
+const F64_COEF: i64 = 1 << 31;
+
 const OV: &str = "digital plane recognition";
 
 crate::exact::checked_i128!(, OV);
@@ -188,6 +192,17 @@ impl Vertex {
 
     /// Sign of `u alpha + v beta - w` at the vertex.
     fn side(&self, l: &Line) -> CoreResult<std::cmp::Ordering> {
+        if let (Ok(a), Ok(b), Ok(d)) = (
+            i64::try_from(self.a),
+            i64::try_from(self.b),
+            i64::try_from(self.d),
+        ) {
+            // Products of two `i64` are below `2^126`, their sums below `2^127`: the
+            // common case needs no overflow checks.
+            let wide = |x: i64, y: i64| x as i128 * y as i128;
+            let s = wide(l.u, a) + wide(l.v, b);
+            return Ok(s.cmp(&wide(l.w, d)));
+        }
         let s = add(mul(l.u as i128, self.a)?, mul(l.v as i128, self.b)?)?;
         Ok(s.cmp(&mul(l.w as i128, self.d)?))
     }
@@ -307,8 +322,68 @@ type ColumnMap = HashMap<(i64, i64), (i64, i64), BuildHasherDefault<ColumnHasher
 struct Points<'a> {
     base: &'a [[i64; 3]],
     extra: &'a [[i64; 3]],
+    /// `base` and `extra` per axis in `i32` (see [`Columns`]); `None` for few extras.
+    base_cols: &'a Columns,
+    extra_cols: Option<&'a Columns>,
     /// Largest absolute coordinate of all of them.
     rmax: i64,
+}
+
+/// Voxel coordinates per axis, clamped to `i32` (exact for coordinates of at most
+/// `FAST_COORD`, the only case they are read), for the vectorised [`include_many`].
+type Columns = [Vec<i32>; 3];
+
+/// Extra points from this many on get [`Columns`] of their own.
+const MANY: usize = 16;
+
+fn push_columns(cols: &mut Columns, p: &[i64; 3]) {
+    for (a, col) in cols.iter_mut().enumerate() {
+        col.push(p[a].clamp(i32::MIN.into(), i32::MAX.into()) as i32);
+    }
+}
+
+fn columns_of(points: &[[i64; 3]]) -> Columns {
+    let mut cols: Columns = std::array::from_fn(|_| Vec::with_capacity(points.len()));
+    for p in points {
+        push_columns(&mut cols, p);
+    }
+    cols
+}
+
+/// The column slices of `cols` for indices `range`.
+fn cols_range(cols: &Columns, range: std::ops::Range<usize>) -> [&[i32]; 3] {
+    [0, 1, 2].map(|a| &cols[a][range.clone()])
+}
+
+/// The points a new vertex is first evaluated on (see `advance`), in evaluation order: the
+/// stored extremes of the cached vertices (`head`, sorted), all extra points (indices
+/// `extra`, in order) and the extremes found by full scans since (`tail`).
+struct Support {
+    head: Vec<usize>,
+    extra: std::ops::Range<usize>,
+    tail: Vec<usize>,
+}
+
+impl Support {
+    fn iter(&self) -> impl Iterator<Item = usize> + '_ {
+        self.head
+            .iter()
+            .copied()
+            .chain(self.extra.clone())
+            .chain(self.tail.iter().copied())
+    }
+
+    /// Include the support's values `c . p` in `v`, in order (as [`include_fast`] would).
+    fn include(&self, v: &mut Vertex, c: &[i64; 3], pts: &Points) {
+        for &n in &self.head {
+            v.include(fdot(c, pts.get(n)) as i128, n);
+        }
+        let cols = pts.extra_cols.map(|e| cols_range(e, 0..pts.extra.len()));
+        include_many(v, c, pts.extra, cols, self.extra.start);
+        for &n in &self.tail {
+            v.include(fdot(c, pts.get(n)) as i128, n);
+        }
+    }
 }
 
 #[inline]
@@ -322,6 +397,70 @@ fn include_fast(v: &mut Vertex, c: &[i64; 3], points: &[[i64; 3]], first: usize)
     for (e, p) in points.iter().enumerate() {
         v.include(fdot(c, p) as i128, first + e);
     }
+}
+
+/// Include the values `c . p` of `points` (indices from `first`) in `v`, as
+/// [`include_fast`] does (`c` from [`Vertex::fast`], so coordinates of at most
+/// `FAST_COORD`). With `cols` (the same points per axis) and coefficients of at
+/// most [`F64_COEF`], the extremes are found in exact vectorised `f64` first, and only one
+/// that beats the cache is looked up, as the first index attaining it (the one sequential
+/// inclusion keeps).
+#[inline]
+fn include_many(
+    v: &mut Vertex,
+    c: &[i64; 3],
+    points: &[[i64; 3]],
+    cols: Option<[&[i32]; 3]>,
+    first: usize,
+) {
+    let small = c.iter().all(|x| x.abs() <= F64_COEF);
+    let Some([xs, ys, zs]) = cols.filter(|_| small && !points.is_empty()) else {
+        include_fast(v, c, points, first);
+        return;
+    };
+    let (lo, hi) = extremes_f64(&c.map(|x| x as f64), xs, ys, zs);
+    let (lo, hi) = (lo as i64 as i128, hi as i64 as i128);
+    let at = |x: i128| {
+        let n = points.iter().position(|p| fdot(c, p) as i128 == x);
+        first + n.expect("an extreme is attained")
+    };
+    if !v.cached {
+        (v.lo, v.hi, v.arg_lo, v.arg_hi) = (lo, hi, at(lo), at(hi));
+        v.cached = true;
+        return;
+    }
+    if lo < v.lo {
+        (v.lo, v.arg_lo) = (lo, at(lo));
+    }
+    if hi > v.hi {
+        (v.hi, v.arg_hi) = (hi, at(hi));
+    }
+}
+
+/// Min and max of `c . (x, y, z)` over the points of one block, in lanes of four (so
+/// that they vectorise). `(inf, -inf)` for no points.
+#[inline]
+fn extremes_f64(c: &[f64; 3], xs: &[i32], ys: &[i32], zs: &[i32]) -> (f64, f64) {
+    const L: usize = 4;
+    let mut lo = [f64::INFINITY; L];
+    let mut hi = [f64::NEG_INFINITY; L];
+    let (xc, yc, zc) = (xs.chunks_exact(L), ys.chunks_exact(L), zs.chunks_exact(L));
+    let tail = (xc.remainder(), yc.remainder(), zc.remainder());
+    for ((x, y), z) in xc.zip(yc).zip(zc) {
+        for l in 0..L {
+            let f = c[0] * x[l] as f64 + c[1] * y[l] as f64 + c[2] * z[l] as f64;
+            lo[l] = if f < lo[l] { f } else { lo[l] };
+            hi[l] = if f > hi[l] { f } else { hi[l] };
+        }
+    }
+    for ((x, y), z) in tail.0.iter().zip(tail.1).zip(tail.2) {
+        let f = c[0] * *x as f64 + c[1] * *y as f64 + c[2] * *z as f64;
+        lo[0] = lo[0].min(f);
+        hi[0] = hi[0].max(f);
+    }
+    let lo = lo.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+    let hi = hi.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+    (lo, hi)
 }
 
 fn max_abs(points: &[[i64; 3]]) -> i64 {
@@ -350,6 +489,8 @@ pub struct SurfelPlaneRecognizer {
     num: u32,
     den: u32,
     voxels: Vec<[i64; 3]>,
+    /// The stored voxels per axis (vectorised block scans).
+    coords: Columns,
     /// Bounding box of each run of `BLOCK` consecutive stored voxels (scan pruning).
     blocks: Vec<[[i64; 3]; 2]>,
     /// Bounding box of each run of `SUPER` consecutive blocks.
@@ -378,6 +519,7 @@ impl SurfelPlaneRecognizer {
             num,
             den,
             voxels: Vec::new(),
+            coords: Default::default(),
             blocks: Vec::new(),
             supers: Vec::new(),
             rmax: 0,
@@ -414,6 +556,7 @@ impl SurfelPlaneRecognizer {
         Ok(self
             .attempt(
                 &[voxel],
+                None,
                 dir_mask(&[(voxel, dir)])?,
                 self.column_dead(&[voxel])?,
             )?
@@ -428,10 +571,11 @@ impl SurfelPlaneRecognizer {
         let mask = dir_mask(points)?;
         let extra: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
         let col_dead = self.column_dead(&extra)?;
-        if self.extend_in_place(&extra, mask, col_dead) {
+        let cols = (extra.len() >= MANY).then(|| columns_of(&extra));
+        if self.extend_in_place(&extra, cols.as_ref(), mask, col_dead) {
             return Ok(true);
         }
-        match self.attempt(&extra, mask, col_dead)? {
+        match self.attempt(&extra, cols.as_ref(), mask, col_dead)? {
             None => Ok(false),
             Some(pre) => {
                 self.pre = pre;
@@ -447,7 +591,13 @@ impl SurfelPlaneRecognizer {
     /// enough with the new points, `attempt` would only update the vertex caches (its
     /// strip clips keep every vertex, see `advance`), so do that and commit. Returns
     /// `false`, changing nothing, when that case does not apply.
-    fn extend_in_place(&mut self, extra: &[[i64; 3]], mask: u8, col_dead: [bool; 3]) -> bool {
+    fn extend_in_place(
+        &mut self,
+        extra: &[[i64; 3]],
+        cols: Option<&Columns>,
+        mask: u8,
+        col_dead: [bool; 3],
+    ) -> bool {
         if self.voxels.is_empty() {
             return false;
         }
@@ -466,13 +616,15 @@ impl SurfelPlaneRecognizer {
                 if !v.cached {
                     return false;
                 }
-                let (mut lo, mut hi) = (v.lo, v.hi);
-                for p in extra {
-                    let x = fdot(&c, p) as i128;
-                    lo = lo.min(x);
-                    hi = hi.max(x);
-                }
-                if den * (hi - lo) > num * v.d {
+                let mut w = *v;
+                include_many(
+                    &mut w,
+                    &c,
+                    extra,
+                    cols.map(|e| cols_range(e, 0..extra.len())),
+                    0,
+                );
+                if den * (w.hi - w.lo) > num * v.d {
                     return false;
                 }
             }
@@ -483,7 +635,13 @@ impl SurfelPlaneRecognizer {
             let fr = Frame::of(o);
             for v in pre.verts.iter_mut() {
                 let c = v.fast(&fr, rmax).expect("checked above");
-                include_fast(v, &c, extra, nb);
+                include_many(
+                    v,
+                    &c,
+                    extra,
+                    cols.map(|e| cols_range(e, 0..extra.len())),
+                    nb,
+                );
             }
         }
         self.commit(extra, mask);
@@ -494,12 +652,15 @@ impl SurfelPlaneRecognizer {
     fn attempt(
         &self,
         extra: &[[i64; 3]],
+        extra_cols: Option<&Columns>,
         mask: u8,
         col_dead: [bool; 3],
     ) -> CoreResult<Option<[Option<Preimage>; 6]>> {
         let pts = Points {
             base: &self.voxels,
             extra,
+            base_cols: &self.coords,
+            extra_cols,
             rmax: self.rmax.max(max_abs(extra)),
         };
         let mut out = self.pre.clone();
@@ -578,7 +739,8 @@ impl SurfelPlaneRecognizer {
         let nb = pts.base.len();
         for v in pre.verts.iter_mut().filter(|v| v.cached) {
             if let Some(c) = v.fast(fr, pts.rmax) {
-                include_fast(v, &c, pts.extra, nb);
+                let cols = pts.extra_cols.map(|e| cols_range(e, 0..pts.extra.len()));
+                include_many(v, &c, pts.extra, cols, nb);
                 continue;
             }
             for (e, p) in pts.extra.iter().enumerate() {
@@ -609,15 +771,20 @@ impl SurfelPlaneRecognizer {
         // Voxels extreme at some vertex so far, plus the new ones: new vertices are first
         // evaluated on this small support; a violation there is already a valid cut, and
         // only a vertex that passes is scanned against all voxels.
-        let mut support: Vec<usize> = pre
+        let mut head: Vec<usize> = pre
             .verts
             .iter()
             .filter(|v| v.cached)
             .flat_map(|v| [v.arg_lo, v.arg_hi])
-            .chain(nb..nb + pts.extra.len())
+            .filter(|&n| n < nb)
             .collect();
-        support.sort_unstable();
-        support.dedup();
+        head.sort_unstable();
+        head.dedup();
+        let mut support = Support {
+            head,
+            extra: nb..nb + pts.extra.len(),
+            tail: Vec::new(),
+        };
         loop {
             let mut cuts = Vec::new();
             for v in &pre.verts {
@@ -626,11 +793,9 @@ impl SurfelPlaneRecognizer {
                 } else {
                     let mut w = *v;
                     if let Some(c) = w.fast(fr, pts.rmax) {
-                        for &n in &support {
-                            w.include(fdot(&c, pts.get(n)) as i128, n);
-                        }
+                        support.include(&mut w, &c, pts);
                     } else {
-                        for &n in &support {
+                        for n in support.iter() {
                             w.include(w.value(fr, pts.get(n))?, n);
                         }
                     }
@@ -646,8 +811,8 @@ impl SurfelPlaneRecognizer {
                 }
                 for v in pre.verts.iter_mut().filter(|v| !v.cached) {
                     self.full_scan(v, fr, pts, &support)?;
-                    support.push(v.arg_lo);
-                    support.push(v.arg_hi);
+                    support.tail.push(v.arg_lo);
+                    support.tail.push(v.arg_hi);
                 }
                 continue;
             }
@@ -659,21 +824,21 @@ impl SurfelPlaneRecognizer {
         }
     }
 
-    /// Exact min / max of `d f` at `v` over all points: seeded with the support, then the
-    /// stored voxels by blocks (a block is skipped when its bounding box shows it cannot
-    /// hold a new extreme), then the extra points.
+    /// Exact min / max of `d f` at `v` over all points: seeded with the support (which
+    /// holds every extra point), then the stored voxels by blocks (a block is skipped when
+    /// its bounding box shows it cannot hold a new extreme).
     fn full_scan(
         &self,
         v: &mut Vertex,
         fr: &Frame,
         pts: &Points,
-        support: &[usize],
+        support: &Support,
     ) -> CoreResult<()> {
         if let Some(c) = v.fast(fr, pts.rmax) {
             self.full_scan_fast(v, &c, pts, support);
             return Ok(());
         }
-        for &n in support {
+        for n in support.iter() {
             v.include(v.value(fr, pts.get(n))?, n);
         }
         let coef = [(v.a, fr.i), (v.b, fr.j), (v.d * fr.s as i128, fr.k)];
@@ -695,20 +860,14 @@ impl SurfelPlaneRecognizer {
                 v.include(v.value(fr, &pts.base[n])?, n);
             }
         }
-        let nb = pts.base.len();
-        for (e, p) in pts.extra.iter().enumerate() {
-            v.include(v.value(fr, p)?, nb + e);
-        }
         Ok(())
     }
 
     /// [`Self::full_scan`] in `i64` (no overflow possible, see [`Vertex::fast`]), with the
     /// blocks pruned by runs first. Same result: a run or block is skipped only when it
     /// cannot hold a value strictly beyond the current extremes.
-    fn full_scan_fast(&self, v: &mut Vertex, c: &[i64; 3], pts: &Points, support: &[usize]) {
-        for &n in support {
-            v.include(fdot(c, pts.get(n)) as i128, n);
-        }
+    fn full_scan_fast(&self, v: &mut Vertex, c: &[i64; 3], pts: &Points, support: &Support) {
+        support.include(v, c, pts);
         // `v` is cached here unless there are no points at all.
         let prune = |v: &Vertex, b: &[[i64; 3]; 2]| -> bool {
             let (mut ub, mut lb) = (0i64, 0i64);
@@ -720,6 +879,11 @@ impl SurfelPlaneRecognizer {
             v.cached && ub as i128 <= v.hi && lb as i128 >= v.lo
         };
         let base = pts.base;
+        let vector = v.cached && c.iter().all(|x| x.abs() <= F64_COEF);
+        let cf = c.map(|x| x as f64);
+        // Vectorised: the first block that sets the final min (max), whose first index
+        // attaining it is looked up at the end (later blocks only tie or lose).
+        let (mut lo_at, mut hi_at) = (None, None);
         for (si, sb) in self.supers.iter().enumerate() {
             if prune(v, sb) {
                 continue;
@@ -732,10 +896,31 @@ impl SurfelPlaneRecognizer {
                 }
                 let start = bi * BLOCK;
                 let end = (start + BLOCK).min(base.len());
-                include_fast(v, c, &base[start..end], start);
+                if !vector {
+                    include_fast(v, c, &base[start..end], start);
+                    continue;
+                }
+                let [xs, ys, zs] = cols_range(pts.base_cols, start..end);
+                let (lo, hi) = extremes_f64(&cf, xs, ys, zs);
+                let (lo, hi) = (lo as i64 as i128, hi as i64 as i128);
+                if lo < v.lo {
+                    (v.lo, lo_at) = (lo, Some(start..end));
+                }
+                if hi > v.hi {
+                    (v.hi, hi_at) = (hi, Some(start..end));
+                }
             }
         }
-        include_fast(v, c, pts.extra, base.len());
+        let first = |r: std::ops::Range<usize>, x: i128| {
+            let n = base[r.clone()].iter().position(|p| fdot(c, p) as i128 == x);
+            r.start + n.expect("an extreme is attained")
+        };
+        if let Some(r) = lo_at {
+            v.arg_lo = first(r, v.lo);
+        }
+        if let Some(r) = hi_at {
+            v.arg_hi = first(r, v.hi);
+        }
     }
 
     /// The closed constraint `f(p) - f(q) <= t`:
@@ -771,6 +956,7 @@ impl SurfelPlaneRecognizer {
                 grow_box(self.blocks.last_mut().expect("a block"), p);
             }
             self.voxels.push(*p);
+            push_columns(&mut self.coords, p);
         }
         for k in 0..3 {
             if self.pre[2 * k].is_none() && self.pre[2 * k + 1].is_none() {
