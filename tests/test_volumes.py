@@ -36,6 +36,9 @@ def test_dgtal_bust_is_one_valid_closed_solid(tmp_path: Path) -> None:
     # plane per segment) for far fewer faces (4 300 with a plane per segment).
     assert report["l1_fraction"] < 0.04
     assert report["faces"] < 1.5 * report["segments"]
+    # Spikes where shared planes met (5 pitches from the surface) are repaired by giving
+    # the segments around them their planes back.
+    assert report["distance_checked"] <= 3.0 * report["pitch"]
     # The STEP file read back by OpenCascade: one valid solid.
     solids = cq.importers.importStep(str(out)).solids().vals()
     assert len(solids) == 1 and solids[0].isValid()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -54,7 +55,9 @@ def segment_regions(segmentation: Segmentation, margin: int = REGION_MARGIN) -> 
     return np.hstack([2 * (lo - margin), 2 * (hi + 1 + margin)])
 
 
-def supported_groups(segmentation: Segmentation, group: np.ndarray) -> np.ndarray:
+def supported_groups(
+    segmentation: Segmentation, group: np.ndarray, keep: np.ndarray | None = None
+) -> np.ndarray:
     """Return the first segments of the groups whose planes the facet stage uses.
 
     A group of fewer than `MIN_SEGMENT_SIZE` surfels in all is a speck that no plane
@@ -69,6 +72,8 @@ def supported_groups(segmentation: Segmentation, group: np.ndarray) -> np.ndarra
         The segments.
     group : (s,) int64
         First segment of each segment's group (:func:`~facetize.regularise.share_planes`).
+    keep : (k,) int64, optional
+        Groups used whatever their size.
 
     Returns
     -------
@@ -77,7 +82,10 @@ def supported_groups(segmentation: Segmentation, group: np.ndarray) -> np.ndarra
     """
     roots = np.flatnonzero(group == np.arange(len(group)))
     sizes = np.bincount(group, weights=segmentation.sizes, minlength=len(group))[roots]
-    kept = roots[sizes >= MIN_SEGMENT_SIZE]
+    wanted = sizes >= MIN_SEGMENT_SIZE
+    if keep is not None:
+        wanted |= np.isin(roots, keep)
+    kept = roots[wanted]
     return kept if len(kept) else roots
 
 
@@ -197,11 +205,84 @@ def build_facets(
         without `margin`).
     """
     grid, shift = padded_grid(segmentation)
-    boxes = (
-        None if margin is None else segment_regions(segmentation, margin) + 2 * np.tile(shift, 2)
-    )
+    boxes = None
+    if margin is not None:
+        boxes = segment_regions(segmentation, margin) + 2 * np.tile(shift, 2)
     group = share_planes(segmentation)
     roots = supported_groups(segmentation, group)
+    model = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells)
+    # Where shared planes or left-out specks meet at a spike far from the surface, give
+    # the segments around it their own planes back and build again.
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(segmentation.surfels.centres())
+    far = _far_vertices(model, tree, segmentation)
+    if len(far) == 0:
+        return model
+    group, keep = _ungrouped_near(segmentation, group, model, far, tree)
+    roots = supported_groups(segmentation, group, keep)
+    again = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells)
+    return again if len(_far_vertices(again, tree, segmentation)) < len(far) else model
+
+
+#: A vertex farther than this (voxels, beyond the half-thickness) from every surfel centre
+#: is a spike the facet stage tries to repair.
+FAR_VERTEX = 1.0
+
+#: Specks within this many voxels of a spike get their planes back in the repair.
+REPAIR_RADIUS = 3.0
+
+
+def _far_vertices(model: FacetModel, tree: Any, segmentation: Segmentation) -> np.ndarray:
+    """Return the vertices farther than `FAR_VERTEX` + t / 2 voxels from every surfel."""
+    if len(model.vertices) == 0:
+        return np.zeros(0, dtype=np.int64)
+    p, q = segmentation.thickness
+    limit = (FAR_VERTEX + p / q / 2.0) * segmentation.surfels.grid.pitch
+    gaps, _ = tree.query(model.vertices)
+    return np.flatnonzero(gaps > limit)
+
+
+def _ungrouped_near(
+    segmentation: Segmentation,
+    group: np.ndarray,
+    model: FacetModel,
+    far: np.ndarray,
+    tree: Any,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return `group` with the groups of the faces at `far` split, and specks to keep.
+
+    Every segment of a group with a face at a far vertex takes its own plane again, and
+    every segment with a surfel within `REPAIR_RADIUS` voxels of a far vertex is kept
+    even when it is a speck.
+    """
+    at_far = np.zeros(len(model.vertices), dtype=bool)
+    at_far[far] = True
+    roots = {
+        int(model.segments[f])
+        for f, face in enumerate(model.faces)
+        if model.segments[f] >= 0 and any(at_far[loop].any() for loop in face)
+    }
+    group = group.copy()
+    split = np.isin(group, sorted(roots))
+    group[split] = np.flatnonzero(split)
+    radius = REPAIR_RADIUS * segmentation.surfels.grid.pitch
+    near = np.unique(np.concatenate(tree.query_ball_point(model.vertices[far], radius)))
+    keep = np.unique(segmentation.labels[near.astype(np.int64)].astype(np.int64))
+    group[keep] = keep
+    return group, keep
+
+
+def _facets_of(
+    segmentation: Segmentation,
+    group: np.ndarray,
+    roots: np.ndarray,
+    grid: VoxelGrid,
+    shift: np.ndarray,
+    boxes: np.ndarray | None,
+    max_cells: int | None,
+) -> FacetModel:
+    """Build the model of the planes of the groups `roots` in the padded `grid`."""
     rows = regularise_planes(segmentation, group, roots)
     rows[:, 3] -= 2 * rows[:, :3] @ shift  # X = X' - 2 shift in the padded grid
     regions = None if boxes is None else group_regions(boxes, group, roots)
@@ -220,7 +301,7 @@ def build_facets(
             "(a feature thinner than them): it is closed by the planes of the voxels' box; "
             "a smaller thickness keeps its sides",
             FacetizeWarning,
-            stacklevel=2,
+            stacklevel=4,
         )
         box_rows = voxel_box_rows(segmentation.surfels.voxel.astype(np.int64) + shift)
         rows = np.vstack([rows, box_rows])
