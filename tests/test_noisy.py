@@ -60,6 +60,12 @@ def test_noisy_scan_gives_one_face_per_face(seed: int, shape: str) -> None:
     checked = ocp.shape_report(result.shape)
     assert checked["valid"] and checked["closed"] and checked["solids"] == 1
     assert abs(checked["volume"] - ocp.shape_report(part)["volume"]) < 0.015 * checked["volume"]
+    # The bound covers every segment's own digital plane (least-squares planes of thick
+    # segments may need more than the thickness asked for) and the measured vertices.
+    report, segmentation = result.report, result.segmentation
+    own = segmentation.bounds / np.abs(segmentation.normals).max(axis=1)
+    assert report["distance_bound"] >= (max(2.0, own.max()) + 1) * pitch - 1e-9
+    assert report["distance_bound"] >= report["distance_checked"]
     # Every output plane is within 2 degrees of a face of the original, and every face of
     # the original has an output plane within 2 degrees (least-squares planes: the
     # simplest normal of a thick preimage misses tilted faces by degrees).

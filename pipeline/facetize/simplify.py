@@ -346,8 +346,10 @@ def distance_bound(segmentation: Segmentation, facets: FacetModel) -> tuple[floa
     p, q = segmentation.thickness
     # A thick segment's plane may need more than the thickness asked for (a least-squares
     # normal outside its preimage): its own bound over its largest component says how much.
-    widest = segmentation.bounds / np.abs(segmentation.normals).max(axis=1)
-    thickness = max(p / q, float(widest.max())) if len(widest) else p / q
+    big = np.abs(segmentation.normals).max(axis=1)
+    asked = -((-p * big) // q)  # ceil(t * big): the bound of a plane in its preimage
+    wider = segmentation.bounds > asked
+    thickness = max([p / q, *(segmentation.bounds[wider] / big[wider]).tolist()])
     bound = (thickness + 1.0) * pitch
     tree = cKDTree(segmentation.surfels.centres())
     gaps, _ = tree.query(facets.vertices)
