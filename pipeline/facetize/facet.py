@@ -354,7 +354,7 @@ def drop_crumbs(model: FacetModel, voxel_volume: float) -> FacetModel:
     shells = model.shells()
     if len(shells) < 2:
         return model
-    volumes = [abs(sum(model._face_volume(f) for f in shell)) for shell in shells]
+    volumes = [abs(volume) for volume in model.shell_volumes(shells)]
     kept = [shell for shell, volume in zip(shells, volumes) if volume >= voxel_volume]
     if not kept or len(kept) == len(shells):
         return model
@@ -394,7 +394,7 @@ def drop_strays(model: FacetModel, surface: Surfels) -> FacetModel:
     if len(shells) < 2:
         return model
     _, components = surface_components(surface)
-    volumes = np.array([sum(model._face_volume(f) for f in shell) for shell in shells])
+    volumes = np.array(model.shell_volumes(shells))
     total = float(volumes.sum())
     dropped: set[int] = set()
     for cavity in (False, True):

@@ -76,11 +76,8 @@ def share_planes(segmentation: Segmentation, tolerance: float | None = None) -> 
     surfels = segmentation.surfels
     labels = segmentation.labels.astype(np.int64)
     # Surfel centres in doubled grid coordinates, grouped by segment.
-    centres = (2 * surfels.voxel.astype(np.int64) + 1 + DIRECTIONS[surfels.direction]).astype(
-        np.float64
-    )
-    order = np.argsort(labels, kind="stable")
-    starts = np.searchsorted(labels[order], np.arange(count + 1))
+    centres = surfels.doubled_centres().astype(np.float64)
+    order, starts = _grouped(labels, count)
     normals = segmentation.normals.astype(np.float64)
     lengths = np.linalg.norm(normals, axis=1)
     offsets = segmentation.offsets.astype(np.float64)
@@ -115,6 +112,15 @@ def share_planes(segmentation: Segmentation, tolerance: float | None = None) -> 
                 group[g] = root
                 break
     return group
+
+
+def _grouped(keys: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(order, starts)``: the items of key ``k`` are ``order[starts[k]:starts[k+1]]``.
+
+    Keys outside ``0 .. count - 1`` (a -1 for "none") fall outside every range.
+    """
+    order = np.argsort(keys, kind="stable")
+    return order, np.searchsorted(keys[order], np.arange(count + 1))
 
 
 def _adjacent_segments(labels: np.ndarray, neighbours: np.ndarray, count: int) -> list[np.ndarray]:
@@ -175,13 +181,10 @@ def regularise_planes(
     rows = np.column_stack([segmentation.normals, segmentation.offsets]).astype(np.int64)[roots]
     if len(roots) < 2:
         return rows
-    surfels = segmentation.surfels
-    centres = 2 * surfels.voxel.astype(np.int64) + 1 + DIRECTIONS[surfels.direction]
+    centres = segmentation.surfels.doubled_centres()
     index = np.full(len(group), -1, dtype=np.int64)
     index[roots] = np.arange(len(roots))
-    member = index[group[segmentation.labels.astype(np.int64)]]
-    order = np.argsort(member, kind="stable")
-    starts = np.searchsorted(member[order], np.arange(len(roots) + 1))
+    order, starts = _grouped(index[group[segmentation.labels.astype(np.int64)]], len(roots))
     cos_near = np.cos(np.radians(REGULARISE_ANGLE))
     sin_near = np.sin(np.radians(REGULARISE_ANGLE))
     units = rows[:, :3] / np.linalg.norm(rows[:, :3], axis=1)[:, None]

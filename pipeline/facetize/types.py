@@ -242,10 +242,17 @@ class Surfels:
     def __len__(self) -> int:
         return len(self.voxel)
 
+    def doubled_centres(self) -> np.ndarray:
+        """Return the (n, 3) int64 surfel centres in doubled grid coordinates.
+
+        Voxel corner ``i`` is at ``2 i``, so a surfel centre ``2 voxel + 1 + direction``
+        is an integer point (the coordinates the segments' planes are written in).
+        """
+        return 2 * self.voxel.astype(np.int64) + 1 + DIRECTIONS[self.direction]
+
     def centres(self) -> np.ndarray:
         """Return the (n, 3) float64 surfel centres in model space."""
-        doubled = 2 * self.voxel.astype(np.int64) + 1 + DIRECTIONS[self.direction]
-        return self.grid.to_model(doubled)
+        return self.grid.to_model(self.doubled_centres())
 
     def normals(self) -> np.ndarray:
         """Return the (n, 3) float64 outward unit normals of the surfels."""
@@ -371,6 +378,14 @@ class FacetModel:
         """Return the enclosed volume (divergence theorem over fan triangles)."""
         return sum(self._face_volume(f) for f in range(len(self.faces)))
 
+    def shell_volumes(self, shells: list[list[int]]) -> list[float]:
+        """Return the signed volume each shell (a list of faces) encloses.
+
+        Positive for an outer shell, negative for the wall of a cavity (faces are
+        oriented outward from the material).
+        """
+        return [sum(self._face_volume(f) for f in shell) for shell in shells]
+
     def _face_volume(self, index: int) -> float:
         total = 0.0
         for loop in self.faces[index]:
@@ -421,7 +436,7 @@ class FacetModel:
             inside-out model).
         """
         shells = self.shells()
-        volumes = [sum(self._face_volume(f) for f in shell) for shell in shells]
+        volumes = self.shell_volumes(shells)
         boxes = []
         for shell in shells:
             points = self.vertices[np.concatenate([np.concatenate(self.faces[f]) for f in shell])]

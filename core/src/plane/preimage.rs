@@ -1114,17 +1114,12 @@ impl SurfelPlaneRecognizer {
     }
 
     fn near(&self, target: [f64; 3], tolerance: f64) -> CoreResult<Option<[i64; 3]>> {
-        let k = (0..3)
-            .max_by(|&a, &b| target[a].abs().total_cmp(&target[b].abs()))
-            .expect("three axes");
-        if self.voxels.is_empty()
-            || target[k] == 0.0
-            || !target[k].is_finite()
-            || !tolerance.is_finite()
-        {
+        let Some((o, coords)) = dominant_frame(target) else {
+            return Ok(None);
+        };
+        if self.voxels.is_empty() || !tolerance.is_finite() {
             return Ok(None);
         }
-        let o = 2 * k + usize::from(target[k] < 0.0);
         let Some(pre) = self.pre[o].as_ref() else {
             return Ok(None);
         };
@@ -1136,10 +1131,7 @@ impl SurfelPlaneRecognizer {
             v[fr.k] = fr.s as f64;
             v
         };
-        let aim = nearest_inside(
-            pre,
-            [target[fr.i], target[fr.j]].map(|c| c / target[k].abs()),
-        );
+        let aim = nearest_inside(pre, coords);
         let goal = lift(aim[0], aim[1]);
         let cos_tol = tolerance.min(std::f64::consts::FRAC_PI_2).cos();
         for q in 1..=NEAR_NORMAL_MAX_DENOMINATOR {
@@ -1343,15 +1335,8 @@ fn dir_mask(points: &[([i64; 3], u8)]) -> CoreResult<u8> {
 /// axis for `q = 1, 2, ...` up to [`NEAR_NORMAL_MAX_DENOMINATOR`]), gcd-reduced; `None`
 /// for a zero or non-finite target or when no `q` is close enough.
 pub fn rational_normal(target: [f64; 3], tolerance: f64) -> Option<[i64; 3]> {
-    let k = (0..3).max_by(|&a, &b| target[a].abs().total_cmp(&target[b].abs()))?;
-    if target[k] == 0.0 || target.iter().any(|c| !c.is_finite()) {
-        return None;
-    }
-    let fr = Frame::of(2 * k + usize::from(target[k] < 0.0));
-    let (alpha, beta) = (
-        target[fr.i] / target[k].abs(),
-        target[fr.j] / target[k].abs(),
-    );
+    let (o, [alpha, beta]) = dominant_frame(target)?;
+    let fr = Frame::of(o);
     let cos_tol = tolerance.min(std::f64::consts::FRAC_PI_2).cos();
     for q in 1..=NEAR_NORMAL_MAX_DENOMINATOR {
         let (m, n) = (
@@ -1364,6 +1349,19 @@ pub fn rational_normal(target: [f64; 3], tolerance: f64) -> Option<[i64; 3]> {
         }
     }
     None
+}
+
+/// The orientation of the direction `target` (dominant axis and sign, as in
+/// [`Frame::of`]) and its coordinates `(alpha, beta)` there (the minor components over the
+/// dominant one's magnitude); `None` for a zero or non-finite target.
+fn dominant_frame(target: [f64; 3]) -> Option<(usize, [f64; 2])> {
+    let k = (0..3).max_by(|&a, &b| target[a].abs().total_cmp(&target[b].abs()))?;
+    if target[k] == 0.0 || target.iter().any(|c| !c.is_finite()) {
+        return None;
+    }
+    let o = 2 * k + usize::from(target[k] < 0.0);
+    let fr = Frame::of(o);
+    Some((o, [target[fr.i], target[fr.j]].map(|c| c / target[k].abs())))
 }
 
 fn cosine(a: &[f64; 3], b: &[f64; 3]) -> f64 {
