@@ -190,3 +190,24 @@ def test_orthogonal_lattice_basis_and_nearest_orthogonal_normal() -> None:
         projected = target - (target @ m) / (m @ m) * m
         cosine = near @ projected / np.linalg.norm(near) / np.linalg.norm(projected)
         assert cosine >= np.cos(np.radians(REGULARISE_ANGLE / 10))
+
+
+def test_the_cli_says_the_box_warning_once(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    import cadquery as cq
+
+    source, out = tmp_path / "plate.step", tmp_path / "plate_out.step"
+    plate = cq.Workplane().box(40, 40, 1.2).rotate((0, 0, 0), (1, 2, 3), 20)
+    cq.exporters.export(plate, str(source))
+    run = subprocess.run(
+        [sys.executable, "-m", "facetize", "simplify", str(source), "-o", str(out)]
+        + ["--pitch", "0.5", "--thickness", "3", "--quiet"],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    lines = run.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"facetize: warning: {source}: planes 3/1")
+    assert ocp.shape_report(ocp.read_shape(out))["valid"]

@@ -379,8 +379,9 @@ def _warnings_to_stderr(name: object) -> Iterator[None]:
         try:
             yield
         finally:
-            for warning in caught:
-                print(f"facetize: warning: {name}: {warning.message}", file=sys.stderr)
+            # A stage that runs twice (the facet stage's repair) warns twice: say it once.
+            for message in dict.fromkeys(str(warning.message) for warning in caught):
+                print(f"facetize: warning: {name}: {message}", file=sys.stderr)
 
 
 def _egi(args: argparse.Namespace) -> int:
