@@ -299,9 +299,65 @@ fn build_facets<'py>(
     ))
 }
 
+/// The surfel-centre index of `voxel` and `dir` (checked to have one direction each).
+fn centre_index(
+    voxel: &PyReadonlyArray2<'_, i32>,
+    dir: &PyReadonlyArray1<'_, u8>,
+) -> PyResult<crate::nearest::PointIndex> {
+    let voxel = rows::<3, i32>(voxel)?;
+    let dir = dir.as_slice()?;
+    if dir.len() != voxel.len() {
+        return Err(CoreError::InvalidInput("surfel arrays differ in length".into()).into());
+    }
+    if let Some(d) = dir.iter().find(|&&d| d >= 6) {
+        return Err(CoreError::InvalidInput(format!("surfel direction {d} is not in 0..6")).into());
+    }
+    Ok(crate::nearest::PointIndex::new(
+        crate::nearest::surfel_centres(&voxel, dir),
+    ))
+}
+
+type NearestArrays<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<u32>>);
+
+/// nearest_surfels(voxel, dir, points (q, 3) float64 in doubled grid coordinates) ->
+/// (distance (q,) float64 in doubled units, surfel (q,) uint32) of the nearest surfel
+/// centre to each point (ties: the smallest surfel index).
+#[pyfunction]
+fn nearest_surfels<'py>(
+    py: Python<'py>,
+    voxel: PyReadonlyArray2<'py, i32>,
+    dir: PyReadonlyArray1<'py, u8>,
+    points: PyReadonlyArray2<'py, f64>,
+) -> PyResult<NearestArrays<'py>> {
+    let index = centre_index(&voxel, &dir)?;
+    let points = rows::<3, f64>(&points)?;
+    let (distance, nearest) = py.detach(|| index.nearest_all(&points));
+    Ok((
+        Array1::from_vec(distance).into_pyarray(py),
+        Array1::from_vec(nearest).into_pyarray(py),
+    ))
+}
+
+/// surfels_within(voxel, dir, points (q, 3) float64 doubled, radius doubled) -> the
+/// surfels (k,) uint32, increasing, whose centre is within `radius` of some point.
+#[pyfunction]
+fn surfels_within<'py>(
+    py: Python<'py>,
+    voxel: PyReadonlyArray2<'py, i32>,
+    dir: PyReadonlyArray1<'py, u8>,
+    points: PyReadonlyArray2<'py, f64>,
+    radius: f64,
+) -> PyResult<Bound<'py, PyArray1<u32>>> {
+    let index = centre_index(&voxel, &dir)?;
+    let points = rows::<3, f64>(&points)?;
+    let found = py.detach(|| index.within_any(&points, radius));
+    Ok(Array1::from_vec(found).into_pyarray(py))
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("MIN_SEGMENT_SIZE", crate::segment::MIN_SEGMENT_SIZE)?;
     m.add_function(wrap_pyfunction!(voxelise, m)?)?;
     m.add_function(wrap_pyfunction!(count_set, m)?)?;
     m.add_function(wrap_pyfunction!(voxelise_winding, m)?)?;
@@ -310,6 +366,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(surface_components, m)?)?;
     m.add_function(wrap_pyfunction!(segment_planes, m)?)?;
     m.add_function(wrap_pyfunction!(build_facets, m)?)?;
+    m.add_function(wrap_pyfunction!(nearest_surfels, m)?)?;
+    m.add_function(wrap_pyfunction!(surfels_within, m)?)?;
     m.add_class::<PyPlaneRecognizer>()?;
     m.add_function(wrap_pyfunction!(is_digital_plane, m)?)?;
     m.add_function(wrap_pyfunction!(best_rational, m)?)?;

@@ -20,3 +20,4 @@ mod testing;
 mod bindings;
 
 pub mod lattice;
+pub mod nearest;

@@ -4,6 +4,7 @@ import numpy as np
 import numpy.typing as npt
 
 __version__: str
+MIN_SEGMENT_SIZE: int
 
 def voxelise(
     vertices: npt.NDArray[np.float64],
@@ -68,3 +69,14 @@ def surface_components(
     dir: npt.NDArray[np.uint8],
     neighbours: npt.NDArray[np.uint32],
 ) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.int64]]: ...
+def nearest_surfels(
+    voxel: npt.NDArray[np.int32],
+    dir: npt.NDArray[np.uint8],
+    points: npt.NDArray[np.float64],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32]]: ...
+def surfels_within(
+    voxel: npt.NDArray[np.int32],
+    dir: npt.NDArray[np.uint8],
+    points: npt.NDArray[np.float64],
+    radius: float,
+) -> npt.NDArray[np.uint32]: ...

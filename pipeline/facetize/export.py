@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import time
 from collections.abc import Iterator, Sequence
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
@@ -88,6 +89,15 @@ def export(shape_or_facets: Any, path: str | Path) -> Path:
     return write_atomically(target, lambda temporary: ocp.write_shape(shape, temporary))
 
 
+def _add_timing(report: dict, stage: str, seconds: float) -> None:
+    """Add a stage's seconds to a run's report that times its stages (and to its total)."""
+    timings = report.get("timings")
+    if timings is None:
+        return
+    timings[stage] = round(seconds, 4)
+    report["total_seconds"] = round(sum(timings.values()), 4)
+
+
 def write_result(
     result: Any,
     shape_path: Path,
@@ -119,7 +129,9 @@ def write_result(
     with ExitStack() as stack:
         for path, shape in extra_shapes:
             ocp.write_shape(shape, stack.enter_context(staged(path)))
+        start = time.perf_counter()
         ocp.write_shape(result.shape, stack.enter_context(staged(shape_path)))
+        _add_timing(result.report, "export", time.perf_counter() - start)
         if report_path is not None:
             report = json.dumps(result.report, indent=2) + "\n"
             stack.enter_context(staged(report_path)).write_text(report)

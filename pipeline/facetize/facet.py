@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import warnings
-from typing import Any
 
 import numpy as np
 
 from . import _core
 from .errors import FacetizeWarning, InputError
-from .regularise import MIN_SEGMENT_SIZE, regularise_planes, share_planes
+from .regularise import MIN_SEGMENT_SIZE, grouped, regularise_planes, share_planes
+from .surface import nearest_surfels, surface_components, surfels_near
 from .types import (
     DIRECTIONS,
     FacetModel,
@@ -43,15 +43,16 @@ def segment_regions(segmentation: Segmentation, margin: int = REGION_MARGIN) -> 
         ``[x0, y0, z0, x1, y1, z1]`` per segment: the voxels on both sides of its surfels.
     """
     surfels = segmentation.surfels
-    inner = surfels.voxel.astype(np.int64)
-    outer = inner + DIRECTIONS[surfels.direction]
-    count = len(segmentation)
-    lo = np.full((count, 3), np.iinfo(np.int64).max, dtype=np.int64)
-    hi = np.full((count, 3), np.iinfo(np.int64).min, dtype=np.int64)
-    labels = segmentation.labels.astype(np.int64)
-    for voxels in (inner, outer):
-        np.minimum.at(lo, labels, voxels)
-        np.maximum.at(hi, labels, voxels)
+    # Every segment has surfels: reduce each segment's run of the label-sorted voxels.
+    order, starts = grouped(segmentation.labels.astype(np.int64), len(segmentation))
+    inner = surfels.voxel[order].astype(np.int64)
+    outer = inner + DIRECTIONS[surfels.direction[order]]
+    lo = np.minimum(
+        np.minimum.reduceat(inner, starts[:-1]), np.minimum.reduceat(outer, starts[:-1])
+    )
+    hi = np.maximum(
+        np.maximum.reduceat(inner, starts[:-1]), np.maximum.reduceat(outer, starts[:-1])
+    )
     return np.hstack([2 * (lo - margin), 2 * (hi + 1 + margin)])
 
 
@@ -213,16 +214,13 @@ def build_facets(
     model = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells)
     # Where shared planes or left-out specks meet at a spike far from the surface, give
     # the segments around it their own planes back and build again.
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(segmentation.surfels.centres())
-    far = _far_vertices(model, tree, segmentation)
+    far = _far_vertices(model, segmentation)
     if len(far) == 0:
         return model
-    group, keep = _ungrouped_near(segmentation, group, model, far, tree)
+    group, keep = _ungrouped_near(segmentation, group, model, far)
     roots = supported_groups(segmentation, group, keep)
     again = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells)
-    return again if len(_far_vertices(again, tree, segmentation)) < len(far) else model
+    return again if len(_far_vertices(again, segmentation)) < len(far) else model
 
 
 #: A vertex farther than this (voxels, beyond the half-thickness) from every surfel centre
@@ -233,13 +231,13 @@ FAR_VERTEX = 1.0
 REPAIR_RADIUS = 3.0
 
 
-def _far_vertices(model: FacetModel, tree: Any, segmentation: Segmentation) -> np.ndarray:
+def _far_vertices(model: FacetModel, segmentation: Segmentation) -> np.ndarray:
     """Return the vertices farther than `FAR_VERTEX` + t / 2 voxels from every surfel."""
     if len(model.vertices) == 0:
         return np.zeros(0, dtype=np.int64)
     p, q = segmentation.thickness
     limit = (FAR_VERTEX + p / q / 2.0) * segmentation.surfels.grid.pitch
-    gaps, _ = tree.query(model.vertices)
+    gaps, _ = nearest_surfels(segmentation.surfels, model.vertices)
     return np.flatnonzero(gaps > limit)
 
 
@@ -248,7 +246,6 @@ def _ungrouped_near(
     group: np.ndarray,
     model: FacetModel,
     far: np.ndarray,
-    tree: Any,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return `group` with the groups of the faces at `far` split, and specks to keep.
 
@@ -267,8 +264,8 @@ def _ungrouped_near(
     split = np.isin(group, sorted(roots))
     group[split] = np.flatnonzero(split)
     radius = REPAIR_RADIUS * segmentation.surfels.grid.pitch
-    near = np.unique(np.concatenate(tree.query_ball_point(model.vertices[far], radius)))
-    keep = np.unique(segmentation.labels[near.astype(np.int64)].astype(np.int64))
+    near = surfels_near(segmentation.surfels, model.vertices[far], radius)
+    keep = np.unique(segmentation.labels[near].astype(np.int64))
     group[keep] = keep
     return group, keep
 
@@ -388,8 +385,6 @@ def drop_strays(model: FacetModel, surface: Surfels) -> FacetModel:
     FacetModel
         The model without those shells (the same object when nothing is dropped).
     """
-    from .surface import surface_components
-
     shells = model.shells()
     if len(shells) < 2:
         return model

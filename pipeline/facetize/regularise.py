@@ -12,15 +12,17 @@ so the distance bound of the result does not grow.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from fractions import Fraction
 
 import numpy as np
 
+from . import _core
 from .types import DIRECTIONS, Segmentation
 
 #: Segments smaller than this (the core's smallest segment size) may join a plane they
 #: face away from: on a scan they are the undersides of one-voxel overhangs.
-MIN_SEGMENT_SIZE = 8
+MIN_SEGMENT_SIZE: int = _core.MIN_SEGMENT_SIZE
 
 #: Segments that are not adjacent share a plane only when their normals are this close
 #: (cosine; about 2.6 degrees).
@@ -77,15 +79,17 @@ def share_planes(segmentation: Segmentation, tolerance: float | None = None) -> 
     labels = segmentation.labels.astype(np.int64)
     # Surfel centres in doubled grid coordinates, grouped by segment.
     centres = surfels.doubled_centres().astype(np.float64)
-    order, starts = _grouped(labels, count)
+    order, starts = grouped(labels, count)
     normals = segmentation.normals.astype(np.float64)
     lengths = np.linalg.norm(normals, axis=1)
     offsets = segmentation.offsets.astype(np.float64)
     # Distances are in doubled units: a voxel is 2.
     limit = 2.0 * tolerance
     neighbours = _adjacent_segments(labels, surfels.neighbours.astype(np.int64), count)
-    facing = np.zeros((count, 3), dtype=np.float64)  # sum of the surfel directions
-    np.add.at(facing, labels, DIRECTIONS[surfels.direction].astype(np.float64))
+    steps = DIRECTIONS[surfels.direction]
+    facing = np.column_stack(  # sum of the surfel directions
+        [np.bincount(labels, weights=steps[:, a], minlength=count) for a in range(3)]
+    )
     units = normals / lengths[:, None]
     # A noisy segment's own surfels can spread beyond the tolerance around its own plane:
     # a plane that keeps them as close is as good.
@@ -114,7 +118,7 @@ def share_planes(segmentation: Segmentation, tolerance: float | None = None) -> 
     return group
 
 
-def _grouped(keys: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+def grouped(keys: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(order, starts)``: the items of key ``k`` are ``order[starts[k]:starts[k+1]]``.
 
     Keys outside ``0 .. count - 1`` (a -1 for "none") fall outside every range.
@@ -127,9 +131,11 @@ def _adjacent_segments(labels: np.ndarray, neighbours: np.ndarray, count: int) -
     """Return, per segment, the labels of the segments sharing a surfel edge with it."""
     first = np.repeat(labels, neighbours.shape[1])
     second = labels[neighbours.ravel()]
-    pairs = np.unique(np.column_stack([first, second])[first != second], axis=0)
-    starts = np.searchsorted(pairs[:, 0], np.arange(count + 1))
-    return [pairs[starts[g] : starts[g + 1], 1] for g in range(count)]
+    across = first != second  # only the edges on segment borders: few of all
+    keys = np.unique(first[across] * count + second[across])
+    first, second = np.divmod(keys, count)
+    starts = np.searchsorted(first, np.arange(count + 1))
+    return [second[starts[g] : starts[g + 1]] for g in range(count)]
 
 
 #: Planes whose normals are within this angle (degrees) of parallel or orthogonal to a
@@ -147,17 +153,20 @@ def regularise_planes(
     roots: np.ndarray,
     tolerance: float | None = None,
 ) -> np.ndarray:
-    """Return the planes of the groups `roots`, made parallel or orthogonal where they nearly are.
+    """Return the planes of the groups `roots`, made parallel, orthogonal or symmetric.
 
     Groups are visited largest first. A group's normal is replaced, in this order of
     preference, by the normal of a larger group within `REGULARISE_ANGLE` of parallel
     (same or opposite orientation), by the cross product of two larger groups' normals
-    it is nearly orthogonal to, or by its own normal projected exactly orthogonal to one
-    larger group's normal (a small integer vector orthogonal to it); the first candidate
+    it is nearly orthogonal to, by the mirror of a larger group's normal about another's
+    (:func:`mirror`: symmetric about it) within that angle, or by its own normal
+    projected exactly orthogonal to one larger group's normal (a small integer vector
+    orthogonal to it); the first candidate
     whose refitted plane (mean offset) moves no surfel centre of the group by more than
     half of `tolerance` voxels is taken, else the group keeps its plane. Integer normals
     keep the relations exact: parallel planes share a normal, orthogonal ones have a zero
-    dot product (CGAL's shape regularisation does the same in floating point).
+    dot product, symmetric ones are exact mirrors (CGAL's shape regularisation does the
+    same in floating point).
 
     Parameters
     ----------
@@ -184,28 +193,119 @@ def regularise_planes(
     centres = segmentation.surfels.doubled_centres()
     index = np.full(len(group), -1, dtype=np.int64)
     index[roots] = np.arange(len(roots))
-    order, starts = _grouped(index[group[segmentation.labels.astype(np.int64)]], len(roots))
+    order, starts = grouped(index[group[segmentation.labels.astype(np.int64)]], len(roots))
     cos_near = np.cos(np.radians(REGULARISE_ANGLE))
     sin_near = np.sin(np.radians(REGULARISE_ANGLE))
     units = rows[:, :3] / np.linalg.norm(rows[:, :3], axis=1)[:, None]
+    mirrors = np.zeros((0, 3), dtype=np.int64)
     for r in range(1, len(roots)):
         mine = centres[order[starts[r] : starts[r + 1]]]
-        cosines = units[:r] @ units[r]
-        candidates = [
-            rows[e, :3] * np.sign(cosines[e]) for e in np.flatnonzero(np.abs(cosines) >= cos_near)
-        ]
-        square = np.flatnonzero(np.abs(cosines) <= sin_near)[:8]
-        for i, e in enumerate(square):
-            for f in square[i + 1 :]:
-                candidates.append(np.cross(rows[e, :3], rows[f, :3]))
-        candidates += [_orthogonal_near(rows[e, :3], rows[r, :3]) for e in square]
-        for candidate in candidates:
+        # Mirrors among the largest planes (final once visited: the table is kept).
+        if r <= SYMMETRY_PLANES:
+            mirrors = mirror_table(rows[:r, :3])
+        for candidate in _candidates(rows, units, r, mirrors, cos_near, sin_near):
             plane = _refit(candidate, rows[r], mine, tolerance / 2)
             if plane is not None:
                 rows[r] = plane
                 units[r] = plane[:3] / np.linalg.norm(plane[:3])
                 break
     return rows
+
+
+def _candidates(
+    rows: np.ndarray,
+    units: np.ndarray,
+    r: int,
+    mirrors: np.ndarray,
+    cos_near: float,
+    sin_near: float,
+) -> Iterator[np.ndarray]:
+    """Yield the regularised normals offered to plane `r`, most relations first.
+
+    Lazily: the orthogonal lattice search costs most and is rarely reached.
+    """
+    cosines = units[:r] @ units[r]
+    for e in np.flatnonzero(np.abs(cosines) >= cos_near):
+        yield rows[e, :3] * np.sign(cosines[e])
+    square = np.flatnonzero(np.abs(cosines) <= sin_near)[:8]
+    for i, e in enumerate(square):
+        for f in square[i + 1 :]:
+            yield np.cross(rows[e, :3], rows[f, :3])
+    yield from _near(mirrors, units[r], cos_near)
+    for e in square:
+        yield _orthogonal_near(rows[e, :3], rows[r, :3])
+
+
+#: Larger planes whose normals serve as mirrors and symmetry axes (the largest ones).
+SYMMETRY_PLANES = 16
+
+
+def mirror(normal: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Return `normal` turned half a turn about `axis`, exactly: ``2 (n.d) d - (d.d) n``.
+
+    Two faces are symmetric about an axis (the two sides of a gable about its ridge's
+    vertical, a chamfer's neighbours about the chamfer, an octagon's sides about the one
+    between them) when one normal is the other turned by half a turn about it. For
+    integer vectors the turned vector is an integer multiple of the exact one.
+
+    Parameters
+    ----------
+    normal, axis : (3,) int64
+        Integer vectors (`axis` not zero).
+
+    Returns
+    -------
+    (3,) int64
+        The turned normal, gcd-reduced.
+
+    Examples
+    --------
+    >>> mirror(np.array([1, 0, 1]), np.array([0, 0, 1])).tolist()
+    [-1, 0, 1]
+    """
+    n = np.asarray(normal, dtype=object)
+    d = np.asarray(axis, dtype=object)
+    turned = 2 * int(n @ d) * d - int(d @ d) * n  # Python integers: no overflow
+    divisor = int(np.gcd.reduce(np.abs(turned).astype(object))) or 1
+    return np.array([int(v) // divisor for v in turned], dtype=object)
+
+
+def mirror_table(normals: np.ndarray) -> np.ndarray:
+    """Return every exact mirror of one of `normals` about another, both orientations.
+
+    Mirrors whose components exceed `MAX_NORMAL` are left out: on a part at a generic
+    orientation the exact symmetric normal is usually that long (about the cube of the
+    normals' size), and the relation cannot be kept exactly there.
+
+    Parameters
+    ----------
+    normals : (k, 3) int64
+        Integer normals (the largest planes').
+
+    Returns
+    -------
+    (m, 3) int64
+        The mirrors ``+-mirror(normals[i], normals[j])``, ``i != j``.
+    """
+    table = []
+    for d, axis in enumerate(normals):
+        for m, normal in enumerate(normals):
+            if m == d:
+                continue
+            turned = mirror(normal, axis)
+            if max(abs(int(v)) for v in turned) <= MAX_NORMAL:
+                table += [turned.astype(np.int64), -turned.astype(np.int64)]
+    return np.array(table, dtype=np.int64).reshape(-1, 3)
+
+
+def _near(vectors: np.ndarray, unit: np.ndarray, cos_near: float) -> list[np.ndarray]:
+    """Return the `vectors` within the angle of `cos_near` of `unit`, closest first."""
+    if len(vectors) == 0:
+        return []
+    floats = vectors.astype(np.float64)
+    cosines = floats @ unit / np.linalg.norm(floats, axis=1)
+    close = np.flatnonzero(cosines >= cos_near)
+    return [vectors[i] for i in close[np.argsort(-cosines[close], kind="stable")]]
 
 
 def _orthogonal_near(normal: np.ndarray, target: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ from .errors import FacetizeError, InputError, named
 from .facet import build_facets
 from .progress import StageProgress
 from .segment import ThicknessLike, parse_thickness, segment_planes
-from .surface import surfels
+from .surface import nearest_surfels, surfels
 from .types import FacetModel, Mesh, Segmentation, VoxelGrid
 from .voxel import choose_fill, choose_pitch, voxelise
 
@@ -319,6 +319,8 @@ def _simplify(
 
             with timer.stage("l1"):
                 made["ct"].update(l1_distance(value.grid, shape))
+        with timer.stage("check"):
+            made["distance"] = _distances(segmentation, facets)
     report = _report(
         name, grid, segmentation, facets, info_out, volume_in, faces_in, timer.seconds, made
     )
@@ -340,8 +342,6 @@ def distance_bound(segmentation: Segmentation, facets: FacetModel) -> tuple[floa
     distance to the nearest surfel centre plus half a voxel); the bound is raised to it
     where a vertex strays further.
     """
-    from scipy.spatial import cKDTree
-
     pitch = segmentation.surfels.grid.pitch
     p, q = segmentation.thickness
     # A thick segment's plane may need more than the thickness asked for (a least-squares
@@ -351,10 +351,18 @@ def distance_bound(segmentation: Segmentation, facets: FacetModel) -> tuple[floa
     wider = segmentation.bounds > asked
     thickness = max([p / q, *(segmentation.bounds[wider] / big[wider]).tolist()])
     bound = (thickness + 1.0) * pitch
-    tree = cKDTree(segmentation.surfels.centres())
-    gaps, _ = tree.query(facets.vertices)
+    gaps, _ = nearest_surfels(segmentation.surfels, facets.vertices)
     checked = float(gaps.max()) + pitch / 2.0 if len(gaps) else 0.0
     return max(bound, checked), checked
+
+
+def _distances(
+    segmentation: Segmentation, facets: FacetModel
+) -> tuple[float | None, float | None]:
+    """Return the report's distance bound and checked distance (none for a convex proxy)."""
+    if getattr(facets, "reconstruction", None) is not None:
+        return None, None
+    return distance_bound(segmentation, facets)
 
 
 def _report(
@@ -369,10 +377,7 @@ def _report(
     made: dict[str, Any],
 ) -> dict:
     reconstruction = getattr(facets, "reconstruction", None)
-    if reconstruction is None:
-        bound, checked = distance_bound(segmentation, facets)
-    else:
-        bound, checked = None, None
+    bound, checked = made["distance"]
     volume_out = float(info_out["volume"])
     return {
         "input": name,

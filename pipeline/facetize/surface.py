@@ -91,3 +91,76 @@ def surface_components(surface: Surfels) -> tuple[np.ndarray, list[SurfaceCompon
         for f, _v, _e, chi, g, vol, inner in table
     ]
     return labels, components
+
+
+def _doubled(surface: Surfels, points: np.ndarray) -> np.ndarray:
+    """Model-space points in the surfels' doubled grid coordinates, as the core takes them."""
+    grid = surface.grid
+    doubled = (np.asarray(points, dtype=np.float64).reshape(-1, 3) - grid.origin) * (
+        2.0 / grid.pitch
+    )
+    return np.ascontiguousarray(doubled)
+
+
+def nearest_surfels(surface: Surfels, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the distance to the nearest surfel centre of each point, and that surfel.
+
+    Exact nearest-point search over the surfel centres (a bucket grid in the core, built
+    per call in linear time), for the few thousand vertices of a model.
+
+    Parameters
+    ----------
+    surface : Surfels
+        The surfels (their centres are the candidates).
+    points : (q, 3) float64
+        Query points, in model space.
+
+    Returns
+    -------
+    distance : (q,) float64
+        Distance to the nearest centre, in model units (``inf`` without surfels).
+    surfel : (q,) int64
+        Index of that surfel (the smallest on ties; -1 without surfels).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from facetize import VoxelGrid, surfels
+    >>> occupancy = np.zeros((3, 3, 3), bool); occupancy[1, 1, 1] = True
+    >>> cube = surfels(VoxelGrid(np.zeros(3), 1.0, occupancy))
+    >>> distance, _ = nearest_surfels(cube, np.array([[1.5, 1.5, 4.0]]))
+    >>> float(distance[0])  # the +z face's centre is at (1.5, 1.5, 2)
+    2.0
+    """
+    distance, nearest = _core.nearest_surfels(
+        surface.voxel, surface.direction, _doubled(surface, points)
+    )
+    index = nearest.astype(np.int64)
+    index[nearest == np.iinfo(np.uint32).max] = -1
+    return distance * (surface.grid.pitch / 2.0), index
+
+
+def surfels_near(surface: Surfels, points: np.ndarray, radius: float) -> np.ndarray:
+    """Return the surfels whose centre lies within `radius` of any of `points`.
+
+    Parameters
+    ----------
+    surface : Surfels
+        The surfels.
+    points : (q, 3) float64
+        Query points, in model space.
+    radius : float
+        Distance, in model units (inclusive).
+
+    Returns
+    -------
+    (k,) int64
+        Surfel indices, increasing, without repeats.
+    """
+    found = _core.surfels_within(
+        surface.voxel,
+        surface.direction,
+        _doubled(surface, points),
+        float(radius) * 2.0 / surface.grid.pitch,
+    )
+    return found.astype(np.int64)
