@@ -72,3 +72,79 @@ def test_two_voxels_sharing_an_edge_form_one_surface() -> None:
     occupancy[2, 2, 2] = True  # now only a vertex is shared: two spheres
     _, components = surface_components(surfels(VoxelGrid(np.zeros(3), 1.0, occupancy)))
     assert [(c.surfels, c.genus) for c in components] == [(6, 0), (6, 0)]
+
+
+def box_with_cavity() -> cq.Workplane:
+    return cq.Workplane("XY").box(40, 30, 24).cut(cq.Workplane("XY").box(20, 12, 10))
+
+
+@pytest.mark.parametrize(
+    ("build", "shells", "genus"),
+    [(bracket_with_two_holes, 1, 2), (box_with_cavity, 2, 0), (torus, 1, 1)],
+)
+def test_result_keeps_the_parts_topology(build, shells, genus) -> None:
+    """The report's shells and genus of the result against the part's own (analytic)."""
+    import warnings
+
+    import facetize
+
+    part = build().rotate((0, 0, 0), (1, 2, 3), 17)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a topology warning would fail the test
+        report = facetize.simplify(part, resolution=64, progress=False).report
+    assert (report["shells"], report["genus"]) == (shells, genus)
+    assert (report["voxel_shells"], report["voxel_genus"]) == (shells, genus)
+    assert report["topology_kept"] is True
+
+
+def test_summary_tells_the_topology() -> None:
+    from facetize.cli import summary_table
+
+    report = {"shells": 13, "genus": 0, "voxel_shells": 1, "voxel_genus": 2}
+    rows = {
+        line.split("  ")[0]: line.split("  ", 1)[1].strip()
+        for line in summary_table(_minimal_report(report, kept=False)).splitlines()
+    }
+    assert rows["topology"] == "13 shells, genus 0 (voxels: 1 shell, genus 2)"
+    same = {"shells": 1, "genus": 2, "voxel_shells": 1, "voxel_genus": 2}
+    assert "1 shell, genus 2 (as the voxels)" in summary_table(_minimal_report(same, kept=True))
+
+
+def _minimal_report(topology: dict, kept: bool) -> dict:
+    return {
+        "input": "part.step",
+        "faces": 10,
+        "segments": 10,
+        "grid_shape": [4, 4, 4],
+        "pitch": 1.0,
+        "volume_error": 0.0,
+        "distance_bound": 1.0,
+        "valid": True,
+        "closed": True,
+        "total_seconds": 0.1,
+        **topology,
+        "topology_kept": kept,
+    }
+
+
+def test_genus_splits_pinched_vertices() -> None:
+    """A hexagonal prism with two pairs of far-apart vertices glued: still a sphere."""
+    from facetize.types import FacetModel
+
+    angles = np.arange(6) * np.pi / 3
+    ring = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(6)])
+    vertices = np.vstack([ring + [0, 0, 1], ring])  # top 0-5, bottom 6-11
+    top, bottom = list(range(6)), list(range(6, 12))
+    faces = [[top], [bottom[::-1]]]
+    faces += [[[bottom[i], bottom[(i + 1) % 6], top[(i + 1) % 6], top[i]]] for i in range(6)]
+    planes = np.zeros((len(faces), 4))
+    segments = np.zeros(len(faces), dtype=np.int64)
+    prism = FacetModel(vertices, faces, planes, segments)
+    assert prism.shell_genera() == [0]
+    # Glue bottom 3 onto top 0 and bottom 5 onto top 2 (no common neighbours: no edge is
+    # doubled): two pinches. Merged vertices alone would count V = 10, chi = 0, genus 1.
+    glue = {9: 0, 11: 2}
+    glued = [[[glue.get(v, v) for v in loop] for loop in face] for face in faces]
+    pinched = FacetModel(vertices, glued, planes, segments)
+    assert len(pinched.shells()) == 1
+    assert pinched.shell_genera() == [0]

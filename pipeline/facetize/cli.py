@@ -295,11 +295,29 @@ def summary_table(report: dict) -> str:
         ("volume error", f"{100 * report['volume_error']:.3f} %"),
         ("distance bound", _bound(report)),
         *_ct_rows(report),
+        *_topology_rows(report),
         ("valid, closed", f"{report['valid']}, {report['closed']}"),
         ("time", f"{report['total_seconds']:.2f} s"),
     ]
     width = max(len(name) for name, _ in rows)
     return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
+
+
+def _topology_rows(report: dict) -> list[tuple[str, str]]:
+    if "genus" not in report:
+        return []
+
+    def shells(count: int, genus: int) -> str:
+        return f"{count} shell{'s' if count != 1 else ''}, genus {genus}"
+
+    found = shells(report["shells"], report["genus"])
+    voxels = shells(report["voxel_shells"], report["voxel_genus"])
+    return [
+        (
+            "topology",
+            f"{found} ({'as the voxels' if report['topology_kept'] else 'voxels: ' + voxels})",
+        )
+    ]
 
 
 def _bound(report: dict) -> str:

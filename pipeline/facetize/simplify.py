@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -13,11 +14,11 @@ from typing import Any, Union
 import numpy as np
 
 from ._version import __version__
-from .errors import FacetizeError, InputError, named
+from .errors import FacetizeError, FacetizeWarning, InputError, named
 from .facet import build_facets
 from .progress import StageProgress
 from .segment import ThicknessLike, parse_thickness, segment_planes
-from .surface import nearest_surfels, surfels
+from .surface import nearest_surfels, surface_components, surfels
 from .types import FacetModel, Mesh, Segmentation, VoxelGrid
 from .voxel import choose_fill, choose_pitch, voxelise
 
@@ -321,6 +322,7 @@ def _simplify(
                 made["ct"].update(l1_distance(value.grid, shape))
         with timer.stage("check"):
             made["distance"] = _distances(segmentation, facets)
+            made["topology"] = _topology(segmentation, facets)
     report = _report(
         name, grid, segmentation, facets, info_out, volume_in, faces_in, timer.seconds, made
     )
@@ -365,6 +367,54 @@ def _distances(
     return distance_bound(segmentation, facets)
 
 
+def topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
+    """Return the shells and genus of the voxel surface and of the result.
+
+    The voxel surface (its components: bodies and cavity walls, with their genus) is
+    what the result should keep; where a feature is thinner than the planes can follow
+    the cell labels can cut it off or open a tunnel through it.
+
+    Parameters
+    ----------
+    segmentation : Segmentation
+        The segments (their surfels are the voxel surface).
+    facets : FacetModel
+        The result.
+
+    Returns
+    -------
+    dict
+        ``voxel_shells``, ``voxel_genus`` (summed over components), ``shells``,
+        ``genus`` (of the result) and ``topology_kept`` (both pairs equal).
+    """
+    _, components = surface_components(segmentation.surfels)
+    genera = facets.shell_genera()
+    keys = {
+        "voxel_shells": len(components),
+        "voxel_genus": sum(c.genus for c in components),
+        "shells": len(genera),
+        "genus": sum(genera),
+    }
+    kept = (keys["shells"], keys["genus"]) == (keys["voxel_shells"], keys["voxel_genus"])
+    return {**keys, "topology_kept": kept}
+
+
+def _topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
+    """`topology`, with a warning when the result's differs (none for a convex proxy)."""
+    if getattr(facets, "reconstruction", None) is not None:
+        return {}
+    found = topology(segmentation, facets)
+    if not found["topology_kept"]:
+        warnings.warn(
+            f"the result has {found['shells']} shells of total genus {found['genus']} where "
+            f"the voxels have {found['voxel_shells']} of genus {found['voxel_genus']} "
+            "(features thinner than the planes can follow: a smaller pitch keeps them)",
+            FacetizeWarning,
+            stacklevel=4,
+        )
+    return found
+
+
 def _report(
     name: str,
     grid: VoxelGrid,
@@ -401,6 +451,7 @@ def _report(
         "distance_checked": checked,
         "thickness": f"{segmentation.thickness[0]}/{segmentation.thickness[1]}",
         **({} if reconstruction is None else {"convex": reconstruction.to_dict()}),
+        **made.get("topology", {}),
         "valid": bool(info_out["valid"]),
         "closed": bool(info_out["closed"]),
         "timings": timings,

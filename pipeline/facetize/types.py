@@ -23,6 +23,40 @@ DIRECTIONS = np.array(
 Thickness = tuple[int, int]
 
 
+def _euler_characteristic(faces: list, shell: list[int]) -> int:
+    """Return ``V - E + F`` of a shell's surface, a face with h holes counting 1 - h.
+
+    Corners (a loop passing through a vertex) are joined into fans by the edges they
+    share at that vertex; each fan is one vertex of the surface, so a pinch (sheets that
+    only touch at a vertex) counts once per sheet.
+    """
+    edges: set[tuple[int, int]] = set()
+    parent: list[int] = []
+    at_edge: dict[tuple[int, int], int] = {}
+    chi = 0
+    for f in shell:
+        chi += 2 - len(faces[f])  # 1 - holes
+        for loop in faces[f]:
+            ring = loop.tolist()
+            for i, v in enumerate(ring):
+                corner = len(parent)
+                parent.append(corner)
+                for other in (ring[i - 1], ring[(i + 1) % len(ring)]):
+                    edges.add((min(v, other), max(v, other)))
+                    seen = at_edge.setdefault((v, other), corner)
+                    parent[_find(parent, seen)] = _find(parent, corner)
+    fans = sum(1 for c in range(len(parent)) if _find(parent, c) == c)
+    return chi + fans - len(edges)
+
+
+def _find(parent: list[int], item: int) -> int:
+    """Union-find root of `item`, halving the path."""
+    while parent[item] != item:
+        parent[item] = parent[parent[item]]
+        item = parent[item]
+    return item
+
+
 def _array(value: object, dtype: type, ndim: int, columns: int | None, what: str) -> np.ndarray:
     array = np.ascontiguousarray(value, dtype=dtype)
     if array.ndim != ndim or (columns is not None and array.shape[-1] != columns):
@@ -402,23 +436,38 @@ class FacetModel:
             Face indices per shell, shells ordered by their first face.
         """
         parent = list(range(len(self.faces)))
-
-        def root(f: int) -> int:
-            while parent[f] != f:
-                parent[f] = parent[parent[f]]
-                f = parent[f]
-            return f
-
         owner: dict[tuple[int, int], int] = {}
         for f, face in enumerate(self.faces):
             for loop in face:
                 for a, b in zip(loop.tolist(), np.roll(loop, -1).tolist()):
                     other = owner.setdefault((min(a, b), max(a, b)), f)
-                    parent[root(other)] = root(f)
+                    parent[_find(parent, other)] = _find(parent, f)
         groups: dict[int, list[int]] = {}
         for f in range(len(self.faces)):
-            groups.setdefault(root(f), []).append(f)
+            groups.setdefault(_find(parent, f), []).append(f)
         return sorted(groups.values(), key=lambda faces: faces[0])
+
+    def shell_genera(self, shells: list[list[int]] | None = None) -> list[int]:
+        """Return the genus of each shell from its Euler characteristic.
+
+        A face with ``h`` holes has Euler characteristic ``1 - h``, so a shell's is
+        ``V - E + sum(1 - h)`` and its genus ``(2 - chi) / 2`` (0 for a sphere, 1 for a
+        torus). A vertex where sheets of a shell only touch (a pinch) is counted once per
+        sheet, as the surface it bounds has it: the genus is that of the surface with the
+        pinches pulled apart.
+
+        Parameters
+        ----------
+        shells : list of list of int, optional
+            Faces per shell; default `shells`.
+
+        Returns
+        -------
+        list of int
+            One genus per shell.
+        """
+        chis = [_euler_characteristic(self.faces, shell) for shell in shells or self.shells()]
+        return [(2 - chi) // 2 for chi in chis]
 
     def solids(self) -> list[tuple[list[int], list[list[int]]]]:
         """Group the shells into solids: each outer shell with the cavities it encloses.
