@@ -59,6 +59,7 @@ def row(name: str, source: object, options: dict) -> str:
         f"{report['segments']:,}".replace(",", " "),
         f"{report['faces']:,}".replace(",", " "),
         str(len(result.facets.solids())),
+        f"{report['genus']} ({report['voxel_genus']})",
         f"{times['segment']:.2f} s",
         f"{times['facets']:.1f} s",
         f"{times['brep']:.1f} s",
@@ -76,10 +77,10 @@ def main() -> None:
     parser.add_argument("--only", nargs="*", help="names (substrings) of the inputs to run")
     args = parser.parse_args()
     print(
-        "| input | surfels | segments | faces | solids | segment | facets | B-rep "
-        "| valid, closed | volume error | L1 voxels | checked distance / pitch | total |"
+        "| input | surfels | segments | faces | solids | genus (voxels) | segment | facets "
+        "| B-rep | valid, closed | volume error | L1 voxels | checked distance / pitch | total |"
     )
-    print("|" + "---|" * 13)
+    print("|" + "---|" * 14)
     for name, (source, options) in inputs().items():
         if args.only and not any(part in name for part in args.only):
             continue

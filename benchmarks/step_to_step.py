@@ -9,9 +9,11 @@ in a fresh interpreter each run, as a user would call it. Printed per run: the w
 of the whole command; "imports" (facetize, numpy and OCP, measured in the same process:
 OpenCascade's one extension module is most of it); per stage, the seconds the report's
 ``timings`` give (load, tessellate, voxelise, surfels, segment, facets, brep, check:
-the distance bound, export: writing the STEP file); and "rest" (the wall time left:
-interpreter start-up, argument parsing, the report). The table gives the median of
-the runs and each part's share of it.
+the distance bound, export: writing the STEP file); "command" (the command's own work
+beyond the stages: argument parsing, its lazy imports, writing the report); and
+"start-up and exit" (the wall time outside: starting the interpreter, freeing
+everything at exit). The table gives the median of each over the runs and its share of
+the median wall time (medians do not add up exactly).
 
 Usage: python benchmarks/step_to_step.py [--runs 5] [--resolution 256]
 """
@@ -34,9 +36,11 @@ RUN_CLI = """
 import sys, time
 start = time.perf_counter()
 import facetize.simplify, facetize.backends.ocp
-print(time.perf_counter() - start, file=sys.stderr)
+imported = time.perf_counter()
 from facetize.cli import main
-sys.exit(main(sys.argv[1:]))
+status = main(sys.argv[1:])
+print(imported - start, time.perf_counter() - imported, file=sys.stderr)
+sys.exit(status)
 """
 
 
@@ -48,8 +52,12 @@ def run_once(step: Path, out: Path, report: Path, resolution: int) -> tuple[dict
     done = subprocess.run(command, check=True, capture_output=True, text=True)
     seconds = time.perf_counter() - start
     figures = json.loads(report.read_text())
-    imports = float(done.stderr.strip().splitlines()[0])
-    return {"wall": seconds, "imports": imports, **figures["timings"]}, figures
+    imports, command_seconds = map(float, done.stderr.split())
+    row = {"wall": seconds, "imports": imports, **figures["timings"]}
+    # The command's own work beyond the stages, and what is outside it.
+    row["command"] = command_seconds - sum(figures["timings"].values())
+    row["start-up and exit"] = seconds - imports - command_seconds
+    return row, figures
 
 
 def main() -> None:
@@ -69,9 +77,8 @@ def main() -> None:
         ]
     rows = [row for row, _ in runs]
     report = runs[0][1]
-    stages = [key for key in rows[0] if key not in ("wall", "imports")]
+    parts = [key for key in rows[0] if key != "wall"]
     median = {key: statistics.median(row[key] for row in rows) for key in rows[0]}
-    median["rest"] = median["wall"] - median["imports"] - sum(median[s] for s in stages)
     print(
         f"20-face part at {args.resolution}: {report['surfels']} surfels, "
         f"{report['faces']} faces out; {args.runs} runs, median wall "
@@ -80,7 +87,7 @@ def main() -> None:
     )
     print("| part | seconds | share |")
     print("|---|---|---|")
-    for key in ["imports", *stages, "rest"]:
+    for key in parts:
         print(f"| {key} | {median[key]:.3f} | {100 * median[key] / median['wall']:.0f} % |")
     print(f"| **wall** | {median['wall']:.3f} | 100 % |")
 

@@ -230,10 +230,18 @@ def _candidates(
     square = np.flatnonzero(np.abs(cosines) <= sin_near)[:8]
     for i, e in enumerate(square):
         for f in square[i + 1 :]:
-            yield np.cross(rows[e, :3], rows[f, :3])
+            yield _cross(rows[e, :3].tolist(), rows[f, :3].tolist())
     yield from _near(mirrors, units[r], cos_near)
     for e in square:
         yield _orthogonal_near(rows[e, :3], rows[r, :3])
+
+
+def _cross(u: list[int], v: list[int]) -> np.ndarray:
+    """Exact integer cross product (numpy's general one costs more on one pair)."""
+    return np.array(
+        [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]],
+        dtype=np.int64,
+    )
 
 
 #: Larger planes whose normals serve as mirrors and symmetry axes (the largest ones).
