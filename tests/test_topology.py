@@ -97,6 +97,30 @@ def test_result_keeps_the_parts_topology(build, shells, genus) -> None:
     assert report["topology_kept"] is True
 
 
+def test_a_one_voxel_cavity_is_a_speck_on_both_sides() -> None:
+    """Noise can seal one voxel off as a cavity; the facet stage drops it, not a loss."""
+    import warnings
+
+    import facetize
+    from facetize.simplify import SPECK_VOXELS, topology
+
+    occupancy = np.zeros((14, 12, 10), bool)
+    occupancy[2:12, 2:10, 2:8] = True
+    occupancy[6, 5, 4] = False  # a cavity of one voxel
+    grid = VoxelGrid(np.zeros(3), 1.0, occupancy)
+    _, components = surface_components(surfels(grid))
+    assert len(components) == 2 and abs(components[1].volume) < SPECK_VOXELS
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = facetize.simplify(grid, progress=False)
+    assert (result.report["voxel_shells"], result.report["shells"]) == (1, 1)
+    # A cavity of 4 x 4 x 4 voxels counts, and the result keeps it.
+    occupancy[5:9, 4:8, 3:7] = False
+    big = facetize.simplify(VoxelGrid(np.zeros(3), 1.0, occupancy), progress=False)
+    assert topology(big.segmentation, big.facets)["voxel_shells"] == 2
+    assert big.report["shells"] == 2 and big.report["topology_kept"]
+
+
 def test_summary_tells_the_topology() -> None:
     from facetize.cli import summary_table
 

@@ -367,12 +367,18 @@ def _distances(
     return distance_bound(segmentation, facets)
 
 
+#: Shells enclosing fewer voxels than this are specks the topology leaves out, on both
+#: sides: a voxel of noise sealed off as a cavity, which the facet stage drops.
+SPECK_VOXELS = 8
+
+
 def topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
     """Return the shells and genus of the voxel surface and of the result.
 
     The voxel surface (its components: bodies and cavity walls, with their genus) is
     what the result should keep; where a feature is thinner than the planes can follow
-    the cell labels can cut it off or open a tunnel through it.
+    the cell labels can cut it off or open a tunnel through it. Shells on either side
+    enclosing fewer than `SPECK_VOXELS` voxels are not counted.
 
     Parameters
     ----------
@@ -388,7 +394,11 @@ def topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
         ``genus`` (of the result) and ``topology_kept`` (both pairs equal).
     """
     _, components = surface_components(segmentation.surfels)
-    genera = facets.shell_genera()
+    components = [c for c in components if abs(c.volume) >= SPECK_VOXELS]
+    shells = facets.shells()
+    speck = SPECK_VOXELS * segmentation.surfels.grid.pitch**3
+    volumes = facets.shell_volumes(shells)
+    genera = facets.shell_genera([s for s, v in zip(shells, volumes) if abs(v) >= speck])
     keys = {
         "voxel_shells": len(components),
         "voxel_genus": sum(c.genus for c in components),

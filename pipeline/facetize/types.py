@@ -466,7 +466,10 @@ class FacetModel:
         list of int
             One genus per shell.
         """
-        chis = [_euler_characteristic(self.faces, shell) for shell in shells or self.shells()]
+        chis = [
+            _euler_characteristic(self.faces, shell)
+            for shell in (self.shells() if shells is None else shells)
+        ]
         return [(2 - chi) // 2 for chi in chis]
 
     def solids(self) -> list[tuple[list[int], list[list[int]]]]:
