@@ -12,6 +12,7 @@ so the distance bound of the result does not grow.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from fractions import Fraction
 
@@ -271,11 +272,13 @@ def mirror(normal: np.ndarray, axis: np.ndarray) -> np.ndarray:
     >>> mirror(np.array([1, 0, 1]), np.array([0, 0, 1])).tolist()
     [-1, 0, 1]
     """
-    n = np.asarray(normal, dtype=object)
-    d = np.asarray(axis, dtype=object)
-    turned = 2 * int(n @ d) * d - int(d @ d) * n  # Python integers: no overflow
-    divisor = int(np.gcd.reduce(np.abs(turned).astype(object))) or 1
-    return np.array([int(v) // divisor for v in turned], dtype=object)
+    n = [int(v) for v in normal]  # Python integers: no overflow
+    d = [int(v) for v in axis]
+    along = sum(a * b for a, b in zip(n, d))
+    length = sum(b * b for b in d)
+    turned = [2 * along * b - length * a for a, b in zip(n, d)]
+    divisor = math.gcd(*turned) or 1
+    return np.array([v // divisor for v in turned], dtype=object)
 
 
 def mirror_table(normals: np.ndarray) -> np.ndarray:
