@@ -12,10 +12,18 @@ and the voxel baseline (64^3, Huber prior, box constraints). Reported per run:
 - Hausdorff: symmetric distance between the surfaces (5000 samples a side plus the
   vertices, exact point-to-surface distances), in units and in detector pixels;
 - time: wall seconds of the reconstruction (initialisation included);
-- for the part: planes that match one of its 8 faces (within 10 degrees and 0.04), the
-  mean angle error of the matches, and the faces of facetize's planar proxy.
+- for the part: its 8 faces matched by the planar prior's planes under the strict
+  rule (normal within 2 degrees, within 1.5 detector pixels of the face's centroid,
+  and over half of the face's area within 1.5 pixels of the mesh's triangles on that
+  plane: `synthetic.match_faces`, the segmentation issue's rule) and under the loose
+  one (within 10 degrees and 0.04 in offset), the worst angle and offset of the strict
+  matches, and the faces of facetize's planar proxy.
 
-Usage: python benchmarks/tomography.py [--size 64] [--snr 10] [--seed 0] [--json FILE]
+Usage: python benchmarks/tomography.py [--size 64] [--snr 10] [--seed 0] [--repeat 1]
+       [--json FILE]
+
+With ``--repeat N`` each MAP is run N times (the results are deterministic) and the
+wall and CPU times are the median, with the range of the wall times.
 """
 
 from __future__ import annotations
@@ -31,20 +39,14 @@ from facetize.tomography import project, thesis_geometry
 from facetize.tomography.map import default_lambda, reconstruct
 from facetize.tomography.mesh import hausdorff, occupancy
 from facetize.tomography.planar import planar_solid
-from facetize.tomography.synthetic import add_noise, blob, machined_part
+from facetize.tomography.synthetic import add_noise, blob, face_planes, machined_part, match_faces
 from facetize.tomography.voxel import reconstruct_voxels
 
 EVAL = 128
 
 
-def face_planes(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    a, b, c = (vertices[triangles[:, k]] for k in range(3))
-    n = np.cross(b - a, c - a)
-    n /= np.linalg.norm(n, axis=1)[:, None]
-    return np.unique(np.round(np.c_[n, -np.einsum("ij,ij->i", n, a)], 9), axis=0)
-
-
 def match_planes(found: np.ndarray, truth: np.ndarray) -> tuple[int, float]:
+    """The loose rule: faces with a plane within 10 degrees and 0.04 in offset."""
     matched, angles = 0, []
     for face in truth:
         if len(found) == 0:
@@ -65,7 +67,7 @@ def evaluate_mesh(vertices, triangles, truth, reference) -> dict:
     }
 
 
-def run(size: int, snr: float, seed: int) -> list[dict]:
+def run(size: int, snr: float, seed: int, repeat: int = 1) -> list[dict]:
     from skimage.measure import marching_cubes
 
     geometry = thesis_geometry(size)
@@ -77,15 +79,20 @@ def run(size: int, snr: float, seed: int) -> list[dict]:
     ):
         data = add_noise(project(*truth, geometry), snr, seed=seed)
         reference = occupancy(*truth, (0, 0, 0), 1 / EVAL, (EVAL,) * 3)
-        planes_true = face_planes(*truth) if "prism" in name else None
+        planes_true = face_planes(*truth)[0] if "prism" in name else None
         for prior in ("smooth", "planar"):
-            cpu = time.process_time()
-            result = reconstruct(data, geometry, prior=prior)
+            walls, cpus = [], []
+            for _ in range(max(1, repeat)):
+                cpu = time.process_time()
+                result = reconstruct(data, geometry, prior=prior)
+                walls.append(result.seconds)
+                cpus.append(time.process_time() - cpu)
             row = {
                 "object": name,
                 "method": f"MAP, {prior} prior",
-                "seconds": result.seconds,
-                "cpu": time.process_time() - cpu,
+                "seconds": float(np.median(walls)),
+                "range": (min(walls), max(walls)),
+                "cpu": float(np.median(cpus)),
             }
             row.update(evaluate_mesh(result.vertices, result.triangles, truth, reference))
             row["vertices"] = len(result.vertices)
@@ -94,6 +101,13 @@ def run(size: int, snr: float, seed: int) -> list[dict]:
                 if prior == "planar":
                     row["planes"] = len(result.planes)
                     row["matched"], row["angle"] = match_planes(result.planes, planes_true)
+                    strict = match_faces(
+                        result.planes, result.vertices, result.triangles, truth, pixel
+                    )
+                    good = strict["matched"]
+                    row["strict"] = int(good.sum())
+                    row["worst_angle"] = float(strict["angle"][good].max()) if good.any() else 0
+                    row["worst_offset"] = float(strict["offset"][good].max()) if good.any() else 0
                     source = planar_solid(result.vertices, result.triangles, result.planes)
                     proxy = facetize.simplify(source, progress=False)
                     cells = planar_solid(
@@ -106,7 +120,7 @@ def run(size: int, snr: float, seed: int) -> list[dict]:
                     extra = {
                         "object": name,
                         "method": "  its planar proxy (STEP)",
-                        "seconds": result.seconds,
+                        "seconds": float(np.median(walls)),
                         "l1": int((cells.occupancy ^ reference).sum()),
                         "hausdorff": hausdorff(
                             (tessellated.vertices, tessellated.triangles), truth, 5000
@@ -146,6 +160,12 @@ def run(size: int, snr: float, seed: int) -> list[dict]:
     return rows
 
 
+def wall_text(row: dict) -> str:
+    low, high = row.get("range", (row["seconds"], row["seconds"]))
+    text = f"{row['seconds']:.2f}"
+    return text if high - low < 0.005 else f"{text} ({low:.2f}-{high:.2f})"
+
+
 def cpu_text(row: dict) -> str:
     return f"{row['cpu']:.2f}" if "cpu" in row else "-"
 
@@ -155,21 +175,27 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=64)
     parser.add_argument("--snr", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeat", type=int, default=1, help="runs of each MAP (timing)")
     parser.add_argument("--json", help="also write the rows as JSON")
     args = parser.parse_args()
-    rows = run(args.size, args.snr, args.seed)
+    rows = run(args.size, args.snr, args.seed, args.repeat)
     print(
         "| object | method | L1 voxels (128^3) | L1 / truth | Hausdorff | in pixels | wall s "
-        "| CPU s | planes matched | faces |"
+        "| CPU s | faces matched, strict | loose | faces |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
-        matched = f"{row['matched']}/8 ({row['angle']:.1f} deg)" if "matched" in row else "-"
+        strict = (
+            f"{row['strict']}/8 (<= {row['worst_angle']:.1f} deg, {row['worst_offset']:.2f} px)"
+            if "strict" in row
+            else "-"
+        )
+        loose = f"{row['matched']}/8 ({row['angle']:.1f} deg)" if "matched" in row else "-"
         print(
             f"| {row['object']} | {row['method']} | {row['l1']} | "
             f"{100 * row['l1'] / row['truth_voxels']:.1f} % | {row['hausdorff']:.4f} | "
-            f"{row['hausdorff'] / row['pixel']:.2f} | {row['seconds']:.2f} | "
-            f"{cpu_text(row)} | {matched} | "
+            f"{row['hausdorff'] / row['pixel']:.2f} | {wall_text(row)} | "
+            f"{cpu_text(row)} | {strict} | {loose} | "
             f"{row.get('faces', '-')} |"
         )
     if args.json:

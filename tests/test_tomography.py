@@ -10,8 +10,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from facetize.tomography import Geometry, View, box_mesh, data_term, project, thesis_geometry
-from facetize.tomography.gradient import projection_jacobian_column
+from facetize.errors import InputError
+from facetize.tomography import (
+    THESIS_ANGLES,
+    Geometry,
+    View,
+    box_mesh,
+    data_term,
+    project,
+    thesis_geometry,
+)
+from facetize.tomography.gradient import projection_jacobian_column, rays_admissible
 from facetize.tomography.init import ellipsoid_of_projections, projection_moments
 from facetize.tomography.io import read_views, write_views
 from facetize.tomography.map import admissible, reconstruct
@@ -23,9 +32,24 @@ from facetize.tomography.mesh import (
     surface_distance,
     volume,
 )
-from facetize.tomography.planar import planar_solid
+from facetize.tomography.planar import (
+    arrangement_cells,
+    constrained_gradient,
+    constrained_vertices,
+    fit_cells,
+    planar_solid,
+    vertex_flats,
+)
 from facetize.tomography.prior import smooth_prior, solid_angles
-from facetize.tomography.synthetic import L_OUTLINE, add_noise, blob, machined_part
+from facetize.tomography.projector import view_hits, views_hits
+from facetize.tomography.synthetic import (
+    L_OUTLINE,
+    add_noise,
+    blob,
+    face_planes,
+    machined_part,
+    match_faces,
+)
 from facetize.tomography.voxel import reconstruct_voxels, system_matrix
 
 # ------------------------------------------------------------------ references
@@ -337,15 +361,19 @@ def test_planar_prior_finds_the_faces_of_a_machined_part() -> None:
     normals /= np.linalg.norm(normals, axis=1)[:, None]
     faces = np.unique(np.round(np.c_[normals, -np.einsum("ij,ij->i", normals, a)], 9), axis=0)
     assert len(faces) == 8
-    matched = 0
+    # The strict rule (the segmentation issue's): every face has a plane within 2
+    # degrees and 1.5 pixels, checked here directly on the planes...
+    pixel = geometry.views[0].pitch[0]
     for face in faces:
         angle = np.degrees(np.arccos(np.clip(result.planes[:, :3] @ face[:3], -1, 1)))
-        offset = np.abs(result.planes[:, 3] - face[3])
-        matched += bool(np.any((angle < 10) & (offset < 0.04)))
-    assert matched >= 6, result.planes
+        offset = np.abs(result.planes[:, 3] - face[3]) / pixel
+        assert np.any((angle < 2) & (offset < 1.5)), (face, result.planes)
+    # ... and with most of each face's area on the mesh's triangles on that plane.
+    strict = match_faces(result.planes, result.vertices, result.triangles, truth, pixel)
+    assert strict["matched"].all(), strict
+    assert np.all(strict["area"] > 0.9)
     assert len(result.planes) <= 10
     # The vertices lie on the part's surface, most within half a pixel.
-    pixel = geometry.views[0].pitch[0]
     assert np.median(surface_distance(result.vertices, *truth)) < 0.5 * pixel
     # The planar solid (the cells of the planes' arrangement) is close to the part.
     cells = planar_solid(
@@ -522,3 +550,320 @@ def test_docstring_examples() -> None:
     module = importlib.import_module("facetize.tomography.projector")
     failures, tried = doctest.testmod(module)
     assert tried > 0 and failures == 0
+
+
+# ------------------------------------------------------------------ batched projector
+
+
+def reference_admissible(hits) -> bool:
+    """The rule of `rays_admissible`, by sorting every ray's crossings (the old way)."""
+    order = np.lexsort((hits.depth, hits.pixel))
+    pixel, step = hits.pixel[order], -hits.sign[order]
+    for ray in np.unique(pixel):
+        winding = np.cumsum(step[pixel == ray])
+        if np.any((winding < -0.5) | (winding > 1.5)) or abs(winding[-1]) > 0.5:
+            return False
+    return True
+
+
+def test_all_views_at_once_match_view_by_view() -> None:
+    geometry = thesis_geometry(32)
+    vertices, triangles = perturbed_sphere()
+    both = views_hits(vertices, triangles, geometry.views)
+    size = 32 * 32
+    for k, view in enumerate(geometry.views):
+        one = view_hits(vertices, triangles, view)
+        mine = (both.pixel >= k * size) & (both.pixel < (k + 1) * size)
+        a = np.lexsort((one.triangle, one.pixel))
+        b = np.lexsort((both.triangle[mine], both.pixel[mine]))
+        np.testing.assert_array_equal(one.pixel[a], both.pixel[mine][b] - k * size)
+        np.testing.assert_array_equal(one.triangle[a], both.triangle[mine][b])
+        np.testing.assert_allclose(one.depth[a], both.depth[mine][b], atol=1e-15)
+        np.testing.assert_allclose(one.weights[a], both.weights[mine][b], atol=1e-15)
+
+
+def test_admissibility_without_sorting_agrees_with_sorting() -> None:
+    geometry = thesis_geometry(24)
+    rng = np.random.default_rng(3)
+    verdicts = set()
+    for trial in range(40):
+        vertices, triangles = machined_part() if trial % 2 else perturbed_sphere(1)
+        noise = (0.002, 0.02, 0.05)[trial % 3]
+        vertices = vertices + rng.normal(0, noise, vertices.shape)
+        hits = views_hits(vertices, triangles, geometry.views)
+        verdict = rays_admissible(hits)
+        assert verdict == reference_admissible(hits), trial
+        verdicts.add(verdict)
+    assert verdicts == {True, False}  # both cases were exercised
+
+
+def test_moments_ignore_the_noise_outside_the_shadow() -> None:
+    # At 10 dB the noise of the empty detector, weighted by the squared distance, made
+    # the covariance indefinite on this draw (seed 1) and the ellipsoid flat.
+    geometry = thesis_geometry(64)
+    truth = machined_part()
+    clean = ellipsoid_of_projections(project(*truth, geometry), geometry)
+    noisy = add_noise(project(*truth, geometry), 10.0, seed=1)
+    whole = projection_moments(noisy, geometry, shadows=False)[2]
+    assert np.linalg.eigvalsh(whole).min() < 0  # the failure
+    for seed in (1, 2):
+        noisy = add_noise(project(*truth, geometry), 10.0, seed=seed)
+        mass, _, shadowed = projection_moments(noisy, geometry, shadows=True)
+        assert np.all(np.linalg.eigvalsh(shadowed) > 0)
+        covariance = projection_moments(noisy, geometry, shadows=None)[2]  # checked
+        assert np.linalg.eigvalsh(covariance).min() > 0.01 * np.linalg.eigvalsh(covariance).max()
+        # The default (over the shadows): within a few percent of the noise-free ellipsoid.
+        radii = ellipsoid_of_projections(noisy, geometry).radii
+        np.testing.assert_allclose(radii, clean.radii, rtol=0.03)
+        eigenvalues = np.linalg.eigvalsh(shadowed)
+        np.testing.assert_allclose(np.sqrt(5 * eigenvalues / mass), clean.radii, rtol=0.03)
+
+
+# ------------------------------------------------------------------ planes as unknowns
+
+
+def test_constrained_vertices_and_their_gradient() -> None:
+    rng = np.random.default_rng(1)
+    free = rng.normal(size=(30, 3))
+    planes = np.c_[rng.normal(size=(4, 3)), rng.normal(size=4)] * 1.3  # not unit
+    unit = planes / np.linalg.norm(planes[:, :3], axis=1)[:, None]
+    pairs = np.array([(i, k) for i in range(30) for k in range(4) if rng.random() < 0.5])
+    flats = vertex_flats(free, unit, pairs)
+    assert all(len(index) for index, _ in flats)  # vertices on one, two and three planes
+    vertices, cache = constrained_vertices(free, planes, flats)
+    for index, which in flats:  # on their planes
+        residual = np.einsum("gk,gsk->gs", vertices[index], unit[which, :3]) + unit[which, 3]
+        assert np.abs(residual).max() < 1e-12
+    weights = rng.normal(size=vertices.shape)
+
+    def energy(x: np.ndarray, p: np.ndarray) -> float:
+        v, _ = constrained_vertices(x, p, flats)
+        return float(np.sum(weights * v) + 0.5 * np.sum(v**2))
+
+    grad_free, grad_planes = constrained_gradient(weights + vertices, planes, cache)
+    h = 1e-6
+    for array, grad, which in ((free, grad_free, 0), (planes, grad_planes, 1)):
+        for index in np.ndindex(array.shape):
+            step = np.zeros_like(array)
+            step[index] = h
+            if which == 0:
+                fd = (energy(free + step, planes) - energy(free - step, planes)) / (2 * h)
+            else:
+                fd = (energy(free, planes + step) - energy(free, planes - step)) / (2 * h)
+            assert grad[index] == pytest.approx(fd, rel=1e-6, abs=1e-7)
+
+
+def test_no_triangle_gets_three_vertices_on_one_line() -> None:
+    # A strip of triangles along the edge of two planes: all its vertices are near both.
+    vertices = np.array([[x, y, 0.0] for x in range(4) for y in (0.0, 0.01)])
+    triangles = np.array([[0, 1, 2], [1, 3, 2], [2, 3, 4], [3, 5, 4], [4, 5, 6], [5, 7, 6]])
+    planes = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    pairs = np.array([(i, k) for i in range(8) for k in range(2)])
+    flats = vertex_flats(vertices, planes, pairs, triangles)
+    on = {int(i): set(map(int, w)) for index, which in flats for i, w in zip(index, which)}
+    for triangle in triangles:
+        common = set.intersection(*(on.get(int(i), set()) for i in triangle))
+        assert len(common) < 2
+
+
+def test_cell_fit_recovers_the_planes_of_a_box() -> None:
+    """Noise-free data of a tilted box: its six planes, started off by a degree and a
+    pixel, are fitted back to the truth through the arrangement's cell."""
+    geometry = thesis_geometry(32)
+    pixel = geometry.views[0].pitch[0]
+    rotation = np.linalg.qr(np.random.default_rng(4).normal(size=(3, 3)))[0]
+    box, triangles = box_mesh((-0.2, -0.15, -0.1), (0.2, 0.15, 0.1))
+    vertices = 0.5 + box @ rotation.T
+    data = project(vertices, triangles, geometry)
+    truth, _ = face_planes(vertices, triangles)
+    rng = np.random.default_rng(5)
+    start = truth.copy()
+    start[:, :3] += rng.normal(0, 0.015, (6, 3))  # about a degree
+    start[:, :3] /= np.linalg.norm(start[:, :3], axis=1)[:, None]
+    start[:, 3] += rng.choice([-1, 1], 6) * pixel
+    cells = arrangement_cells(vertices, triangles, start)
+    assert len(cells[0]) == 1  # the box is one cell of its planes' arrangement
+    fitted, before, after = fit_cells(start, cells[:3], geometry, data, iterations=60)
+    assert after < 1e-3 * before
+    for plane, true in zip(fitted, truth):
+        assert np.degrees(np.arccos(min(1.0, plane[:3] @ true[:3]))) < 0.05
+        assert abs(plane[3] - true[3]) < 0.02 * pixel
+
+
+def test_match_faces_rule() -> None:
+    geometry = thesis_geometry(32)
+    pixel = geometry.views[0].pitch[0]
+    truth = machined_part()
+    planes, _ = face_planes(*truth)
+    exact = match_faces(planes, *truth, truth, pixel)
+    assert exact["matched"].all() and np.allclose(exact["area"], 1.0)
+    tilted = planes.copy()  # one face's plane tilted by 2.5 degrees: no longer a match
+    axis = np.cross(tilted[0, :3], [0.0, 0.0, 1.0])
+    axis /= np.linalg.norm(axis)
+    t = np.radians(2.5)
+    tilted[0, :3] = np.cos(t) * tilted[0, :3] + np.sin(t) * np.cross(axis, tilted[0, :3])
+    assert match_faces(tilted, *truth, truth, pixel)["matched"].sum() == 7
+    shifted = planes.copy()
+    shifted[3, 3] += 2 * pixel  # one moved by two pixels
+    assert match_faces(shifted, *truth, truth, pixel)["matched"].sum() == 7
+
+
+# ------------------------------------------------------------------ oblique rays (D.26)
+
+
+def box_chords_along_rays(lower, upper, points, direction) -> np.ndarray:
+    """Chord of the box along the rays ``points + s direction`` (slab method)."""
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lower - points) / direction
+        t2 = (upper - points) / direction
+    low = np.where(direction != 0, np.minimum(t1, t2), -np.inf)
+    high = np.where(direction != 0, np.maximum(t1, t2), np.inf)
+    inside = (direction != 0) | ((points > lower) & (points < upper))
+    chord = np.maximum(high.min(axis=1) - low.max(axis=1), 0.0)
+    return np.where(inside.all(axis=1), chord, 0.0)
+
+
+def test_oblique_view_maps_points_as_d26() -> None:
+    theta, phi, plane = 0.7, 0.6, 1.5
+    view = View.on_plane(theta, phi, plane, origin=(-0.2, 0.1), pitch=0.03, size=40)
+    points = np.random.default_rng(6).random((20, 3))
+    x, y, z = points.T
+    hat = np.c_[
+        x - (z - plane) * np.cos(theta) * np.tan(phi),
+        y - (z - plane) * np.sin(theta) * np.tan(phi),
+    ]
+    local = view.to_detector(points)[:, :2]
+    np.testing.assert_allclose(local - (view.origin - view.plane_origin), hat, atol=1e-14)
+    # and each pixel's ray crosses z = plane at its centre
+    start = view.ray_points(view.origin[0], view.origin[1])[0]
+    foot = start + (plane - start[2]) / view.direction[2] * view.direction
+    np.testing.assert_allclose(foot[:2], view.plane_origin, atol=1e-14)
+    assert view.ray_area == pytest.approx(0.03**2 * np.cos(phi))
+
+
+def test_oblique_projection_of_a_box_matches_the_slab_method() -> None:
+    lower, upper = (0.2, 0.3, 0.25), (0.7, 0.6, 0.8)
+    vertices, triangles = box_mesh(lower, upper)
+    geometry = thesis_geometry(32, plane=1.5)
+    images = project(vertices, triangles, geometry)
+    for image, view in zip(images, geometry.views):
+        nu, nv = view.size
+        i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+        plane_points = np.c_[
+            view.plane_origin[0] + i.ravel() * view.pitch[0],
+            view.plane_origin[1] + j.ravel() * view.pitch[1],
+            np.full(i.size, 1.5),
+        ]
+        expected = box_chords_along_rays(lower, upper, plane_points, view.direction)
+        np.testing.assert_allclose(image.ravel(), expected, atol=1e-12)
+
+
+def test_oblique_view_equals_the_sheared_perpendicular_view() -> None:
+    # theta = 0: u = (1, 0, -tan phi) = -u_perp / cos phi and v = -v_perp, so the plane
+    # detector of pitch (du, dv) samples the rays of the perpendicular one of pitch
+    # (du cos phi, dv), in reverse order (the digest's test 8).
+    phi, du, dv, n = 0.8, 0.031, 0.027, 40
+    shadow = np.array([0.5 + np.tan(phi), 0.5])  # of (0.5, 0.5, 0.5) on z = 1.5 (D.26)
+    origin = shadow - (n - 1) / 2 * np.array([du, dv]) + 0.004  # off-centre a little
+    oblique = View.on_plane(0.0, phi, 1.5, origin=origin, pitch=(du, dv), size=n)
+    origin = -np.array(
+        [np.cos(phi) * (oblique.origin[0] + (n - 1) * du), oblique.origin[1] + (n - 1) * dv]
+    )
+    straight = View.from_angles(0.0, phi, origin=origin, pitch=(du * np.cos(phi), dv), size=n)
+    vertices, triangles = machined_part()
+    a = project(vertices, triangles, Geometry((oblique,)))[0]
+    b = project(vertices, triangles, Geometry((straight,)))[0]
+    assert a.max() > 0.1
+    np.testing.assert_allclose(a, b[::-1, ::-1], atol=1e-12)
+
+
+def test_oblique_gradient_matches_finite_differences() -> None:
+    geometry = thesis_geometry(24, plane=1.5)
+    vertices, triangles = perturbed_sphere(1)
+    data = project(vertices * 1.05 - 0.03, triangles, geometry)
+    _, gradient, _ = data_term(vertices, triangles, geometry, data)
+    h = 1e-7
+    for i in np.random.default_rng(7).choice(len(vertices), 6, replace=False):
+        for axis in range(3):
+            step = np.zeros_like(vertices)
+            step[i, axis] = h
+            fd = (
+                data_term(vertices + step, triangles, geometry, data)[0]
+                - data_term(vertices - step, triangles, geometry, data)[0]
+            ) / (2 * h)
+            assert gradient[i, axis] == pytest.approx(fd, rel=1e-5, abs=1e-6)
+
+
+def test_oblique_voxel_matrix_and_moments() -> None:
+    geometry = thesis_geometry(24, plane=1.5)
+    matrix = system_matrix(geometry, (0.25, 0.125, 0.25), 1 / 16, (8, 12, 6))
+    vertices, triangles = box_mesh((0.25, 0.125, 0.25), (0.75, 0.875, 0.625))
+    data = project(vertices, triangles, geometry)
+    np.testing.assert_allclose(matrix @ np.ones(matrix.shape[1]), data.ravel(), atol=1e-12)
+    # The moments weigh each pixel by its beam's cross-section (du dv cos phi): the
+    # mass of every view is the volume (to the point sampling of this grid-aligned
+    # box, a few percent; without the cos phi factor 30-40 % off).
+    geometry = thesis_geometry(64, plane=1.5)
+    data = project(vertices, triangles, geometry)
+    for image, view in zip(data, geometry.views):
+        assert image.sum() * view.ray_area == pytest.approx(0.140625, rel=0.08)
+    mass, centroid, _ = projection_moments(data, geometry)
+    assert mass == pytest.approx(volume(vertices, triangles), rel=0.03)
+    np.testing.assert_allclose(centroid, vertices.mean(axis=0), atol=2e-3)
+
+
+def test_views_json_with_a_detector_plane(tmp_path: Path) -> None:
+    geometry = thesis_geometry(16, plane=1.5)
+    vertices, triangles = machined_part()
+    data = project(vertices, triangles, geometry)
+    path = write_views(tmp_path / "VIEWS.json", data, geometry)
+    assert all("plane" in view for view in json.loads(path.read_text())["views"])
+    read = read_views(path)
+    for got, want in zip(read.geometry.views, geometry.views):
+        assert got.plane == 1.5
+        np.testing.assert_allclose(got.u, want.u, atol=1e-12)
+        np.testing.assert_allclose(got.origin, want.origin, atol=1e-12)
+    np.testing.assert_allclose(project(vertices, triangles, read.geometry), data, atol=1e-12)
+    # Angles and a centre, as the thesis gives them, also read.
+    spec = {
+        "angles": "radians",
+        "pitch": 0.05,
+        "plane": 1.5,
+        "centre": [0.5, 0.5, 0.5],
+        "views": [
+            {"image": f"view{k + 1}.npy", "theta": theta, "phi": phi}
+            for k, (theta, phi) in enumerate(THESIS_ANGLES)
+        ],
+    }
+    (tmp_path / "ANGLES.json").write_text(json.dumps(spec))
+    views = read_views(tmp_path / "ANGLES.json").geometry.views
+    for view in views:  # the centre's shadow is at the image centre
+        local = view.to_detector(np.array([[0.5, 0.5, 0.5]]))[0, :2]
+        np.testing.assert_allclose((local - view.origin) / view.pitch, (7.5, 7.5), atol=1e-9)
+    spec["views"][0]["phi"] = np.pi / 2
+    (tmp_path / "FLAT.json").write_text(json.dumps(spec))
+    with pytest.raises(InputError, match="cross the detector plane"):
+        read_views(tmp_path / "FLAT.json")
+
+
+def test_cli_reads_a_detector_plane(tmp_path: Path) -> None:
+    # The thesis's acquisition end to end: oblique views onto z = 1.5 in VIEWS.json.
+    geometry = thesis_geometry(32, plane=1.5)
+    data = add_noise(project(*machined_part(), geometry), 20.0)
+    views = write_views(tmp_path / "VIEWS.json", data, geometry)
+    out, mesh, report = tmp_path / "part.step", tmp_path / "part.stl", tmp_path / "r.json"
+    run = facetize(
+        "radiographs", views, "-o", out, "--prior", "smooth", "--iterations", "10",
+        "--mesh", mesh, "--report", report, "--quiet",
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert json.loads(report.read_text())["radiographs"]["views"] == 9
+    import trimesh
+
+    solid = trimesh.load(mesh)
+    truth = machined_part()
+    assert solid.volume == pytest.approx(volume(*truth), rel=0.1)
+    centre = trimesh.Trimesh(*truth).center_mass
+    pixel = np.sqrt(3) / 32  # the perpendicular detector pixel of this geometry
+    np.testing.assert_allclose(solid.center_mass, centre, atol=0.5 * pixel)

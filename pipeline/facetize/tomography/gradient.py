@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from .geometry import Geometry
-from .projector import Hits, check_mesh, view_hits
+from .projector import Hits, check_mesh, view_hits, views_hits
 
 
 def data_term(
@@ -71,27 +71,31 @@ def evaluate(
     a, b, c = local[triangles[:, 0]], local[triangles[:, 1]], local[triangles[:, 2]]
     normals = np.cross(b - a, c - a)
     ok = not check or bool(np.all(np.any(normals != 0, axis=1)))
-    gradient = np.zeros_like(vertices)
-    projections = np.zeros(geometry.shape)
-    for index, view in enumerate(geometry.views):
-        hits = view_hits(local, triangles, view, shift)
-        if check and ok:
-            ok = rays_admissible(hits)
-        size = view.size[0] * view.size[1]
-        image = np.bincount(hits.pixel, hits.sign * hits.depth, minlength=size)
-        projections[index] = image.reshape(view.size)
-        residual = image - np.asarray(data[index], dtype=np.float64).reshape(-1)
-        n = normals[hits.triangle]
-        scale = 2.0 * residual[hits.pixel] / np.abs(n @ view.direction)
-        weights = hits.weights * scale[:, None]  # (h, 3)
-        corners = triangles[hits.triangle].reshape(-1)
-        contributions = (weights[:, :, None] * n[:, None, :]).reshape(-1, 3)
-        for axis in range(3):
-            gradient[:, axis] += np.bincount(
-                corners, contributions[:, axis], minlength=len(vertices)
-            )
-    residual = projections - data
-    return float(np.sum(residual**2)), gradient, projections, ok
+    hits = views_hits(local, triangles, geometry.views, shift)  # all views in one pass
+    if check and ok:
+        ok = rays_admissible(hits)
+    size = geometry.shape[1] * geometry.shape[2]
+    flat = np.bincount(hits.pixel, hits.sign * hits.depth, minlength=len(geometry) * size)
+    projections = flat.reshape(geometry.shape)
+    residual = flat - np.asarray(data, dtype=np.float64).reshape(-1)
+    directions = np.stack([view.direction for view in geometry.views])
+    n = normals[hits.triangle]
+    slope = np.abs(np.einsum("ij,ij->i", n, directions[hits.pixel // size]))
+    scale = 2.0 * residual[hits.pixel] / slope
+    # The normal is per triangle: sum the hits' barycentric weights per triangle and
+    # corner first, then scatter the (triangle, corner) sums times the normal.
+    count = len(triangles)
+    corner_sums = np.stack(
+        [
+            np.bincount(hits.triangle, hits.weights[:, k] * scale, minlength=count)
+            for k in range(3)
+        ],
+        axis=1,
+    )
+    contributions = corner_sums[:, :, None] * normals[:, None, :]  # (m, 3, 3)
+    index = (3 * triangles[:, :, None] + np.arange(3)).reshape(-1)
+    gradient = np.bincount(index, contributions.reshape(-1), minlength=3 * len(vertices))
+    return float(np.sum(residual**2)), gradient.reshape(-1, 3), projections, ok
 
 
 def rays_admissible(hits: Hits) -> bool:
@@ -100,18 +104,35 @@ def rays_admissible(hits: Hits) -> bool:
     Sorted by depth, the winding number must stay 0 or 1 and end at 0: a
     self-intersection, a fold or a flipped triangle that a ray meets breaks this.
     """
+    return len(bad_rays(hits)) == 0
+
+
+def bad_rays(hits: Hits) -> np.ndarray:
+    """Return the pixels (as in ``hits.pixel``) whose rays break `rays_admissible`'s rule.
+
+    Most rays cross a near-convex mesh twice; those are checked without sorting (one
+    entry and one exit, the exit not in front of the entry: a non-negative chord), and
+    only the rays with more crossings are sorted by depth.
+    """
     if len(hits.pixel) == 0:
-        return True
-    order = np.lexsort((hits.depth, hits.pixel))
-    pixel, step = hits.pixel[order], -hits.sign[order]  # entry +1, exit -1
-    winding = np.cumsum(step)
-    starts = np.flatnonzero(np.r_[True, pixel[1:] != pixel[:-1]])
-    base = np.repeat(winding[starts] - step[starts], np.diff(np.r_[starts, len(pixel)]))
-    local = winding - base
-    if np.any((local < -0.5) | (local > 1.5)):
-        return False
-    ends = np.r_[starts[1:] - 1, len(pixel) - 1]
-    return not np.any(np.abs(local[ends]) > 0.5)
+        return np.zeros(0, dtype=np.int64)
+    size = int(hits.pixel.max()) + 1
+    count = np.bincount(hits.pixel, minlength=size)
+    balance = np.bincount(hits.pixel, hits.sign, minlength=size)
+    chord = np.bincount(hits.pixel, hits.sign * hits.depth, minlength=size)
+    bad = (count % 2 == 1) | (balance != 0) | ((count == 2) & (chord < 0))
+    many = count[hits.pixel] > 2
+    if np.any(many):
+        pixel, depth = hits.pixel[many], hits.depth[many]
+        order = np.argsort(depth, kind="stable")
+        order = order[np.argsort(pixel[order], kind="stable")]  # by pixel, then depth
+        pixel, step = pixel[order], -hits.sign[many][order]  # entry +1, exit -1
+        winding = np.cumsum(step)
+        starts = np.flatnonzero(np.r_[True, pixel[1:] != pixel[:-1]])
+        base = np.repeat(winding[starts] - step[starts], np.diff(np.r_[starts, len(pixel)]))
+        local = winding - base
+        bad[pixel[(local < -0.5) | (local > 1.5)]] = True
+    return np.flatnonzero(bad)
 
 
 def projection_jacobian_column(

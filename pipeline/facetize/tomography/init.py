@@ -48,7 +48,7 @@ class Ellipsoid:
 
 
 def projection_moments(
-    data: np.ndarray, geometry: Geometry
+    data: np.ndarray, geometry: Geometry, *, shadows: bool | None = True
 ) -> tuple[float, np.ndarray, np.ndarray]:
     """Return the object's volume, centroid and central covariance from its projections.
 
@@ -58,11 +58,20 @@ def projection_moments(
         The measured projections, one image per view.
     geometry : Geometry
         The views.
+    shadows : bool or None, default True
+        Sum over each image's shadow only (`shadow`) instead of the whole detector.
+        Outside the shadow the pixels hold noise alone, which the second moments weigh
+        by the squared distance: at 10 dB it made the covariance indefinite on some
+        draws, and the L-prism's radii 15 % off on others (3 % over the shadows), which
+        cost the planar prior faces on 4 of 10 draws. None: the whole detector unless
+        its covariance is not clearly positive definite (an eigenvalue under 1 % of the
+        largest).
 
     Returns
     -------
     volume : float
-        Mean over the views of ``sum p du dv``.
+        Mean over the views of ``sum p * ray_area`` (``du dv`` for a detector
+        perpendicular to the rays).
     centroid : (3,) float64
         Least-squares solution of ``(G . u_k, G . v_k) = first moments / volume``.
     covariance : (3, 3) float64
@@ -70,10 +79,18 @@ def projection_moments(
         ``P_k^T C P_k`` (``P_k = [u_k v_k]``).
     """
     data = np.asarray(data, dtype=np.float64)
+    if shadows is None:
+        moments = projection_moments(data, geometry, shadows=False)
+        eigenvalues = np.linalg.eigvalsh(moments[2])
+        if eigenvalues.min() > 0.01 * eigenvalues.max():
+            return moments
+        shadows = True
+    if shadows:
+        data = np.stack([image * shadow(image) for image in data])
     masses, rows, values = [], [], []
     for image, view in zip(data, geometry.views):
         centres = view.pixel_centres()
-        mass = float(image.sum() * view.pitch[0] * view.pitch[1])
+        mass = float(image.sum() * view.ray_area)  # du dv, or du dv cos(phi) oblique
         if mass <= 0:
             raise InputError("a projection has no positive mass: nothing to reconstruct")
         masses.append(mass)
@@ -86,7 +103,7 @@ def projection_moments(
     system, targets = [], []
     for image, view in zip(data, geometry.views):
         centres = view.pixel_centres() - np.array([centroid @ view.u, centroid @ view.v])
-        area = view.pitch[0] * view.pitch[1]
+        area = view.ray_area
         second = np.einsum("ija,ijb,ij->ab", centres, centres, image) * area
         frame = (view.u, view.v)
         for p, q in ((0, 0), (1, 1), (0, 1)):
@@ -100,11 +117,29 @@ def projection_moments(
     return volume, centroid, covariance
 
 
+def shadow(image: np.ndarray, *, level: float = 0.2, margin: int = 3) -> np.ndarray:
+    """Return a boolean mask holding the object's shadow in a noisy projection.
+
+    The image smoothed over 5 x 5 pixels, thresholded at `level` times its maximum,
+    then dilated by `margin` pixels (so the mask holds the whole shadow: the pixels it
+    drops hold noise of zero mean only, and dropping them does not bias the moments).
+    """
+    from scipy.ndimage import binary_dilation, uniform_filter
+
+    smooth = uniform_filter(np.asarray(image, dtype=np.float64), size=5, mode="constant")
+    peak = float(smooth.max())
+    if not peak > 0:
+        return np.ones(np.shape(image), dtype=bool)
+    return binary_dilation(smooth > level * peak, iterations=margin)
+
+
 def ellipsoid_of_projections(data: np.ndarray, geometry: Geometry) -> Ellipsoid:
     """Return the ellipsoid with the object's moments of orders 0-2 (see the module)."""
     volume, centroid, covariance = projection_moments(data, geometry)
     eigenvalues, vectors = np.linalg.eigh(covariance)
-    radii = np.sqrt(5.0 * np.maximum(eigenvalues, 1e-12 * eigenvalues.max()) / volume)
+    # A noisy estimate can still be nearly flat: keep every axis at least a quarter of
+    # the longest (the harmonic fit corrects the shape; a flat start it cannot).
+    radii = np.sqrt(5.0 * np.maximum(eigenvalues, 0.0625 * eigenvalues.max()) / volume)
     if np.linalg.det(vectors) < 0:
         vectors[:, 0] = -vectors[:, 0]
     return Ellipsoid(centroid, vectors, radii)
@@ -138,7 +173,7 @@ def harmonic_surface(
     subdivisions: int = 2,
     rho_min: float = 0.1,
     ellipsoid: Ellipsoid | None = None,
-    iterations: int = 60,
+    iterations: int = 25,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit a star-shaped spherical-harmonic surface to the projections.
 
@@ -158,7 +193,8 @@ def harmonic_surface(
     ellipsoid : Ellipsoid, optional
         The frame; by default `ellipsoid_of_projections`.
     iterations : int
-        L-BFGS-B iterations.
+        L-BFGS-B iterations (25: the fit has converged to 1e-4 by then on the thesis's
+        setting; it is only the start of the MAP).
 
     Returns
     -------
@@ -190,10 +226,19 @@ def harmonic_surface(
     start = np.zeros(basis.shape[1])
     start[0] = 1.0
     if degree > 0:
+        # L-BFGS-B's first trial moves the coefficients by a unit length, which is the
+        # whole radius: in units of `unit` it is a few percent instead (a wild first
+        # trial made the line search fail outright on some noise draws).
+        unit = 0.02
+
+        def scaled(z: np.ndarray) -> tuple[float, np.ndarray]:
+            k, grad = objective(z * unit)
+            return k, grad * unit
+
         result = minimize(
-            objective, start, jac=True, method="L-BFGS-B", options={"maxiter": iterations}
+            scaled, start / unit, jac=True, method="L-BFGS-B", options={"maxiter": iterations}
         )
-        coefficients = result.x
+        coefficients = result.x * unit
     else:
         coefficients = start
     return vertices_of(coefficients), triangles, coefficients

@@ -21,6 +21,13 @@ a one-page TIFF, indexed ``[i, j]`` along ``u`` and ``v``), a direction (``theta
 ``centre``. Every image must have the same shape, finite values and a positive sum.
 The values are line integrals ``-log(I / I0)``; ``attenuation`` turns them into chord
 lengths.
+
+The thesis's own acquisition (its Annex D.6): ``"plane": Z`` (at the top, or per view)
+puts the detector in the plane ``z = Z`` with oblique rays (`View.on_plane`); pixel
+``[i, j]`` is then the ray through the plane point ``origin + (i du, j dv)``, so
+``origin`` is in the plane's ``(x, y)`` coordinates, and ``centre`` centres the image on
+that point's shadow along the rays (D.26). The direction must cross the plane
+(``phi`` under 90 degrees).
 """
 
 from __future__ import annotations
@@ -170,6 +177,10 @@ def _read_spec(spec: Any, path: Path) -> Radiographs:
         pitch = _vector(pitch, 2, f"{where}: 'pitch'")
         if np.any(pitch <= 0):
             raise InputError(f"{where}: 'pitch' must be positive, got {pitch.tolist()}")
+        plane = item.get("plane", spec.get("plane"))
+        if plane is not None:
+            frames.append(_plane_view(item, spec, where, factor, pitch, image.shape, plane))
+            continue
         if "direction" in item:
             view = View.from_direction(
                 _vector(item["direction"], 3, f"{where}: 'direction'"),
@@ -199,25 +210,68 @@ def _read_spec(spec: Any, path: Path) -> Radiographs:
     return Radiographs(data, Geometry(tuple(frames)), tuple(paths))
 
 
+def _plane_view(
+    item: dict,
+    spec: dict,
+    where: str,
+    factor: float,
+    pitch: np.ndarray,
+    shape: tuple[int, ...],
+    plane: Any,
+) -> View:
+    """Return the oblique view of one ``VIEWS.json`` entry onto the plane ``z = plane``."""
+    plane = _number(plane, f"{where}: 'plane'")
+    if "direction" in item:
+        w = _vector(item["direction"], 3, f"{where}: 'direction'")
+        norm = float(np.linalg.norm(w))
+        if norm == 0:
+            raise InputError(f"{where}: 'direction' must be non-zero")
+        w = w / norm
+        theta = float(np.arctan2(w[1], w[0])) if np.hypot(w[0], w[1]) > 0 else 0.0
+        phi = float(np.arccos(np.clip(w[2], -1.0, 1.0)))
+    elif "theta" in item and "phi" in item:
+        theta = _number(item["theta"], f"{where}: 'theta'") * factor
+        phi = _number(item["phi"], f"{where}: 'phi'") * factor
+    else:
+        raise InputError(f"{where}: give 'theta' and 'phi', or a 'direction'")
+    if not np.cos(phi) > 1e-6:
+        raise InputError(f"{where}: the rays must cross the detector plane (phi < 90 degrees)")
+    if "origin" in item:
+        origin = _vector(item["origin"], 2, f"{where}: 'origin'")
+    else:
+        centre = item.get("centre", spec.get("centre"))
+        if centre is None:
+            raise InputError(f"{where}: no 'origin' or 'centre' for the detector")
+        c = _vector(centre, 3, f"{where}: 'centre'")
+        slope = np.tan(phi) * np.array([np.cos(theta), np.sin(theta)])
+        shadow = c[:2] - (c[2] - plane) * slope  # (D.26)
+        origin = shadow - (np.asarray(shape[:2]) - 1) / 2.0 * pitch
+    return View.on_plane(theta, phi, plane, origin=origin, pitch=pitch, size=shape)
+
+
 def write_views(
     path: str | Path, data: np.ndarray, geometry: Geometry, *, stem: str = "view"
 ) -> Path:
     """Write projections as ``.npy`` images beside a ``VIEWS.json`` that `read_views` reads.
 
-    Returns the JSON's path. Each view is written with its ``direction`` and ``origin``.
+    Returns the JSON's path. Each view is written with its ``direction`` and ``origin``
+    (and, for a view onto a detector plane, its ``plane`` and the origin in the plane's
+    coordinates).
     """
     path = Path(path)
     views = []
     for number, (image, view) in enumerate(zip(np.asarray(data), geometry.views), start=1):
         name = f"{stem}{number}.npy"
         np.save(path.parent / name, np.asarray(image, dtype=np.float64))
-        views.append(
-            {
-                "image": name,
-                "direction": view.direction.tolist(),
-                "origin": view.origin.tolist(),
-                "pitch": view.pitch.tolist(),
-            }
-        )
+        entry = {
+            "image": name,
+            "direction": view.direction.tolist(),
+            "origin": view.origin.tolist(),
+            "pitch": view.pitch.tolist(),
+        }
+        if view.plane is not None:
+            entry["plane"] = view.plane
+            entry["origin"] = view.plane_origin.tolist()
+        views.append(entry)
     path.write_text(json.dumps({"views": views}, indent=2))
     return path

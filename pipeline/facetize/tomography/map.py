@@ -9,6 +9,7 @@ line search of the thesis's Prop. 6 (``method="gradient"``) or by L-BFGS
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -20,7 +21,7 @@ from .geometry import Geometry
 from .gradient import evaluate, rays_admissible
 from .init import ellipsoid_of_projections, harmonic_surface
 from .prior import smooth_prior
-from .projector import check_mesh, view_hits
+from .projector import check_mesh, views_hits
 
 Energy = Callable[[np.ndarray], tuple[float, np.ndarray, bool]]
 Term = Callable[[np.ndarray], tuple[float, np.ndarray]]
@@ -38,7 +39,7 @@ def admissible(vertices: np.ndarray, triangles: np.ndarray, geometry: Geometry) 
     a, b, c = (vertices[triangles[:, k]] for k in range(3))
     if np.any(np.all(np.cross(b - a, c - a) == 0, axis=1)):
         return False
-    return all(rays_admissible(view_hits(vertices, triangles, view)) for view in geometry.views)
+    return rays_admissible(views_hits(vertices, triangles, geometry.views))
 
 
 @dataclass
@@ -156,28 +157,43 @@ def descend(
         pitch = float(np.min([view.pitch.min() for view in geometry.views]))
         reach = 4.0 * pitch if step is None else 8.0 * step
 
-        def objective(flat: np.ndarray) -> tuple[float, np.ndarray]:
-            v = flat.reshape(shape)
+        # L-BFGS-B's first trial moves the variables by a unit length: in units of
+        # half a pixel (`step`) that trial is a sensible one instead of a wild one
+        # that the line search would have to back off from (later steps are scale-free).
+        unit = 0.5 * pitch if step is None else float(step)
+
+        def objective(scaled: np.ndarray) -> tuple[float, np.ndarray]:
+            v = (scaled * unit).reshape(shape)
             if np.max(np.abs(v - best["x"])) > reach:  # a wild trial: refuse it cheaply
-                return 10.0 * abs(j0) + 1.0, np.zeros_like(flat)
+                return 10.0 * abs(j0) + 1.0, np.zeros_like(scaled)
             j, g, ok = energy(v)
             if not ok:
-                return 10.0 * abs(j0) + 1.0, np.zeros_like(flat)
+                return 10.0 * abs(j0) + 1.0, np.zeros_like(scaled)
             if j < best["j"]:
                 best["x"], best["j"] = v.copy(), j
-            return j, g.reshape(-1)
+            return j, g.reshape(-1) * unit
 
         def record(_: np.ndarray) -> None:
             history.append(best["j"])
 
-        minimize(
-            objective,
-            vertices.reshape(-1),
-            jac=True,
-            method="L-BFGS-B",
-            callback=record,
-            options={"maxiter": iterations, "maxcor": 20},
-        )
+        # A refused trial (inadmissible, or too far) can end L-BFGS-B early (a failed
+        # line search, or no decrease): restart it from the best point with a fresh
+        # memory while iterations remain and the last run made progress.
+        left = iterations
+        for _ in range(4):
+            before = best["j"]
+            result = minimize(
+                objective,
+                best["x"].reshape(-1) / unit,
+                jac=True,
+                method="L-BFGS-B",
+                callback=record,
+                # maxfun: a line search stuck against refused trials is cut short.
+                options={"maxiter": left, "maxcor": 20, "maxfun": 2 * left + 10},
+            )
+            left -= max(int(result.nit), 1)
+            if left <= 0 or not best["j"] < before - 1e-9 * abs(before):
+                break
         return best["x"], history
     pitch = float(np.min([view.pitch.min() for view in geometry.views]))
     displacement = step if step is not None else 0.5 * pitch
@@ -231,6 +247,23 @@ def _cubic_minimum(
     return float((-b + np.sqrt(disc)) / (3 * a))
 
 
+def single_threaded_blas() -> contextlib.AbstractContextManager:
+    """Return a context in which BLAS runs on one thread (threadpoolctl).
+
+    Every matrix here is tiny (L-BFGS-B's ``m x n`` updates, 3 x 3 frames): OpenBLAS's
+    thread pool only adds hand-offs, and on a busy 2-core machine each hand-off waits
+    for a core. Profiled on the planar prior: 3.2 ms per L-BFGS-B step with threads,
+    0.05 ms without; the reconstruction's wall time drops by about 2.5x under load.
+    """
+    # threadpoolctl only limits the libraries already loaded: load scipy's own OpenBLAS
+    # (L-BFGS-B's) first, or a fresh process (the CLI) keeps its threads.
+    import scipy.linalg  # noqa: F401
+    import scipy.optimize  # noqa: F401
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def reconstruct(
     data: np.ndarray,
     geometry: Geometry,
@@ -263,7 +296,9 @@ def reconstruct(
     method : {"lbfgs", "gradient"}
         See `descend`.
     planar_options : dict, optional
-        Keyword arguments of `planar.planar_refine`.
+        Keyword arguments of `planar.planar_refine`, and ``smooth_iterations``: the
+        iterations of the smooth MAP that starts the planar prior (default half of
+        `iterations`).
 
     Returns
     -------
@@ -271,6 +306,23 @@ def reconstruct(
     """
     if prior not in ("smooth", "planar"):
         raise InputError(f"unknown prior {prior!r}; expected smooth or planar")
+    with single_threaded_blas():
+        return _reconstruct(
+            data, geometry, prior, lam, iterations, degree, subdivisions, method, planar_options
+        )
+
+
+def _reconstruct(
+    data: np.ndarray,
+    geometry: Geometry,
+    prior: str,
+    lam: float | None,
+    iterations: int,
+    degree: int,
+    subdivisions: int,
+    method: str,
+    planar_options: dict | None,
+) -> Reconstruction:
     start = time.perf_counter()
     data = np.asarray(data, dtype=np.float64)
     if data.shape != geometry.shape:
@@ -283,15 +335,18 @@ def reconstruct(
         data, geometry, degree=degree, subdivisions=subdivisions, ellipsoid=frame
     )
     initial = vertices.copy()
+    options = {"iterations": iterations, "method": method, **(planar_options or {})}
+    first = iterations
+    if prior == "planar":  # the smooth MAP only has to show the faces to the segmentation
+        first = int(options.pop("smooth_iterations", max(1, iterations // 2)))
     energy = map_energy(triangles, geometry, data, weight)
     vertices, history = descend(
-        vertices, triangles, geometry, energy, iterations=iterations, method=method
+        vertices, triangles, geometry, energy, iterations=first, method=method
     )
     planes = np.zeros((0, 4))
     if prior == "planar":
         from .planar import planar_refine
 
-        options = {"iterations": iterations, "method": method, **(planar_options or {})}
         vertices, planes, more = planar_refine(
             vertices, triangles, geometry, data, lam=weight, **options
         )

@@ -195,7 +195,8 @@ def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """Return the (n, 3) area-weighted outward vertex normals (not normalised)."""
     a, b, c = vertices[triangles[:, 0]], vertices[triangles[:, 1]], vertices[triangles[:, 2]]
     n = np.cross(b - a, c - a)
-    normals = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(normals, triangles[:, k], n)
+    index = triangles.reshape(-1)
+    normals = np.empty_like(vertices)
+    for axis in range(3):  # bincount: several times faster than np.add.at
+        normals[:, axis] = np.bincount(index, np.repeat(n[:, axis], 3), minlength=len(vertices))
     return normals

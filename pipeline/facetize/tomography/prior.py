@@ -23,26 +23,38 @@ from .mesh import vertex_normals
 def _solid_angle_terms(
     a: np.ndarray, b: np.ndarray, c: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return ``Omega(a, b, c)`` and its gradients in `b` and `c` (rows of vectors)."""
-    la = np.linalg.norm(a, axis=1)
-    lb = np.linalg.norm(b, axis=1)
-    lc = np.linalg.norm(c, axis=1)
-    ab = np.einsum("ij,ij->i", a, b)
-    ac = np.einsum("ij,ij->i", a, c)
-    bc = np.einsum("ij,ij->i", b, c)
-    det = np.einsum("ij,ij->i", a, np.cross(b, c))
+    """Return ``Omega(a, b, c)`` and its gradients in `b` and `c`.
+
+    The vectors are columns of (3, N) arrays (component-major: reductions over the
+    three components are then plain vector additions, much cheaper than ``axis=1``
+    reductions of (N, 3) arrays); the gradients are (3, N) too.
+    """
+    la = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    lb = np.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    lc = np.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    ab = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    ac = a[0] * c[0] + a[1] * c[1] + a[2] * c[2]
+    bc = b[0] * c[0] + b[1] * c[1] + b[2] * c[2]
+    d_det_c = _cross(a, b)  # d det / d c
+    det = d_det_c[0] * c[0] + d_det_c[1] * c[1] + d_det_c[2] * c[2]
     den = la * lb * lc + ab * lc + ac * lb + bc * la
     omega = 2.0 * np.arctan2(det, den)
     scale = 2.0 / np.maximum(det**2 + den**2, 1e-300)
-    ub = b / np.maximum(lb, 1e-300)[:, None]
-    uc = c / np.maximum(lc, 1e-300)[:, None]
-    d_det_b = np.cross(c, a)
-    d_det_c = np.cross(a, b)
-    d_den_b = (la * lc + ac)[:, None] * ub + lc[:, None] * a + la[:, None] * c
-    d_den_c = (la * lb + ab)[:, None] * uc + lb[:, None] * a + la[:, None] * b
-    grad_b = scale[:, None] * (den[:, None] * d_det_b - det[:, None] * d_den_b)
-    grad_c = scale[:, None] * (den[:, None] * d_det_c - det[:, None] * d_den_c)
+    ub = b / np.maximum(lb, 1e-300)
+    uc = c / np.maximum(lc, 1e-300)
+    d_det_b = _cross(c, a)
+    d_den_b = (la * lc + ac) * ub + lc * a + la * c
+    d_den_c = (la * lb + ab) * uc + lb * a + la * b
+    grad_b = scale * (den * d_det_b - det * d_den_b)
+    grad_c = scale * (den * d_det_c - det * d_den_c)
     return omega, grad_b, grad_c
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products of the columns of two (3, N) arrays."""
+    return np.stack(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 def solid_angles(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -56,21 +68,18 @@ def solid_angles(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
 
 def _angles(
     vertices: np.ndarray, triangles: np.ndarray
-) -> tuple[np.ndarray, list[tuple[np.ndarray, ...]]]:
+) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
     tau = vertex_normals(vertices, triangles)
     tau /= np.maximum(np.linalg.norm(tau, axis=1), 1e-300)[:, None]
-    angles = np.zeros(len(vertices))
-    parts = []
-    for k in range(3):
-        i = triangles[:, k]
-        b = triangles[:, (k + 1) % 3]
-        c = triangles[:, (k + 2) % 3]
-        omega, gb, gc = _solid_angle_terms(
-            tau[i], vertices[b] - vertices[i], vertices[c] - vertices[i]
-        )
-        angles += np.bincount(i, omega, minlength=len(vertices))
-        parts.append((i, b, c, gb, gc))
-    return angles, parts
+    # The three corners of every triangle at once: fan triangle (i, b, c).
+    i = triangles.T.reshape(-1)
+    b = np.roll(triangles, -1, axis=1).T.reshape(-1)
+    c = np.roll(triangles, -2, axis=1).T.reshape(-1)
+    columns = vertices.T
+    at = columns[:, i]
+    omega, gb, gc = _solid_angle_terms(tau.T[:, i], columns[:, b] - at, columns[:, c] - at)
+    angles = np.bincount(i, omega, minlength=len(vertices))
+    return angles, (i, b, c, gb, gc)
 
 
 def smooth_prior(vertices: np.ndarray, triangles: np.ndarray) -> tuple[float, np.ndarray]:
@@ -83,15 +92,15 @@ def smooth_prior(vertices: np.ndarray, triangles: np.ndarray) -> tuple[float, np
     triangles : (m, 3) int64
         A closed mesh.
     """
-    angles, parts = _angles(vertices, triangles)
+    angles, (i, b, c, gb, gc) = _angles(vertices, triangles)
     kappa = 1.0 + np.cos(angles / 2.0)
     weight = -kappa * np.sin(angles / 2.0)  # dR/dA_i = 2 kappa * (-sin(A/2) / 2)
-    gradient = np.zeros_like(vertices)
-    for i, b, c, gb, gc in parts:
-        w = weight[i][:, None]
-        for axis in range(3):
-            n = len(vertices)
-            gradient[:, axis] += np.bincount(b, w[:, 0] * gb[:, axis], minlength=n)
-            gradient[:, axis] += np.bincount(c, w[:, 0] * gc[:, axis], minlength=n)
-            gradient[:, axis] -= np.bincount(i, w[:, 0] * (gb[:, axis] + gc[:, axis]), minlength=n)
+    w = weight[i]
+    n = len(vertices)
+    index = np.concatenate([b, c, i])
+    gradient = np.empty((n, 3))
+    for axis in range(3):
+        wb, wc = w * gb[axis], w * gc[axis]
+        values = np.concatenate([wb, wc, -(wb + wc)])
+        gradient[:, axis] = np.bincount(index, values, minlength=n)
     return float(np.sum(kappa**2)), gradient

@@ -18,6 +18,7 @@ number of times, as in the voxeliser's rule (``core/src/voxel.rs``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +39,8 @@ class Hits:
     triangle : (h,) int64
         The triangle crossed.
     pixel : (h,) int64
-        Flat pixel index ``i * nv + j``.
+        Flat pixel index ``i * nv + j`` (`views_hits`: ``k * nu * nv + i * nv + j``
+        for view ``k``).
     sign : (h,) float64
         +1 where the ray leaves the solid (``n . w > 0``), -1 where it enters.
     depth : (h,) float64
@@ -95,32 +97,71 @@ def view_hits(
     -------
     Hits
     """
+    return views_hits(vertices, triangles, (view,), shift)
+
+
+def views_hits(
+    vertices: np.ndarray,
+    triangles: np.ndarray,
+    views: Sequence[View],
+    shift: np.ndarray | None = None,
+) -> Hits:
+    """Return the crossings of every view's pixel rays with the mesh, in one pass.
+
+    The same crossings as `view_hits` view by view, with ``pixel`` indexing the
+    stacked images: ``k * nu * nv + i * nv + j`` for pixel ``[i, j]`` of view ``k``.
+    All the views are rasterised together so that the numpy overhead is paid once
+    (a view of a few hundred triangles has only a few hundred crossings).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+        Vertex positions.
+    triangles : (m, 3) int64
+        Outward oriented (counter-clockwise seen from outside).
+    views : sequence of View
+        Views of one detector size.
+    shift : (3,) float64, optional
+        See `view_hits`.
+
+    Returns
+    -------
+    Hits
+    """
     vertices, triangles = check_mesh(vertices, triangles)
-    local = view.to_detector(vertices)
-    origin = view.origin
+    nu, nv = views[0].size
+    if any(v.size != (nu, nv) for v in views):
+        raise InputError("every view must have the same detector size")
+    frames = np.stack([np.stack([v.u, v.v, v.direction]) for v in views])  # (k, 3, 3)
+    origin = np.stack([v.origin for v in views])
+    pitch = np.stack([v.pitch for v in views])
     if shift is not None:
-        origin = origin - np.array([shift @ view.u, shift @ view.v])
-    x = (local[:, 0] - origin[0]) / view.pitch[0]  # pixel units: centres at integers
-    y = (local[:, 1] - origin[1]) / view.pitch[1]
-    depth = local[:, 2]
-    nu, nv = view.size
-    tx, ty = x[triangles], y[triangles]
-    i0 = np.clip(np.ceil(tx.min(axis=1)), 0, nu).astype(np.int64)
-    i1 = np.clip(np.floor(tx.max(axis=1)), -1, nu - 1).astype(np.int64)
-    j0 = np.clip(np.ceil(ty.min(axis=1)), 0, nv).astype(np.int64)
-    j1 = np.clip(np.floor(ty.max(axis=1)), -1, nv - 1).astype(np.int64)
-    ni = np.maximum(i1 - i0 + 1, 0)
-    nj = np.maximum(j1 - j0 + 1, 0)
+        origin = origin - frames[:, :2] @ np.asarray(shift, dtype=np.float64)
+    local = frames.reshape(-1, 3) @ vertices.T  # (3 k, n): rows u, v, w of each view
+    x = ((local[0::3] - origin[:, :1]) / pitch[:, :1]).reshape(-1)  # pixel units
+    y = ((local[1::3] - origin[:, 1:]) / pitch[:, 1:]).reshape(-1)
+    z = local[2::3].reshape(-1)
+    count, n = len(triangles), len(vertices)
+    # Pairs q = view * m + triangle; per-pair columns are 1-D arrays (structure of
+    # arrays): row gathers and axis-1 reductions of (h, 3) arrays cost ten times more.
+    corners = (np.arange(len(views))[:, None, None] * n + triangles[None]).reshape(-1, 3).T
+    tx, ty = x[corners], y[corners]  # (3, k m)
+    i0 = np.clip(np.ceil(np.minimum(np.minimum(tx[0], tx[1]), tx[2])), 0, nu).astype(np.int64)
+    i1 = np.clip(np.floor(np.maximum(np.maximum(tx[0], tx[1]), tx[2])), -1, nu - 1)
+    j0 = np.clip(np.ceil(np.minimum(np.minimum(ty[0], ty[1]), ty[2])), 0, nv).astype(np.int64)
+    j1 = np.clip(np.floor(np.maximum(np.maximum(ty[0], ty[1]), ty[2])), -1, nv - 1)
+    ni = np.maximum(i1.astype(np.int64) - i0 + 1, 0)
+    nj = np.maximum(j1.astype(np.int64) - j0 + 1, 0)
     counts = ni * nj
     # Canonical edges: (k, k+1) from the lower vertex index to the higher.
-    a = triangles
-    b = np.roll(triangles, -1, axis=1)
+    a = corners
+    b = np.roll(corners, -1, axis=0)
     flip = a > b
     start = np.where(flip, b, a)
     end = np.where(flip, a, b)
     orient = np.where(flip, -1.0, 1.0)
-    edx, edy = x[end] - x[start], y[end] - y[start]
     sx, sy = x[start], y[start]
+    edges = (sx, sy, x[end] - sx, y[end] - sy, orient)
     parts: list[tuple[np.ndarray, ...]] = []
     order = np.flatnonzero(counts)
     bounds = np.cumsum(counts[order])
@@ -128,10 +169,8 @@ def view_hits(
     while first < len(order):
         last = int(np.searchsorted(bounds, (bounds[first - 1] if first else 0) + CHUNK))
         last = max(last, first + 1)
-        tri = order[first:last]
-        parts.append(
-            _chunk_hits(tri, counts, i0, j0, nj, sx, sy, edx, edy, orient, triangles, depth, nv)
-        )
+        pairs = order[first:last]
+        parts.append(_chunk_hits(pairs, counts, i0, j0, nj, edges, z[corners], count, nu, nv))
         first = last
     if not parts:
         empty = np.zeros(0)
@@ -140,46 +179,46 @@ def view_hits(
 
 
 def _chunk_hits(
-    tri: np.ndarray,
+    pairs: np.ndarray,
     counts: np.ndarray,
     i0: np.ndarray,
     j0: np.ndarray,
     nj: np.ndarray,
-    sx: np.ndarray,
-    sy: np.ndarray,
-    edx: np.ndarray,
-    edy: np.ndarray,
-    orient: np.ndarray,
-    triangles: np.ndarray,
+    edges: tuple[np.ndarray, ...],
     depth: np.ndarray,
+    count: int,
+    nu: int,
     nv: int,
 ) -> tuple[np.ndarray, ...]:
-    c = counts[tri]
-    t = np.repeat(tri, c)
+    sx, sy, edx, edy, orient = edges  # each (3, pairs)
+    c = counts[pairs]
+    q = np.repeat(pairs, c)
     offsets = np.repeat(np.cumsum(c) - c, c)
-    k = np.arange(len(t)) - offsets
-    pi = i0[t] + k // nj[t]
-    pj = j0[t] + k % nj[t]
-    px = pi.astype(np.float64)[:, None]
-    py = pj.astype(np.float64)[:, None]
-    dx, dy = edx[t], edy[t]
-    e = dx * (py - sy[t]) - dy * (px - sx[t])  # canonical edge functions (h, 3)
-    s = np.sign(e)
-    if not np.all(s):
-        s = _edge_sign(e, dx, dy)
-    o = orient[t]
-    side = (s * o).sum(axis=1)
-    keep = np.abs(side) == 3
-    e = e[keep] * o[keep]
-    t, pi, pj = t[keep], pi[keep], pj[keep]
-    sign = np.sign(side[keep])
-    # Edge k runs from vertex k to k+1: its function is the weight of vertex k+2.
-    total = e.sum(axis=1)
+    k = np.arange(len(q)) - offsets
+    width = nj[q]
+    pi = i0[q] + k // width
+    pj = j0[q] + k % width
+    px, py = pi.astype(np.float64), pj.astype(np.float64)
+    # Canonical edge functions, then oriented for this triangle.
+    e = [edx[r][q] * (py - sy[r][q]) - edy[r][q] * (px - sx[r][q]) for r in range(3)]
+    f = [e[r] * orient[r][q] for r in range(3)]
+    if all(np.all(values != 0) for values in e):
+        keep = ((f[0] > 0) & (f[1] > 0) & (f[2] > 0)) | ((f[0] < 0) & (f[1] < 0) & (f[2] < 0))
+    else:
+        s = [_edge_sign(e[r], edx[r][q], edy[r][q]) * orient[r][q] for r in range(3)]
+        keep = np.abs(s[0] + s[1] + s[2]) == 3
+    f = [values[keep] for values in f]
+    q, pi, pj = q[keep], pi[keep], pj[keep]
+    total = f[0] + f[1] + f[2]
+    sign = np.sign(total)
     good = total != 0
-    weights = e[good][:, [1, 2, 0]] / total[good, None]
-    t = t[good]
-    z = (weights * depth[triangles[t]]).sum(axis=1)
-    return t, pi[good] * nv + pj[good], sign[good], z, weights
+    # Edge r runs from vertex r to r+1: its function is the weight of vertex r+2.
+    inverse = 1.0 / total[good]
+    weights = np.column_stack([f[1][good] * inverse, f[2][good] * inverse, f[0][good] * inverse])
+    q = q[good]
+    z = weights[:, 0] * depth[0][q] + weights[:, 1] * depth[1][q] + weights[:, 2] * depth[2][q]
+    pixel = (q // count) * (nu * nv) + pi[good] * nv + pj[good]
+    return q % count, pixel, sign[good], z, weights
 
 
 def project_view(vertices: np.ndarray, triangles: np.ndarray, view: View) -> np.ndarray:
@@ -222,4 +261,9 @@ def project(vertices: object, triangles: object, geometry: Geometry) -> np.ndarr
            [0. , 0. , 0. ]])
     """
     vertices, triangles = check_mesh(vertices, triangles)
-    return np.stack([project_view(vertices, triangles, view) for view in geometry.views])
+    shift = vertices.mean(axis=0) if len(vertices) else np.zeros(3)
+    hits = views_hits(vertices - shift, triangles, geometry.views, shift)
+    images = np.bincount(
+        hits.pixel, hits.sign * hits.depth, minlength=int(np.prod(geometry.shape))
+    )
+    return images.reshape(geometry.shape)

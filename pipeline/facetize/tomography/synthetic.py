@@ -57,3 +57,95 @@ def machined_part(
     rz = np.array([[np.cos(az), -np.sin(az), 0], [np.sin(az), np.cos(az), 0], [0, 0, 1]])
     rotated = vertices @ (rz @ ry @ rx).T
     return rotated - rotated.mean(axis=0) + 0.5, triangles
+
+
+def face_planes(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the distinct planes of a polyhedron's triangles and each triangle's plane.
+
+    Returns
+    -------
+    planes : (k, 4) float64
+        Unit outward normal and offset, ``n . x + d = 0`` (rounded to 1e-9 to merge the
+        triangles of one face).
+    face : (m,) int64
+        The plane of each triangle.
+    """
+    a, b, c = (vertices[triangles[:, k]] for k in range(3))
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    keys = np.round(np.c_[n, -np.einsum("ij,ij->i", n, a)], 9)
+    planes, face = np.unique(keys, axis=0, return_inverse=True)
+    return planes, face.reshape(-1)
+
+
+def match_faces(
+    planes: np.ndarray,
+    vertices: np.ndarray,
+    triangles: np.ndarray,
+    truth: tuple[np.ndarray, np.ndarray],
+    pitch: float,
+    *,
+    angle: float = 2.0,
+    offset: float = 1.5,
+    samples: int = 2000,
+    seed: int = 0,
+) -> dict[str, np.ndarray]:
+    """Match a reconstruction's planes to the true solid's planar faces (strict rule).
+
+    The rule of the segmentation issue: a face is matched when a plane has its normal
+    within `angle` degrees and passes within `offset` pitches of the face's centroid,
+    and most of the face's area (over half of `samples` area-uniform points) lies within
+    `offset` pitches of the reconstructed mesh's triangles on that plane (the
+    triangles whose three vertices are within a quarter pitch of it).
+
+    Parameters
+    ----------
+    planes : (p, 4) float64
+        The reconstruction's planes (unit normals).
+    vertices, triangles
+        The reconstructed mesh.
+    truth : (vertices, triangles)
+        The true polyhedron.
+    pitch : float
+        The detector pixel.
+    angle, offset : float
+        Degrees; pitches.
+    samples, seed : int
+        Points per face for the area, and their random seed.
+
+    Returns
+    -------
+    dict with (faces,) arrays
+        ``angle`` (degrees) and ``offset`` (pitches) of the best plane, ``area`` (the
+        matched share of the face), ``matched`` (bool).
+    """
+    from .mesh import sample_surface, surface_distance
+
+    true_planes, face = face_planes(*truth)
+    count = len(true_planes)
+    result = {
+        "angle": np.full(count, np.inf),
+        "offset": np.full(count, np.inf),
+        "area": np.zeros(count),
+        "matched": np.zeros(count, dtype=bool),
+    }
+    planes = np.asarray(planes, dtype=np.float64).reshape(-1, 4)
+    if len(planes) == 0:
+        return result
+    for index, plane in enumerate(true_planes):
+        own = truth[1][face == index]
+        points = sample_surface(truth[0], own, samples, seed=seed)
+        centre = points.mean(axis=0)
+        angles = np.degrees(np.arccos(np.clip(planes[:, :3] @ plane[:3], -1.0, 1.0)))
+        offsets = np.abs(planes[:, :3] @ centre + planes[:, 3]) / pitch
+        best = int(np.argmin(angles / angle + offsets / offset))
+        result["angle"][index], result["offset"][index] = angles[best], offsets[best]
+        on = np.abs(vertices @ planes[best, :3] + planes[best, 3]) <= 0.25 * pitch
+        chosen = triangles[np.all(on[triangles], axis=1)]
+        if len(chosen):
+            near = surface_distance(points, vertices, chosen) <= offset * pitch
+            result["area"][index] = float(np.mean(near))
+        result["matched"][index] = (
+            angles[best] < angle and offsets[best] < offset and result["area"][index] > 0.5
+        )
+    return result

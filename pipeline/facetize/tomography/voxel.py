@@ -43,8 +43,8 @@ def _view_matrix(view: View, lower: np.ndarray, pitch: float, shape: tuple[int, 
     k = np.arange(len(voxel)) - offsets
     pi = i0[voxel] + k // nj[voxel]
     pj = j0[voxel] + k % nj[voxel]
-    start = np.outer(view.origin[0] + pi * view.pitch[0], view.u) + np.outer(
-        view.origin[1] + pj * view.pitch[1], view.v
+    start = view.ray_points(
+        view.origin[0] + pi * view.pitch[0], view.origin[1] + pj * view.pitch[1]
     )
     w = view.direction
     low = centres[voxel] - pitch / 2 - start
