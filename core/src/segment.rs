@@ -1608,7 +1608,8 @@ mod tests {
             _ => bracket(256),
         };
         let s = surfels(&g);
-        for _ in 0..3 {
+        let iters = std::env::var("SEG_ITERS").map_or(3, |v| v.parse().unwrap_or(3));
+        for _ in 0..iters {
             let t = std::time::Instant::now();
             let seg = segment_planes(&s, 1, 1).unwrap();
             println!(

@@ -112,6 +112,7 @@ pub trait PlaneRecognizer: Clone {
 
 pub mod chord;
 pub mod coba;
+mod hull;
 mod polygon;
 
 #[cfg(test)]

@@ -30,7 +30,11 @@
 //!   vertex caches the exact min and max of `f` (scaled by its `D`) and the voxels
 //!   attaining them: adding a voxel updates the caches in O(#vertices); only when a vertex
 //!   is violated is the polygon clipped by the strip of the offending pair, and only the new
-//!   vertices are evaluated against all stored voxels (O(n) each, rare).
+//!   vertices need the extremes over all stored voxels. Those come from the *row hulls* of
+//!   [`super::hull`] (per dominant axis, the upper and lower convex hulls of every row of
+//!   voxels, with the first voxel attaining each extreme kept exactly) in
+//!   O(#rows x #hull vertices) instead of a scan; a small set, or one outside the `i64`
+//!   fast bounds, is scanned by blocks of 64 voxels with bounding-box pruning.
 //!
 //! The contract is the one of DGtal's plane recognisers: [`SurfelPlaneRecognizer::extend`] adds a
 //! point iff the set stays a digital plane and otherwise leaves the recogniser *exactly*
@@ -38,15 +42,19 @@
 //! mutating. Recognition is exact: the answer does not depend on the insertion order.
 //!
 //! Complexity: `extend` is O(#vertices) amortised (the polygon has a handful of vertices in
-//! practice) plus O(n) per polygon clip; the voxel list is stored for those recomputations.
+//! practice) plus, per polygon clip, O(#rows) for a large set (O(n) for a small one); the
+//! voxel list is stored for those recomputations. A call allocates nothing in the steady
+//! state: the candidate preimages and the work lists are thread-local buffers, reused.
 //!
 //! Range: all arithmetic is checked `i128` (lines in `i64`). With `R` the largest absolute
 //! voxel coordinate, no overflow can occur while `den * R + num <= 2^40`; beyond, the
 //! operations return [`CoreError::Overflow`] instead of a wrong answer.
 
+use std::cell::{Cell, RefCell};
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
+use super::hull::RowHulls;
 use crate::error::{CoreError, CoreResult};
 use crate::surface::DIRECTIONS as DIRS;
 
@@ -220,12 +228,41 @@ impl Vertex {
 }
 
 /// The closed preimage of one orientation: `verts[i] = lines[i] ∩ lines[i + 1]`, CCW.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, PartialEq, Eq)]
 struct Preimage {
     lines: Vec<Line>,
     verts: Vec<Vertex>,
     /// Directions whose orientation constraint has been applied (bit mask).
     dirs: u8,
+}
+
+impl Clone for Preimage {
+    fn clone(&self) -> Self {
+        Preimage {
+            lines: self.lines.clone(),
+            verts: self.verts.clone(),
+            dirs: self.dirs,
+        }
+    }
+
+    /// Reuses the allocations of `self` (the candidate preimages of every attempt).
+    fn clone_from(&mut self, source: &Self) {
+        self.lines.clone_from(&source.lines);
+        self.verts.clone_from(&source.verts);
+        self.dirs = source.dirs;
+    }
+}
+
+thread_local! {
+    /// Buffers reused by every call on this thread, so that the steady state allocates
+    /// nothing: the candidate preimages of `attempt`, the points of `extend_many`.
+    static CANDIDATE: RefCell<[Option<Preimage>; 6]> = RefCell::new(Default::default());
+    static EXTRA: Cell<Vec<[i64; 3]>> = const { Cell::new(Vec::new()) };
+    static SCRATCH: Cell<AdvanceBuffers> = Cell::new(AdvanceBuffers::default());
+    /// The updated vertices of `extend_in_place`.
+    static UPDATED: Cell<Vec<Vertex>> = const { Cell::new(Vec::new()) };
+    /// The column extents of a batch (`column_dead`).
+    static COLUMNS: RefCell<ColumnMap> = RefCell::new(ColumnMap::default());
 }
 
 impl Preimage {
@@ -252,11 +289,18 @@ impl Preimage {
     fn clip(&mut self, line: Line) -> CoreResult<bool> {
         use std::cmp::Ordering::*;
         let m = self.verts.len();
-        let sides = self
-            .verts
-            .iter()
-            .map(|v| v.side(&line))
-            .collect::<CoreResult<Vec<_>>>()?;
+        // The sides on the stack for the usual small polygon (no allocation per clip).
+        let mut stack = [Equal; 32];
+        let mut heap = Vec::new();
+        let sides: &mut [std::cmp::Ordering] = if m <= stack.len() {
+            &mut stack[..m]
+        } else {
+            heap.resize(m, Equal);
+            &mut heap
+        };
+        for (s, v) in sides.iter_mut().zip(&self.verts) {
+            *s = v.side(&line)?;
+        }
         if !sides.contains(&Greater) {
             return Ok(true);
         }
@@ -271,26 +315,22 @@ impl Preimage {
         while sides[(b + 1) % m] != Less {
             b = (b + 1) % m;
         }
-        // Keep lines b+1 ..= a (cyclic), then the new line.
-        let mut lines = Vec::with_capacity(m + 2);
-        let mut verts = Vec::with_capacity(m + 2);
-        let mut n = (b + 1) % m;
-        loop {
-            lines.push(self.lines[n]);
-            if n == a {
-                break;
-            }
-            verts.push(self.verts[n]);
-            n = (n + 1) % m;
-        }
-        let first = lines[0];
-        let last = *lines.last().expect("non-empty");
-        lines.push(line);
+        // Keep lines b+1 ..= a (cyclic) and the vertices between them, in place: rotate
+        // b+1 to the front and truncate; then the new line and its two vertices.
+        let start = (b + 1) % m;
+        let keep = (a + m - start) % m + 1;
+        self.lines.rotate_left(start);
+        self.lines.truncate(keep);
+        self.verts.rotate_left(start);
+        self.verts.truncate(keep - 1);
+        let first = self.lines[0];
+        let last = self.lines[keep - 1];
+        self.lines.push(line);
         let internal = || CoreError::Internal("degenerate preimage clip".into());
-        verts.push(Vertex::meet(&last, &line).ok_or_else(internal)?);
-        verts.push(Vertex::meet(&line, &first).ok_or_else(internal)?);
-        self.lines = lines;
-        self.verts = verts;
+        self.verts
+            .push(Vertex::meet(&last, &line).ok_or_else(internal)?);
+        self.verts
+            .push(Vertex::meet(&line, &first).ok_or_else(internal)?);
         Ok(true)
     }
 }
@@ -358,13 +398,21 @@ fn cols_range(cols: &Columns, range: std::ops::Range<usize>) -> [&[i32]; 3] {
 /// The points a new vertex is first evaluated on (see `advance`), in evaluation order: the
 /// stored extremes of the cached vertices (`head`, sorted), all extra points (indices
 /// `extra`, in order) and the extremes found by full scans since (`tail`).
-struct Support {
-    head: Vec<usize>,
+struct Support<'a> {
+    head: &'a [usize],
     extra: std::ops::Range<usize>,
+    tail: &'a mut Vec<usize>,
+}
+
+/// The buffers of one `advance`, reused (see [`SCRATCH`]).
+#[derive(Default)]
+struct AdvanceBuffers {
+    cuts: Vec<Line>,
+    head: Vec<usize>,
     tail: Vec<usize>,
 }
 
-impl Support {
+impl Support<'_> {
     fn iter(&self) -> impl Iterator<Item = usize> + '_ {
         self.head
             .iter()
@@ -375,12 +423,12 @@ impl Support {
 
     /// Include the support's values `c . p` in `v`, in order (as [`include_fast`] would).
     fn include(&self, v: &mut Vertex, c: &[i64; 3], pts: &Points) {
-        for &n in &self.head {
+        for &n in self.head {
             v.include(fdot(c, pts.get(n)) as i128, n);
         }
         let cols = pts.extra_cols.map(|e| cols_range(e, 0..pts.extra.len()));
         include_many(v, c, pts.extra, cols, self.extra.start);
-        for &n in &self.tail {
+        for &n in self.tail.iter() {
             v.include(fdot(c, pts.get(n)) as i128, n);
         }
     }
@@ -503,7 +551,23 @@ pub struct SurfelPlaneRecognizer {
     pre: [Option<Preimage>; 6],
     /// Column extents per dominant axis, `None` once both orientations of the axis died.
     columns: [Option<ColumnMap>; 3],
+    /// Row hulls of the stored voxels per dominant axis, for exact extremes without a
+    /// scan (see [`Hulls`]).
+    hulls: [Hulls; 3],
 }
+
+/// The row hulls of one dominant axis: built once the voxels are many (below that a
+/// block scan is as cheap), then kept up to date; dropped for good once both orientations
+/// of the axis died or the voxels leave the fast bounds (the block scan then serves).
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Hulls {
+    Unbuilt,
+    Built(RowHulls),
+    Off,
+}
+
+/// The row hulls are built from this many stored voxels on.
+const HULL_MIN: usize = 256;
 
 impl SurfelPlaneRecognizer {
     /// An empty recogniser of thickness `num / den` (`1 / 1` is the naive plane).
@@ -526,6 +590,7 @@ impl SurfelPlaneRecognizer {
             dirs: 0,
             pre: std::array::from_fn(|_| Some(Preimage::square())),
             columns: std::array::from_fn(|_| Some(ColumnMap::default())),
+            hulls: std::array::from_fn(|_| Hulls::Unbuilt),
         }
     }
 
@@ -553,14 +618,11 @@ impl SurfelPlaneRecognizer {
 
     /// Whether `extend(voxel, dir)` would succeed; never mutates.
     pub fn is_extendable(&self, voxel: [i64; 3], dir: u8) -> CoreResult<bool> {
-        Ok(self
-            .attempt(
-                &[voxel],
-                None,
-                dir_mask(&[(voxel, dir)])?,
-                self.column_dead(&[voxel])?,
-            )?
-            .is_some())
+        let mask = dir_mask(&[(voxel, dir)])?;
+        let col_dead = self.column_dead(&[voxel])?;
+        let alive =
+            CANDIDATE.with_borrow_mut(|out| self.attempt(&[voxel], None, mask, col_dead, out))?;
+        Ok(alive != 0)
     }
 
     /// Add all `points` if the union stays a digital plane, else nothing (all or nothing).
@@ -569,20 +631,39 @@ impl SurfelPlaneRecognizer {
             return Ok(true);
         }
         let mask = dir_mask(points)?;
-        let extra: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
-        let col_dead = self.column_dead(&extra)?;
-        let cols = (extra.len() >= MANY).then(|| columns_of(&extra));
-        if self.extend_in_place(&extra, cols.as_ref(), mask, col_dead) {
+        let mut extra = EXTRA.take();
+        extra.clear();
+        extra.extend(points.iter().map(|p| p.0));
+        let added = self.extend_voxels(&extra, mask);
+        EXTRA.set(extra);
+        added
+    }
+
+    /// [`Self::extend_many`] on the voxels `extra` with the direction mask `mask`.
+    fn extend_voxels(&mut self, extra: &[[i64; 3]], mask: u8) -> CoreResult<bool> {
+        let col_dead = self.column_dead(extra)?;
+        let cols = (extra.len() >= MANY).then(|| columns_of(extra));
+        if self.extend_in_place(extra, cols.as_ref(), mask, col_dead) {
             return Ok(true);
         }
-        match self.attempt(&extra, cols.as_ref(), mask, col_dead)? {
-            None => Ok(false),
-            Some(pre) => {
-                self.pre = pre;
-                self.commit(&extra, mask);
-                Ok(true)
+        let feasible = CANDIDATE.with_borrow_mut(|out| -> CoreResult<bool> {
+            let alive = self.attempt(extra, cols.as_ref(), mask, col_dead, out)?;
+            if alive == 0 {
+                return Ok(false);
             }
+            for (o, slot) in out.iter_mut().enumerate() {
+                if alive >> o & 1 == 0 {
+                    *slot = None;
+                }
+            }
+            // The candidate becomes the state; the old state's buffers the next candidate.
+            std::mem::swap(&mut self.pre, out);
+            Ok(true)
+        })?;
+        if feasible {
+            self.commit(extra, mask);
         }
+        Ok(feasible)
     }
 
     /// The common case of [`Self::attempt`] without copying the preimages: when every
@@ -603,59 +684,65 @@ impl SurfelPlaneRecognizer {
         }
         let rmax = self.rmax.max(max_abs(extra));
         let (num, den) = (self.num as i128, self.den as i128);
-        for (o, pre) in self.pre.iter().enumerate() {
+        let nb = self.voxels.len();
+        // The updated vertices, in order, written back only when all of them stay thin.
+        let mut updated = UPDATED.take();
+        updated.clear();
+        let mut fits = true;
+        'check: for (o, pre) in self.pre.iter().enumerate() {
             let Some(pre) = pre else { continue };
             let fr = Frame::of(o);
             if col_dead[fr.k] || mask & !pre.dirs != 0 {
-                return false;
+                fits = false;
+                break;
             }
             for v in &pre.verts {
-                let Some(c) = v.fast(&fr, rmax) else {
-                    return false;
+                let Some(c) = v.fast(&fr, rmax).filter(|_| v.cached) else {
+                    fits = false;
+                    break 'check;
                 };
-                if !v.cached {
-                    return false;
-                }
                 let mut w = *v;
                 include_many(
                     &mut w,
                     &c,
                     extra,
                     cols.map(|e| cols_range(e, 0..extra.len())),
-                    0,
+                    nb,
                 );
                 if den * (w.hi - w.lo) > num * v.d {
-                    return false;
+                    fits = false;
+                    break 'check;
+                }
+                updated.push(w);
+            }
+        }
+        if fits {
+            let mut next = updated.iter();
+            for pre in self.pre.iter_mut().flatten() {
+                for v in pre.verts.iter_mut() {
+                    *v = *next.next().expect("one update per vertex");
                 }
             }
         }
-        let nb = self.voxels.len();
-        for (o, pre) in self.pre.iter_mut().enumerate() {
-            let Some(pre) = pre else { continue };
-            let fr = Frame::of(o);
-            for v in pre.verts.iter_mut() {
-                let c = v.fast(&fr, rmax).expect("checked above");
-                include_many(
-                    v,
-                    &c,
-                    extra,
-                    cols.map(|e| cols_range(e, 0..extra.len())),
-                    nb,
-                );
-            }
+        UPDATED.set(updated);
+        if !fits {
+            return false;
         }
         self.commit(extra, mask);
         true
     }
 
-    /// The preimages after adding `extra`, or `None` if no orientation survives.
+    /// Write into `out` the preimages after adding `extra` and return the mask of the
+    /// orientations that survive (`out[o]` is unspecified for the others: their buffers
+    /// are kept for the next attempt, see [`Self::extend_voxels`]).
     fn attempt(
         &self,
         extra: &[[i64; 3]],
         extra_cols: Option<&Columns>,
         mask: u8,
         col_dead: [bool; 3],
-    ) -> CoreResult<Option<[Option<Preimage>; 6]>> {
+        out: &mut [Option<Preimage>; 6],
+    ) -> CoreResult<u8> {
         let pts = Points {
             base: &self.voxels,
             extra,
@@ -663,18 +750,18 @@ impl SurfelPlaneRecognizer {
             extra_cols,
             rmax: self.rmax.max(max_abs(extra)),
         };
-        let mut out = self.pre.clone();
-        let mut any = false;
+        for (slot, pre) in out.iter_mut().zip(&self.pre) {
+            slot.clone_from(pre);
+        }
+        let mut alive = 0u8;
         for (o, slot) in out.iter_mut().enumerate() {
             let Some(pre) = slot.as_mut() else { continue };
             let fr = Frame::of(o);
             if !col_dead[fr.k] && self.advance(pre, &fr, &pts, mask)? {
-                any = true;
-            } else {
-                *slot = None;
+                alive |= 1 << o;
             }
         }
-        Ok(any.then_some(out))
+        Ok(alive)
     }
 
     /// Whether adding `extra` puts two voxels of one column of axis `k` at distance
@@ -693,26 +780,44 @@ impl SurfelPlaneRecognizer {
                 dead[k] = mul(spread, self.den as i128)? >= self.num as i128;
                 continue;
             }
-            let mut local = ColumnMap::default();
-            for p in extra {
-                let key = (p[fr.i], p[fr.j]);
-                let e = local
-                    .entry(key)
-                    .or_insert_with(|| map.get(&key).copied().unwrap_or((p[k], p[k])));
-                e.0 = e.0.min(p[k]);
-                e.1 = e.1.max(p[k]);
-                let spread = mul(e.1 as i128 - e.0 as i128, self.den as i128)?;
-                if spread >= self.num as i128 {
-                    dead[k] = true;
-                    break;
+            dead[k] = COLUMNS.with_borrow_mut(|local| -> CoreResult<bool> {
+                local.clear();
+                for p in extra {
+                    let key = (p[fr.i], p[fr.j]);
+                    let e = local
+                        .entry(key)
+                        .or_insert_with(|| map.get(&key).copied().unwrap_or((p[k], p[k])));
+                    e.0 = e.0.min(p[k]);
+                    e.1 = e.1.max(p[k]);
+                    let spread = mul(e.1 as i128 - e.0 as i128, self.den as i128)?;
+                    if spread >= self.num as i128 {
+                        return Ok(true);
+                    }
                 }
-            }
+                Ok(false)
+            })?;
         }
         Ok(dead)
     }
 
     /// Update one orientation's preimage with the points `pts.extra`; `false` if it dies.
     fn advance(&self, pre: &mut Preimage, fr: &Frame, pts: &Points, mask: u8) -> CoreResult<bool> {
+        let mut bufs = SCRATCH.take();
+        let alive = self.advance_with(pre, fr, pts, mask, &mut bufs);
+        SCRATCH.set(bufs);
+        alive
+    }
+
+    /// [`Self::advance`] with reused buffers.
+    fn advance_with(
+        &self,
+        pre: &mut Preimage,
+        fr: &Frame,
+        pts: &Points,
+        mask: u8,
+        bufs: &mut AdvanceBuffers,
+    ) -> CoreResult<bool> {
+        let AdvanceBuffers { cuts, head, tail } = bufs;
         // Orientation constraints of new directions: n . d > 0.
         let new = mask & !pre.dirs;
         for d in (0..6usize).filter(|d| new >> d & 1 == 1) {
@@ -750,8 +855,13 @@ impl SurfelPlaneRecognizer {
         }
         // Few new points: clip first by their strips against every cached extreme voxel
         // (valid constraints, O(#vertices) each) so that most rejections need no scan.
-        if pts.extra.len() <= 4 {
-            let mut cuts = Vec::new();
+        // Such a cut `f(p) - f(q) <= t` can only be violated at a vertex that is not
+        // `thin`: at a cached vertex `f(p) - f(q) <= hi - lo` (the caches hold `p`). So
+        // when every vertex is thin none of them cuts, and else only the vertices that are
+        // not need testing: skipping a clip that would change nothing keeps the polygons
+        // exactly as they would be.
+        if pts.extra.len() <= 4 && !pre.verts.iter().all(|v| self.thin(v)) {
+            cuts.clear();
             for v in pre.verts.iter().filter(|v| v.cached) {
                 for e in nb..nb + pts.extra.len() {
                     let p = pts.get(e);
@@ -761,32 +871,36 @@ impl SurfelPlaneRecognizer {
             }
             cuts.sort_unstable_by_key(|l| (l.u, l.v, l.w));
             cuts.dedup();
-            for c in cuts {
+            for &c in cuts.iter() {
+                if !self.may_cut(pre, &c)? {
+                    continue;
+                }
                 if !pre.clip(c)? {
                     return Ok(false);
                 }
             }
         }
-        let (num, den) = (self.num as i128, self.den as i128);
         // Voxels extreme at some vertex so far, plus the new ones: new vertices are first
         // evaluated on this small support; a violation there is already a valid cut, and
         // only a vertex that passes is scanned against all voxels.
-        let mut head: Vec<usize> = pre
-            .verts
-            .iter()
-            .filter(|v| v.cached)
-            .flat_map(|v| [v.arg_lo, v.arg_hi])
-            .filter(|&n| n < nb)
-            .collect();
+        head.clear();
+        head.extend(
+            pre.verts
+                .iter()
+                .filter(|v| v.cached)
+                .flat_map(|v| [v.arg_lo, v.arg_hi])
+                .filter(|&n| n < nb),
+        );
         head.sort_unstable();
         head.dedup();
-        let mut support = Support {
+        tail.clear();
+        let support = Support {
             head,
             extra: nb..nb + pts.extra.len(),
-            tail: Vec::new(),
+            tail,
         };
         loop {
-            let mut cuts = Vec::new();
+            cuts.clear();
             for v in &pre.verts {
                 let (lo, hi, arg_lo, arg_hi) = if v.cached {
                     (v.lo, v.hi, v.arg_lo, v.arg_hi)
@@ -801,7 +915,7 @@ impl SurfelPlaneRecognizer {
                     }
                     (w.lo, w.hi, w.arg_lo, w.arg_hi)
                 };
-                if mul(den, sub(hi, lo)?)? > mul(num, v.d)? {
+                if self.too_thick(lo, hi, v.d)? {
                     cuts.push(self.pair_line(fr, pts.get(arg_hi), pts.get(arg_lo))?);
                 }
             }
@@ -816,12 +930,40 @@ impl SurfelPlaneRecognizer {
                 }
                 continue;
             }
-            for c in cuts {
+            for &c in cuts.iter() {
                 if !pre.clip(c)? {
                     return Ok(false);
                 }
             }
         }
+    }
+
+    /// Whether `v` is cached and not too thick (`false` on overflow, the safe answer).
+    fn thin(&self, v: &Vertex) -> bool {
+        v.cached && self.too_thick(v.lo, v.hi, v.d) == Ok(false)
+    }
+
+    /// Whether the values `lo..=hi` at a vertex of denominator `d` are too far apart:
+    /// `den (hi - lo) > num d`.
+    #[inline]
+    fn too_thick(&self, lo: i128, hi: i128, d: i128) -> CoreResult<bool> {
+        let (num, den) = (self.num as i128, self.den as i128);
+        if let (Ok(lo), Ok(hi), Ok(d)) = (i64::try_from(lo), i64::try_from(hi), i64::try_from(d)) {
+            // `|hi - lo| < 2^64` and `d < 2^63`, times `u32`: below `2^96`, no overflow.
+            return Ok((hi as i128 - lo as i128) * den > d as i128 * num);
+        }
+        Ok(mul(den, sub(hi, lo)?)? > mul(num, d)?)
+    }
+
+    /// Whether a pair cut `line` of the new points can put a vertex of `pre` strictly
+    /// outside: only a vertex that is not [`Self::thin`] can be.
+    fn may_cut(&self, pre: &Preimage, line: &Line) -> CoreResult<bool> {
+        for v in &pre.verts {
+            if !self.thin(v) && v.side(line)? == std::cmp::Ordering::Greater {
+                return Ok(true);
+            }
+        }
+        Ok(false)
     }
 
     /// Exact min / max of `d f` at `v` over all points: seeded with the support (which
@@ -835,7 +977,7 @@ impl SurfelPlaneRecognizer {
         support: &Support,
     ) -> CoreResult<()> {
         if let Some(c) = v.fast(fr, pts.rmax) {
-            self.full_scan_fast(v, &c, pts, support);
+            self.full_scan_fast(v, fr.k, &c, pts, support);
             return Ok(());
         }
         for n in support.iter() {
@@ -866,8 +1008,27 @@ impl SurfelPlaneRecognizer {
     /// [`Self::full_scan`] in `i64` (no overflow possible, see [`Vertex::fast`]), with the
     /// blocks pruned by runs first. Same result: a run or block is skipped only when it
     /// cannot hold a value strictly beyond the current extremes.
-    fn full_scan_fast(&self, v: &mut Vertex, c: &[i64; 3], pts: &Points, support: &Support) {
+    fn full_scan_fast(
+        &self,
+        v: &mut Vertex,
+        k: usize,
+        c: &[i64; 3],
+        pts: &Points,
+        support: &Support,
+    ) {
         support.include(v, c, pts);
+        if let (Hulls::Built(h), true) = (&self.hulls[k], v.cached) {
+            // Exact extremes of the stored voxels from the row hulls; as the block scan,
+            // only a value strictly beyond the support's replaces it.
+            // The support's extremes are values of `c . p` (within `i64`).
+            if let Some((hi, at)) = h.max_above(c, v.hi as i64) {
+                (v.hi, v.arg_hi) = (hi as i128, at);
+            }
+            if let Some((lo, at)) = h.min_below(c, v.lo as i64) {
+                (v.lo, v.arg_lo) = (lo as i128, at);
+            }
+            return;
+        }
         // `v` is cached here unless there are no points at all.
         let prune = |v: &Vertex, b: &[[i64; 3]; 2]| -> bool {
             let (mut ub, mut lb) = (0i64, 0i64);
@@ -926,6 +1087,17 @@ impl SurfelPlaneRecognizer {
     /// The closed constraint `f(p) - f(q) <= t`:
     /// `den dx alpha + den dy beta <= num - den s dz`, `d = p - q`.
     fn pair_line(&self, fr: &Frame, p: &[i64; 3], q: &[i64; 3]) -> CoreResult<Line> {
+        const SMALL: i64 = 1 << 29;
+        if p.iter().chain(q).all(|c| c.abs() < SMALL) {
+            // Differences below `2^30`, times `den < 2^32`, plus `num`: below `2^63`.
+            let (den, d) = (self.den as i64, |a: usize| p[a] - q[a]);
+            return Ok(Line {
+                u: den * d(fr.i),
+                v: den * d(fr.j),
+                w: self.num as i64 - den * fr.s * d(fr.k),
+                strict: true,
+            });
+        }
         let den = self.den as i128;
         let d = |a: usize| p[a] as i128 - q[a] as i128;
         let u = to_i64(mul(den, d(fr.i))?)?;
@@ -943,6 +1115,10 @@ impl SurfelPlaneRecognizer {
     fn commit(&mut self, extra: &[[i64; 3]], mask: u8) {
         self.dirs |= mask;
         self.rmax = self.rmax.max(max_abs(extra));
+        self.voxels.reserve(extra.len());
+        for col in self.coords.iter_mut() {
+            col.reserve(extra.len());
+        }
         for p in extra {
             let n = self.voxels.len();
             if n.is_multiple_of(BLOCK * SUPER) {
@@ -959,6 +1135,9 @@ impl SurfelPlaneRecognizer {
             push_columns(&mut self.coords, p);
         }
         for k in 0..3 {
+            self.update_hulls(k, extra.len());
+        }
+        for k in 0..3 {
             if self.pre[2 * k].is_none() && self.pre[2 * k + 1].is_none() {
                 self.columns[k] = None;
                 continue;
@@ -967,10 +1146,43 @@ impl SurfelPlaneRecognizer {
                 continue;
             };
             let fr = Frame::of(2 * k);
+            // One growth for a large batch instead of a rehash per doubling.
+            if extra.len() > map.capacity() - map.len() {
+                map.reserve(extra.len());
+            }
             for p in extra {
                 let e = map.entry((p[fr.i], p[fr.j])).or_insert((p[k], p[k]));
                 e.0 = e.0.min(p[k]);
                 e.1 = e.1.max(p[k]);
+            }
+        }
+    }
+
+    /// Bring the row hulls of axis `k` up to date with the last `added` stored voxels
+    /// (building them from all voxels when they become many enough).
+    fn update_hulls(&mut self, k: usize, added: usize) {
+        let dead = self.pre[2 * k].is_none() && self.pre[2 * k + 1].is_none();
+        if dead || self.rmax > FAST_COORD {
+            self.hulls[k] = Hulls::Off;
+        }
+        let n = self.voxels.len();
+        let from = match &self.hulls[k] {
+            Hulls::Off => return,
+            Hulls::Unbuilt if n < HULL_MIN => return,
+            Hulls::Unbuilt => {
+                let fr = Frame::of(2 * k);
+                self.hulls[k] = Hulls::Built(RowHulls::new(fr.i, fr.j, fr.k));
+                0
+            }
+            Hulls::Built(_) => n - added,
+        };
+        let Hulls::Built(h) = &mut self.hulls[k] else {
+            unreachable!("built above")
+        };
+        for (idx, p) in self.voxels.iter().enumerate().skip(from) {
+            if !h.insert(p, idx) {
+                self.hulls[k] = Hulls::Off;
+                return;
             }
         }
     }
@@ -1561,6 +1773,40 @@ mod tests {
             lo = lo.min(v);
         }
         assert_eq!(lo, 0, "mu is not -min");
+    }
+
+    #[test]
+    fn row_hulls_give_the_same_states_as_block_scans() {
+        // Large patches (the hulls are built from `HULL_MIN` voxels on), shuffled or in
+        // growth order, with a few voxels moved off the plane: every state, arg indices
+        // included, must be the one the block scans give.
+        let mut rng = Rng(11);
+        for trial in 0..12 {
+            let (_, mut pts) = random_plane(&mut rng, 40);
+            if trial % 2 == 0 {
+                rng.shuffle(&mut pts);
+            }
+            let (num, den) = [(1, 1), (2, 1), (3, 2)][trial % 3];
+            let mut hulls = SurfelPlaneRecognizer::new(num, den);
+            let mut blocks = SurfelPlaneRecognizer::new(num, den);
+            let mut e = 0;
+            while e < pts.len() {
+                let n = [1, 1, 3, 17, 64][rng.range(0, 4) as usize].min(pts.len() - e);
+                let mut batch = pts[e..e + n].to_vec();
+                if e >= 400 && rng.range(0, 9) == 0 {
+                    batch[0].0[rng.range(0, 2) as usize] += rng.range(-2, 2);
+                }
+                let a = hulls.extend_many(&batch).unwrap();
+                blocks.hulls = std::array::from_fn(|_| Hulls::Off);
+                let b = blocks.extend_many(&batch).unwrap();
+                assert_eq!(a, b);
+                assert_eq!(hulls.pre, blocks.pre, "trial {trial}, voxel {e}");
+                e += n;
+            }
+            assert!(hulls.hulls.iter().any(|h| matches!(h, Hulls::Built(_))));
+            hulls.check_invariants().unwrap();
+            assert_eq!(hulls.simplest_normal(), blocks.simplest_normal());
+        }
     }
 
     #[test]
