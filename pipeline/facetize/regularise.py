@@ -232,7 +232,10 @@ def _candidates(
     for i, e in enumerate(square):
         for f in square[i + 1 :]:
             yield _cross(rows[e, :3].tolist(), rows[f, :3].tolist())
-    yield from _near(mirrors, units[r], cos_near)
+    # A mirror longer than the plane's own fitted normal would only trade a fit for a
+    # symmetry the exact kernel pays for (on scans, components of 10^5 and more).
+    own = int(np.abs(rows[r, :3]).max())
+    yield from _near(mirrors[np.abs(mirrors).max(axis=1, initial=0) <= own], units[r], cos_near)
     for e in square:
         yield _orthogonal_near(rows[e, :3], rows[r, :3])
 
