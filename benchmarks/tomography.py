@@ -36,10 +36,19 @@ import numpy as np
 
 import facetize
 from facetize.tomography import project, thesis_geometry
+from facetize.tomography.cli import model_result
 from facetize.tomography.map import default_lambda, reconstruct
 from facetize.tomography.mesh import hausdorff, occupancy
 from facetize.tomography.planar import planar_solid
-from facetize.tomography.synthetic import add_noise, blob, face_planes, machined_part, match_faces
+from facetize.tomography.proxy import planar_model
+from facetize.tomography.synthetic import (
+    add_noise,
+    blob,
+    face_planes,
+    machined_part,
+    match_faces,
+    stepped_block,
+)
 from facetize.tomography.voxel import reconstruct_voxels
 
 EVAL = 128
@@ -59,6 +68,18 @@ def match_planes(found: np.ndarray, truth: np.ndarray) -> tuple[int, float]:
     return matched, float(np.mean(angles)) if angles else float("nan")
 
 
+def strict_row(planes, vertices, triangles, truth, pixel) -> dict:
+    """The strict rule's figures: faces matched, of how many, worst angle and offset."""
+    strict = match_faces(planes, vertices, triangles, truth, pixel)
+    good = strict["matched"]
+    return {
+        "strict": int(good.sum()),
+        "true_faces": len(good),
+        "worst_angle": float(strict["angle"][good].max()) if good.any() else 0.0,
+        "worst_offset": float(strict["offset"][good].max()) if good.any() else 0.0,
+    }
+
+
 def evaluate_mesh(vertices, triangles, truth, reference) -> dict:
     grid = occupancy(vertices, triangles, (0, 0, 0), 1 / EVAL, (EVAL,) * 3)
     return {
@@ -73,13 +94,14 @@ def run(size: int, snr: float, seed: int, repeat: int = 1) -> list[dict]:
     geometry = thesis_geometry(size)
     pixel = float(geometry.views[0].pitch[0])
     rows = []
-    for name, truth in (
-        ("polyhedron (194 vertices)", blob()),
-        ("machined L-prism", machined_part()),
+    for name, truth, machined in (
+        ("polyhedron (194 vertices)", blob(), False),
+        ("machined L-prism", machined_part(), True),
+        ("stepped block", stepped_block(), True),
     ):
         data = add_noise(project(*truth, geometry), snr, seed=seed)
         reference = occupancy(*truth, (0, 0, 0), 1 / EVAL, (EVAL,) * 3)
-        planes_true = face_planes(*truth)[0] if "prism" in name else None
+        planes_true = face_planes(*truth)[0] if machined else None
         for prior in ("smooth", "planar"):
             walls, cpus = [], []
             for _ in range(max(1, repeat)):
@@ -101,15 +123,12 @@ def run(size: int, snr: float, seed: int, repeat: int = 1) -> list[dict]:
                 if prior == "planar":
                     row["planes"] = len(result.planes)
                     row["matched"], row["angle"] = match_planes(result.planes, planes_true)
-                    strict = match_faces(
-                        result.planes, result.vertices, result.triangles, truth, pixel
+                    row.update(
+                        strict_row(result.planes, result.vertices, result.triangles, truth, pixel)
                     )
-                    good = strict["matched"]
-                    row["strict"] = int(good.sum())
-                    row["worst_angle"] = float(strict["angle"][good].max()) if good.any() else 0
-                    row["worst_offset"] = float(strict["offset"][good].max()) if good.any() else 0
                     source = planar_solid(result.vertices, result.triangles, result.planes)
-                    proxy = facetize.simplify(source, progress=False)
+                    mesh = facetize.Mesh(result.vertices, result.triangles)
+                    proxy = model_result(planar_model(source, result.planes), mesh)
                     cells = planar_solid(
                         result.vertices,
                         result.triangles,
@@ -117,6 +136,7 @@ def run(size: int, snr: float, seed: int, repeat: int = 1) -> list[dict]:
                         grid=((0, 0, 0), 1 / EVAL, (EVAL,) * 3),
                     )
                     tessellated = facetize.mesh_of(proxy.shape)
+                    proxy_planes = face_planes(tessellated.vertices, tessellated.triangles)[0]
                     extra = {
                         "object": name,
                         "method": "  its planar proxy (STEP)",
@@ -126,6 +146,13 @@ def run(size: int, snr: float, seed: int, repeat: int = 1) -> list[dict]:
                             (tessellated.vertices, tessellated.triangles), truth, 5000
                         ),
                         "faces": proxy.report["faces"],
+                        **strict_row(
+                            proxy_planes,
+                            tessellated.vertices,
+                            tessellated.triangles,
+                            truth,
+                            pixel,
+                        ),
                     }
                 else:
                     proxy = facetize.simplify(
@@ -186,11 +213,16 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
         strict = (
-            f"{row['strict']}/8 (<= {row['worst_angle']:.1f} deg, {row['worst_offset']:.2f} px)"
+            f"{row['strict']}/{row['true_faces']} (<= {row['worst_angle']:.1f} deg, "
+            f"{row['worst_offset']:.2f} px)"
             if "strict" in row
             else "-"
         )
-        loose = f"{row['matched']}/8 ({row['angle']:.1f} deg)" if "matched" in row else "-"
+        loose = (
+            f"{row['matched']}/{row['true_faces']} ({row['angle']:.1f} deg)"
+            if "matched" in row
+            else "-"
+        )
         print(
             f"| {row['object']} | {row['method']} | {row['l1']} | "
             f"{100 * row['l1'] / row['truth_voxels']:.1f} % | {row['hausdorff']:.4f} | "

@@ -12,6 +12,7 @@ from ..errors import InputError
 
 if TYPE_CHECKING:
     from ..simplify import Result
+    from ..types import FacetModel, Mesh
 
 PRIORS = ("smooth", "planar")
 
@@ -88,8 +89,28 @@ def _weight(text: str | None) -> float | None:
     return value
 
 
-def polyhedron_result(vertices: np.ndarray, triangles: np.ndarray) -> Result:
-    """Return the closed triangle mesh as a `Result` whose faces are its triangles.
+def model_result(facets: FacetModel, mesh: Mesh) -> Result:
+    """Return `facets` as a `Result`: its OpenCascade solid and the solid's own figures.
+
+    Parameters
+    ----------
+    facets : FacetModel
+        The model to write.
+    mesh : Mesh
+        The reconstructed polyhedron (`Result.mesh`).
+    """
+    from ..backends.ocp import shape_report
+    from ..brep import to_shape
+    from ..simplify import Result
+
+    shape = to_shape(facets)
+    info = shape_report(shape)
+    report = {key: info[key] for key in ("faces", "volume", "valid", "closed", "solids")}
+    return Result(facets, shape, report, mesh)
+
+
+def polyhedron_model(vertices: np.ndarray, triangles: np.ndarray) -> FacetModel:
+    """Return the closed triangle mesh as a model whose faces are its triangles.
 
     Parameters
     ----------
@@ -98,29 +119,24 @@ def polyhedron_result(vertices: np.ndarray, triangles: np.ndarray) -> Result:
     triangles : (m, 3) int64
         Outward-oriented triangles.
     """
-    from ..brep import to_shape
-    from ..simplify import Result
-    from ..types import FacetModel, Mesh
-    from .mesh import volume
+    from ..types import FacetModel
 
     a, b, c = (vertices[triangles[:, k]] for k in range(3))
     normals = np.cross(b - a, c - a)
     normals /= np.linalg.norm(normals, axis=1)[:, None]
     planes = np.c_[normals, -np.einsum("ij,ij->i", normals, a)]
-    facets = FacetModel(
+    return FacetModel(
         vertices,
         [[np.asarray(t, dtype=np.int64)] for t in triangles],
         planes,
         np.full(len(triangles), -1, dtype=np.int64),
     )
-    report = {"faces": len(triangles), "volume": volume(vertices, triangles)}
-    return Result(facets, to_shape(facets), report, Mesh(vertices, triangles))
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``facetize radiographs``; return the exit status."""
     from ..export import check_output_path, write_atomically, write_result
-    from ..simplify import simplify
+    from ..types import Mesh
     from .io import read_views
     from .map import reconstruct
 
@@ -146,14 +162,16 @@ def run(args: argparse.Namespace) -> int:
         )
     except InputError as err:
         raise InputError(f"{args.input}: {err}") from None
+    mesh = Mesh(rec.vertices, rec.triangles)
     result = None
     if args.prior == "planar" and len(rec.planes):
         from ..errors import FacetizeError
         from .planar import planar_solid
+        from .proxy import planar_model
 
-        source = planar_solid(rec.vertices, rec.triangles, rec.planes, resolution=resolution)
+        grid = planar_solid(rec.vertices, rec.triangles, rec.planes, resolution=resolution)
         try:
-            result = simplify(source, progress=False)
+            result = model_result(planar_model(grid, rec.planes), mesh)
         except FacetizeError as err:
             print(
                 f"facetize: warning: {args.input}: the planar proxy failed ({err}); "
@@ -161,7 +179,7 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
     if result is None:
-        result = polyhedron_result(rec.vertices, rec.triangles)
+        result = model_result(polyhedron_model(rec.vertices, rec.triangles), mesh)
     result.report["radiographs"] = {
         "views": len(radiographs.geometry),
         "detector": list(radiographs.geometry.shape[1:]),

@@ -16,8 +16,9 @@ estimated from the projections themselves:
 3. the planes cut space into convex cells; the union of the cells the mesh mostly fills
    is a polyhedron whose corners are intersections of three planes, an exact function of
    the planes: fit the planes to the data with it (`fit_cells`);
-4. if that solid explains the data better than the mesh, snap every vertex onto the
-   nearest boundary facet's plane (`facet_pairs`).
+4. if that solid explains the data better than the mesh, make planes exactly parallel
+   or orthogonal to larger ones where the data allow it (`relations`), and snap every
+   vertex onto the nearest boundary facet's plane (`facet_pairs`).
 
 Vertices on two or three planes lie on the planes' intersection: the edges and corners
 come out sharp.
@@ -532,6 +533,7 @@ def fit_cells(
     data: np.ndarray,
     *,
     iterations: int = 30,
+    normals: dict[int, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, float, float]:
     """Fit the planes to the data, the solid being the union of the kept cells.
 
@@ -555,6 +557,10 @@ def fit_cells(
         The measured projections.
     iterations : int, default 30
         L-BFGS iterations.
+    normals : dict of int to (3,) float64, optional
+        Planes whose normal is held at the given unit vector (only their offset is
+        fitted; see `relations`). They start through the same point at their facets'
+        centre as the given plane.
 
     Returns
     -------
@@ -585,7 +591,10 @@ def fit_cells(
 
     def energy(x: np.ndarray) -> tuple[float, np.ndarray, bool]:
         current = np.r_[x.reshape(k, 4), box]
-        v, cache = constrained_vertices(np.zeros((len(vertices), 3)), current, groups)
+        try:
+            v, cache = constrained_vertices(np.zeros((len(vertices), 3)), current, groups)
+        except np.linalg.LinAlgError:  # three planes of a corner became dependent
+            return np.inf, np.zeros_like(x), False
         a, b, c = (v[triangles[:, j]] for j in range(3))
         normal = np.cross(b - a, c - a)
         outward = -side[:, None] * current[facet, :3]
@@ -615,18 +624,32 @@ def fit_cells(
         m = y[:, :3] / radius[:, None]
         return np.c_[m, y[:, 3] - np.einsum("ij,ij->i", m, centre)]
 
-    def energy_y(y: np.ndarray) -> tuple[float, np.ndarray, bool]:
-        j, grad, ok = energy(to_planes(y).ravel())
-        grad = grad.reshape(k, 4)
-        gm = (grad[:, :3] - grad[:, 3:] * centre) / radius[:, None]
-        return j, np.c_[gm, grad[:, 3]].ravel(), ok
-
     start = np.c_[
         planes[:, :3] * radius[:, None],
         planes[:, 3] + np.einsum("ij,ij->i", planes[:, :3], centre),
     ]
-    j0 = energy(planes.ravel())[0]
+    held = np.zeros((k, 4), dtype=bool)
+    for index, normal in (normals or {}).items():
+        start[index, :3] = np.asarray(normal) * radius[index]
+        held[index, :3] = True
+    held = held.ravel()
+    fixed = start.ravel()[held]
+
+    def energy_y(y: np.ndarray) -> tuple[float, np.ndarray, bool]:
+        y = y.copy()
+        y[held] = fixed  # held normals do not move, whatever the line search tries
+        j, grad, ok = energy(to_planes(y).ravel())
+        grad = grad.reshape(k, 4)
+        gm = (grad[:, :3] - grad[:, 3:] * centre) / radius[:, None]
+        grad = np.c_[gm, grad[:, 3]].ravel()
+        grad[held] = 0.0
+        return j, grad, ok
+
+    j0 = energy(to_planes(start.ravel()).ravel())[0] if normals else energy(planes.ravel())[0]
+    if not np.isfinite(j0):  # the held normals flip a facet at the start: no fit
+        return planes, np.inf, np.inf
     y, history = descend(start.ravel(), triangles, geometry, energy_y, iterations=iterations)
+    y[held] = fixed
     fitted = to_planes(y)
     fitted = fitted / np.linalg.norm(fitted[:, :3], axis=1)[:, None]
     return fitted, j0, history[-1]
@@ -850,6 +873,7 @@ def planar_refine(
     cell_iterations: int = 40,
     final_iterations: int = 0,
     accept: float = 0.01,
+    relations: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, list[float]]:
     """Refine a mesh estimate under the piecewise-planar prior (see the module).
 
@@ -890,6 +914,9 @@ def planar_refine(
         Iterations of the last constrained descent, with the fitted planes fixed and
         every vertex on the solid's boundary (`facet_pairs`); 0 only snaps the vertices
         onto their planes (further iterations change the L1 error by under 0.1 %).
+    relations : bool, default True
+        After the cell fit, make planes exactly parallel or orthogonal to larger ones
+        where the data allow it (`relations`).
     smooth_fraction, resolution, reach
         See the module and `fit_planes`.
 
@@ -911,6 +938,7 @@ def planar_refine(
         reach=reach,
         cell_iterations=cell_iterations,
         final_iterations=final_iterations,
+        relations=relations,
     )
     floor = noise_floor(data)
     best = None
@@ -954,6 +982,7 @@ def _planar_schedule(
     reach: float,
     cell_iterations: int,
     final_iterations: int,
+    relations: bool,
 ) -> tuple[np.ndarray, np.ndarray, list[float], float]:
     """Run `planar_refine`'s rounds for one schedule; also return its score.
 
@@ -998,7 +1027,12 @@ def _planar_schedule(
         # The planar solid replaces the mesh only where it explains the data better (on a
         # smooth object the mesh does: the planes are only a polyhedral approximation).
         if after < before and after < mesh_fit:
-            score = after * (1.0 + 3.0 * len(planes) / np.size(data))
+            removed = 0
+            if relations:
+                fitted, after, removed = _relate(
+                    fitted, after, cells, geometry, data, cell_iterations
+                )
+            score = after * (1.0 + (3.0 * len(planes) - removed) / np.size(data))
             planes = fitted
             pairs = facet_pairs(vertices, planes, cells, limit)
             vertices, planes, more = constrained_round(
@@ -1017,9 +1051,66 @@ def _planar_schedule(
     return vertices, planes, history, score
 
 
+#: Related fits tried before the free one is kept (each frees one more small plane).
+RELATION_TRIES = 3
+
+
+def _relate(
+    planes: np.ndarray,
+    fit: float,
+    cells: tuple[np.ndarray, np.ndarray, np.ndarray],
+    geometry: Geometry,
+    data: np.ndarray,
+    iterations: int,
+) -> tuple[np.ndarray, float, int]:
+    """Make the fitted planes exactly parallel or orthogonal where the data allow it.
+
+    Returns the planes, their data term and the degrees of freedom the relations removed
+    (0 when the free fit is kept; see `relations`).
+    """
+    from .relations import prefer_related, related_normals
+
+    signs, interior, box = cells
+    pitch = float(np.min([view.pitch.min() for view in geometry.views]))
+    flats = cell_meshes(planes, signs, interior, box, merge=0.25 * pitch)[2]
+    k = len(planes)
+    meeting = {
+        (int(a), int(b))
+        for corner in np.sort(flats, axis=1)
+        for a, b in ((corner[0], corner[1]), (corner[0], corner[2]), (corner[1], corner[2]))
+        if b < k
+    }
+    relations = related_normals(planes, meeting)
+    for _ in range(RELATION_TRIES):
+        if not relations:
+            break
+        # Every normal is held (the unrelated ones where the free fit put them) so that
+        # the relations stay exact: a plane others are related to must not turn.
+        held = {index: planes[index, :3] for index in range(k)}
+        held.update({index: normal for index, (normal, _) in relations.items()})
+        related, _, after = fit_cells(
+            planes, cells, geometry, data, iterations=iterations, normals=held
+        )
+        if np.isfinite(after):
+            removed = sum(freedom for _, freedom in relations.values())
+            if prefer_related(fit, after, removed, fit / np.size(data)):
+                return related, after, removed
+            break
+        # The held normals fold a facet (or make a corner's planes dependent) at the
+        # start: free the smallest related plane and try again. Relations are made in
+        # order of size, so no relation left depends on the plane freed.
+        del relations[max(relations)]
+    return planes, fit, 0
+
+
 def _voxel(vertices: np.ndarray, resolution: int) -> float:
     """Return the voxel size of `fit_planes`'s voxelisation."""
     return float(np.max(vertices.max(axis=0) - vertices.min(axis=0))) / resolution
+
+
+#: An open kept cell (one that reaches the planar solid's box) holding less than this
+#: share of the solid's voxels is a sliver between nearly parallel planes, and dropped.
+OPEN_SLIVER = 0.01
 
 
 def planar_solid(
@@ -1064,8 +1155,12 @@ def planar_solid(
     if grid is None:
         lower, upper = vertices.min(axis=0), vertices.max(axis=0)
         pitch = float(np.max(upper - lower)) / resolution
-        corner = lower - 2 * pitch
-        shape = tuple(int(n) for n in np.ceil((upper - lower) / pitch).astype(int) + 4)
+        # The mesh's corners are cut by about a pixel; the planes' corners stick out of
+        # its box: a margin of an eighth of the extent keeps them inside the grid.
+        margin = max(4, resolution // 8)
+        corner = lower - margin * pitch
+        size = np.ceil((upper - lower) / pitch).astype(int) + 2 * margin
+        shape = tuple(int(n) for n in size)
     else:
         corner = np.asarray(grid[0], dtype=np.float64)
         pitch = float(grid[1])
@@ -1076,11 +1171,25 @@ def planar_solid(
     sides = (points @ planes[:, :3].T + planes[:, 3]) > 0
     keys = sides.astype(np.int64) @ (np.int64(1) << np.arange(len(planes), dtype=np.int64))
     _, cell = np.unique(keys, return_inverse=True)
-    fraction = np.bincount(cell, inside) / np.bincount(cell)
-    solid = (fraction[cell] > 0.5).reshape(shape)
-    if grid is None:  # cells reaching beyond the mesh's box are cut by it
-        for axis in range(3):
-            index = [slice(None)] * 3
-            index[axis] = np.r_[0, 1, shape[axis] - 2, shape[axis] - 1]
-            solid[tuple(index)] = False
-    return VoxelGrid(corner, pitch, solid)
+    if grid is not None:
+        kept = np.bincount(cell, inside) / np.bincount(cell) > 0.5
+        return VoxelGrid(corner, pitch, kept[cell].reshape(shape))
+    # Cells are labelled by the voxel centres within two voxels of the mesh's box; the
+    # grid reaches further so that the planes' corners (which stick out of the mesh's
+    # box where the mesh cuts them) stay inside.
+    near = np.all((points >= lower - 2 * pitch) & (points <= upper + 2 * pitch), axis=1)
+    counts = np.bincount(cell, near)
+    kept = np.bincount(cell, inside & near) > 0.5 * counts
+    # A kept cell that runs out of the grid is open: a sliver between two nearly
+    # parallel planes is dropped; a large one is cut by the mesh's box (a face is
+    # missing, and the proxy closes it on that box).
+    border = np.zeros(shape, dtype=bool)
+    for axis in range(3):
+        index = [slice(None)] * 3
+        index[axis] = np.r_[0, 1, shape[axis] - 2, shape[axis] - 1]
+        border[tuple(index)] = True
+    open_cells = np.zeros(len(counts), dtype=bool)
+    open_cells[cell[border.reshape(-1)]] = True
+    kept &= ~(open_cells & (counts < OPEN_SLIVER * counts[kept].sum()))
+    solid = kept[cell] & (near | ~open_cells[cell])
+    return VoxelGrid(corner, pitch, solid.reshape(shape))

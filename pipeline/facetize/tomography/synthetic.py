@@ -40,16 +40,23 @@ def blob(rings: int = 12, segments: int = 16) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 + vertices * radius[:, None], triangles
 
 
+#: A block of three steps (40 x 30, 20 high), counter-clockwise, star-shaped about (0, 0).
+STAIRS_OUTLINE = ((0, 0), (40, 0), (40, 10), (26, 10), (26, 20), (12, 20), (12, 30), (0, 30))
+
+
 def machined_part(
     angles: tuple[float, float, float] = (0.5, 0.3, 0.2),
+    outline: tuple = L_OUTLINE,
+    kernel: int = 3,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return ``tests/parts.py``'s L-prism, scaled into the unit cube and rotated.
 
     The 40 x 30 x 20 L-prism becomes 0.6 x 0.45 x 0.3, centred at (0.5, 0.5, 0.5), then
     turned by `angles` (radians, about x, y, z) so that no face is axis-aligned. It has
-    8 planar faces.
+    8 planar faces. Another `outline` (counter-clockwise, star-shaped about its vertex
+    `kernel`) is extruded the same way.
     """
-    vertices, triangles = prism_mesh(L_OUTLINE, 20.0, kernel=3)
+    vertices, triangles = prism_mesh(outline, 20.0, kernel=kernel)
     vertices = (vertices - vertices.mean(axis=0)) * 0.015
     ax, ay, az = angles
     rx = np.array([[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]])
@@ -57,6 +64,17 @@ def machined_part(
     rz = np.array([[np.cos(az), -np.sin(az), 0], [np.sin(az), np.cos(az), 0], [0, 0, 1]])
     rotated = vertices @ (rz @ ry @ rx).T
     return rotated - rotated.mean(axis=0) + 0.5, triangles
+
+
+def stepped_block(
+    angles: tuple[float, float, float] = (0.5, 0.3, 0.2),
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return a block of three steps placed as `machined_part`: 10 planar faces.
+
+    Its risers and treads are 10 x 20 (about 5.5 x 11 pixels of the thesis's 64 x 64
+    views): small faces that the data at 10 dB place only to a few degrees on their own.
+    """
+    return machined_part(angles, STAIRS_OUTLINE, kernel=0)
 
 
 def face_planes(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,101 @@
+"""The planar proxy of a reconstruction: a B-rep with one face per fitted plane.
+
+The planes of the piecewise-planar prior cut space into convex cells, and the cells the
+mesh mostly fills make the planar solid (`planar.planar_solid`, as voxels). Rather than
+segmenting those voxels again, which finds the planes back up to the voxels but adds a
+sliver face at sharp edges where the voxel staircase makes a segment of its own (0.1 %
+of the area, 20-30 degrees off every plane: 9-15 faces for the 8-10 of the parts in the
+benchmark), the planes themselves, rounded to integers in the grid's doubled coordinates
+(normals within 0.03 degree, parallel planes kept parallel), go to the exact facet stage
+of the core with the planar solid's voxels labelling the cells: each face lies on one of
+the planes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import _core
+from ..types import FacetModel, VoxelGrid, area_vector, model_planes
+
+#: Largest component of a rounded normal: the rounding turns a normal by at most about
+#: ``1 / NORMAL_SCALE`` radian (0.03 degree at 2^11).
+NORMAL_SCALE = 2**11
+
+
+def grid_rows(planes: np.ndarray, grid: VoxelGrid) -> np.ndarray:
+    """Return `planes` as integer rows ``[a, b, c, d]`` in `grid`'s doubled coordinates.
+
+    Parameters
+    ----------
+    planes : (k, 4) float64
+        Unit normals and offsets in model space, ``n . x + d = 0``.
+    grid : VoxelGrid
+        Model point ``x = origin + pitch X / 2`` at doubled grid coordinate ``X``.
+
+    Returns
+    -------
+    (k, 4) int64
+        ``a X + b Y + c Z + d = 0``, same orientation. A normal and its negative (two
+        parallel planes) round to opposite integer vectors.
+    """
+    planes = np.asarray(planes, dtype=np.float64).reshape(-1, 4)
+    normals = planes[:, :3] / np.linalg.norm(planes[:, :3], axis=1)[:, None]
+    offsets = planes[:, 3] / np.linalg.norm(planes[:, :3], axis=1)
+    # n . (origin + pitch X / 2) + d = 0, scaled so that the largest component is fixed.
+    scale = NORMAL_SCALE / np.abs(normals).max(axis=1)
+    integer = np.rint(normals * scale[:, None])
+    # The offset of the rounded plane through the same point of the grid's centre.
+    centre = grid.origin + grid.pitch * np.asarray(grid.shape, dtype=np.float64) / 2.0
+    nearest = centre - (normals @ centre + offsets)[:, None] * normals
+    doubled = 2.0 * (nearest - grid.origin) / grid.pitch
+    d = -np.rint(np.einsum("ij,ij->i", integer, doubled))
+    return np.c_[integer, d].astype(np.int64)
+
+
+def planar_model(grid: VoxelGrid, planes: np.ndarray) -> FacetModel:
+    """Return the B-rep model of the voxels of `grid` bounded by `planes`.
+
+    Parameters
+    ----------
+    grid : VoxelGrid
+        The planar solid (`planar.planar_solid`): voxels whose boundary follows the
+        planes; its border layers must be empty.
+    planes : (k, 4) float64
+        At most 64 planes, unit normals and offsets in model space.
+
+    Returns
+    -------
+    FacetModel
+        Each face on one of `planes` (`segments` holds its row in `planes`), or, where
+        the planes leave a cell open, on the planar solid's box (rows from ``k`` on).
+    """
+    from ..errors import InputError
+    from ..facet import split_pinched_faces, voxel_box_rows
+
+    rows = grid_rows(planes, grid)
+    try:
+        built = _core.build_facets(grid.words, grid.shape, np.ascontiguousarray(rows))
+    except InputError as err:
+        if "do not enclose" not in str(err):
+            raise
+        # A cell the planes leave open (a sliver between two nearly parallel planes that
+        # runs out of the part) was cut by the planar solid's box: close it there.
+        voxels = np.argwhere(grid.occupancy)
+        rows = np.vstack([rows, voxel_box_rows(voxels)])
+        built = _core.build_facets(grid.words, grid.shape, np.ascontiguousarray(rows))
+    vertices, loop_vertices, loop_starts, face_loop_starts, face_plane = built
+    face_plane = face_plane.astype(np.int64)
+    xyz = grid.to_model(vertices)
+    loops = [
+        loop_vertices[loop_starts[n] : loop_starts[n + 1]].astype(np.int64)
+        for n in range(len(loop_starts) - 1)
+    ]
+    faces = [loops[face_loop_starts[f] : face_loop_starts[f + 1]] for f in range(len(face_plane))]
+    faces, face_plane = split_pinched_faces(xyz, faces, face_plane)
+    model = model_planes(rows[:, :3], rows[:, 3], grid)[face_plane]
+    for index, face in enumerate(faces):
+        # The core orients loops counter-clockwise from outside; the plane follows them.
+        if area_vector(xyz[face[0]]) @ model[index, :3] < 0:
+            model[index] = -model[index]
+    return FacetModel(xyz, faces, model, face_plane)
