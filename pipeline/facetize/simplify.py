@@ -320,9 +320,11 @@ def _simplify(
 
             with timer.stage("l1"):
                 made["ct"].update(l1_distance(value.grid, shape))
-        with timer.stage("check"):
-            made["distance"] = _distances(segmentation, facets)
-            made["topology"] = _topology(segmentation, facets)
+        made["distance"] = (None, None)  # a convex proxy has no bound nor topology to keep
+        if not convex:
+            with timer.stage("check"):
+                made["distance"] = distance_bound(segmentation, facets)
+                made["topology"] = _topology(segmentation, facets)
     report = _report(
         name, grid, segmentation, facets, info_out, volume_in, faces_in, timer.seconds, made
     )
@@ -356,15 +358,6 @@ def distance_bound(segmentation: Segmentation, facets: FacetModel) -> tuple[floa
     gaps, _ = nearest_surfels(segmentation.surfels, facets.vertices)
     checked = float(gaps.max()) + pitch / 2.0 if len(gaps) else 0.0
     return max(bound, checked), checked
-
-
-def _distances(
-    segmentation: Segmentation, facets: FacetModel
-) -> tuple[float | None, float | None]:
-    """Return the report's distance bound and checked distance (none for a convex proxy)."""
-    if getattr(facets, "reconstruction", None) is not None:
-        return None, None
-    return distance_bound(segmentation, facets)
 
 
 #: Shells enclosing fewer voxels than this are specks the topology leaves out, on both
@@ -410,9 +403,7 @@ def topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
 
 
 def _topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
-    """`topology`, with a warning when the result's differs (none for a convex proxy)."""
-    if getattr(facets, "reconstruction", None) is not None:
-        return {}
+    """`topology`, with a warning when the result's differs."""
     found = topology(segmentation, facets)
     if not found["topology_kept"]:
         warnings.warn(
