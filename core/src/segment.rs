@@ -203,6 +203,18 @@ pub fn segment_planes(surfels: &Surfels, num: u32, den: u32) -> CoreResult<Segme
             "surfel neighbour index out of range".into(),
         ));
     }
+    segment_timed(surfels, num, den, &mut |_| {})
+}
+
+/// [`segment_planes`] after its input checks, calling `lap(phase)` at the end of each
+/// phase (for timing them).
+fn segment_timed(
+    surfels: &Surfels,
+    num: u32,
+    den: u32,
+    lap: &mut dyn FnMut(&'static str),
+) -> CoreResult<Segmentation> {
+    let n = surfels.len();
     let points = (0..n)
         .map(|s| (surfels.voxel[s].map(|c| c as i64), surfels.dir[s]))
         .collect();
@@ -217,14 +229,22 @@ pub fn segment_planes(surfels: &Surfels, num: u32, den: u32) -> CoreResult<Segme
         smooth: smoothed_normals(surfels),
         flat: vec![0.0; n],
     };
+    lap("smooth");
     st.grow(true, true)?;
+    lap("grow1");
     st.grow(false, true)?;
+    lap("grow2");
     for _ in 0..REASSIGN_PASSES {
         st.reassign()?;
+        lap("reassign");
         st.absorb_small()?;
+        lap("absorb");
         st.merge()?;
+        lap("merge");
     }
-    st.finish()
+    let out = st.finish();
+    lap("finish");
+    out
 }
 
 impl State<'_> {
@@ -606,7 +626,10 @@ impl State<'_> {
 
     /// Give each connected component of `seg` but the first (the one of the smallest
     /// surfel) a new label; push every label to rebuild onto `todo` (a segment without
-    /// members is deleted). `seen` is all `false` on entry and on exit.
+    /// members is deleted; a connected one whose recogniser holds as many voxels as it has
+    /// surfels keeps that recogniser: in `reassign` a recogniser holds exactly the surfels
+    /// it accepted, all labelled with its segment). `seen` is all `false` on entry and on
+    /// exit.
     fn split(&mut self, seg: u32, seen: &mut [bool], todo: &mut Vec<u32>) {
         let members = std::mem::take(&mut self.members[seg as usize]);
         if members.is_empty() {
@@ -637,6 +660,15 @@ impl State<'_> {
         }
         for &s in &members {
             seen[s as usize] = false;
+        }
+        if let [comp] = &mut comps[..] {
+            // Connected: a recogniser that holds exactly these surfels (every one it
+            // accepted is labelled `seg`, and only those) is kept as it is.
+            let held = self.recs[seg as usize].as_ref().map_or(0, |r| r.len());
+            if held == comp.len() {
+                self.members[seg as usize] = std::mem::take(comp);
+                return;
+            }
         }
         for (c, comp) in comps.into_iter().enumerate() {
             let label = if c == 0 {
@@ -1611,9 +1643,16 @@ mod tests {
         let iters = std::env::var("SEG_ITERS").map_or(3, |v| v.parse().unwrap_or(3));
         for _ in 0..iters {
             let t = std::time::Instant::now();
-            let seg = segment_planes(&s, 1, 1).unwrap();
+            let mut last = t;
+            let mut phases = String::new();
+            let seg = segment_timed(&s, 1, 1, &mut |name| {
+                let now = std::time::Instant::now();
+                phases += &format!(" {name} {:.1}", (now - last).as_secs_f64() * 1e3);
+                last = now;
+            })
+            .unwrap();
             println!(
-                "{which}: {} surfels, {:.1} ms, {} segments",
+                "{which}: {} surfels, {:.1} ms, {} segments;{phases}",
                 s.len(),
                 t.elapsed().as_secs_f64() * 1e3,
                 seg.planes.len()
