@@ -1278,7 +1278,9 @@ impl SurfelPlaneRecognizer {
                 };
                 cands.sort_by(|a, b| dist(a).total_cmp(&dist(b)).then(a.cmp(b)));
                 for c in cands {
-                    if self.verify(l.o, c.0, c.1, q)? {
+                    // Strictly inside the exact closed preimage: feasible without a scan
+                    // (the interior of the closure of a convex set lies in the set).
+                    if strictly_inside(l.pre, c.0, c.1, q)? || self.verify(l.o, c.0, c.1, q)? {
                         let dc = dist(&c);
                         if best.is_none_or(|b| dc < b.0) {
                             best = Some((dc, l.o, c.0, c.1));
@@ -1320,7 +1322,7 @@ impl SurfelPlaneRecognizer {
     /// instead. `None` when the orientation of `target` is infeasible, no such normal
     /// exists, or on overflow.
     ///
-    /// Cost: O(q* #vertices) plus O(n) per candidate verified.
+    /// Cost: O(q* #vertices) (a candidate strictly inside the exact preimage is feasible).
     pub fn normal_near(&self, target: [f64; 3], tolerance: f64) -> Option<[i64; 3]> {
         self.near(target, tolerance).ok().flatten()
     }
@@ -1362,7 +1364,8 @@ impl SurfelPlaneRecognizer {
             }
             cands.sort_by(|a, b| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2))));
             for (_, m, n) in cands {
-                if strictly_inside(pre, m, n, q)? && self.verify(o, m, n, q)? {
+                // Strictly inside the exact closed preimage is feasible (see `simplest`).
+                if strictly_inside(pre, m, n, q)? {
                     return Ok(Some(fr.normal(m, n, q)));
                 }
             }
@@ -1390,13 +1393,39 @@ impl SurfelPlaneRecognizer {
                 return Ok(false);
             }
         }
+        let thin = |lo: i128, hi: i128| -> CoreResult<bool> {
+            Ok(mul(self.den as i128, hi - lo)? < mul(self.num as i128, q as i128)?)
+        };
+        let fast = [m, n, q]
+            .iter()
+            .all(|c| c.unsigned_abs() as i128 <= FAST_COEF)
+            && self.rmax <= FAST_COORD;
+        if fast && !self.voxels.is_empty() {
+            // Within the fast bounds `c . p` fits `i64` (see `Vertex::fast`): the row
+            // hulls give the exact extremes, else an unchecked scan.
+            let c = nrm.map(|x| x as i64);
+            if let Hulls::Built(h) = &self.hulls[fr.k] {
+                if let (Some((hi, _)), Some((lo, _))) =
+                    (h.max_above(&c, i64::MIN), h.min_below(&c, i64::MAX))
+                {
+                    return thin(lo as i128, hi as i128);
+                }
+            }
+            let (mut lo, mut hi) = (i64::MAX, i64::MIN);
+            for p in &self.voxels {
+                let g = fdot(&c, p);
+                lo = lo.min(g);
+                hi = hi.max(g);
+            }
+            return thin(lo as i128, hi as i128);
+        }
         let (mut lo, mut hi) = (i128::MAX, i128::MIN);
         for p in &self.voxels {
             let g = dot(p)?;
             lo = lo.min(g);
             hi = hi.max(g);
         }
-        Ok(mul(self.den as i128, hi - lo)? < mul(self.num as i128, q as i128)?)
+        thin(lo, hi)
     }
 
     /// For the simplest normal `(a, b, c)`: `([a, b, c, mu], bound)` with
