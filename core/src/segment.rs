@@ -538,18 +538,26 @@ impl State<'_> {
         let mut offered: Vec<[u32; 4]> = vec![[NONE; 4]; n];
         let mut heap: BinaryHeap<Reverse<Entry>> = BinaryHeap::new();
         let mut seq = 0u64;
-        let mut offer = |t: u32, g: u32, heap: &mut BinaryHeap<Reverse<Entry>>| {
+        // Offer `t` to `g` unless it was already; returns the slot written.
+        let offer = |t: u32,
+                     g: u32,
+                     heap: &mut BinaryHeap<Reverse<Entry>>,
+                     offered: &mut Vec<[u32; 4]>,
+                     seq: &mut u64|
+         -> Option<usize> {
             let slots = &mut offered[t as usize];
-            if !slots.contains(&g) {
-                let free = slots
-                    .iter()
-                    .position(|&x| x == NONE)
-                    .expect("four neighbours");
-                slots[free] = g;
-                let (c, b) = key(t, g);
-                heap.push(Reverse((c, b, seq, t, g)));
-                seq += 1;
+            if slots.contains(&g) {
+                return None;
             }
+            let free = slots
+                .iter()
+                .position(|&x| x == NONE)
+                .expect("four neighbours");
+            slots[free] = g;
+            let (c, b) = key(t, g);
+            heap.push(Reverse((c, b, *seq, t, g)));
+            *seq += 1;
+            Some(free)
         };
         for s in 0..n as u32 {
             let g = new_labels[s as usize];
@@ -558,23 +566,104 @@ impl State<'_> {
             }
             for &t in &nb[s as usize] {
                 if new_labels[t as usize] == NONE {
-                    offer(t, g, &mut heap);
+                    offer(t, g, &mut heap, &mut offered, &mut seq);
                 }
             }
         }
-        while let Some(Reverse((_, _, _, t, g))) = heap.pop() {
-            if new_labels[t as usize] != NONE {
+        // Best first, one surfel at a time. Sped up by speculation: a run of consecutive
+        // offers (in heap order, after the first all of class "exits") to one segment is
+        // taken as if each were accepted, then offered to its recogniser at once; the
+        // union being a plane, every prefix is, so one by one each would have been
+        // accepted, with exactly these pops and pushes. Otherwise the run is undone and
+        // taken one by one. Runs double after a success (up to `MAX_BATCH`) and restart
+        // from single offers after a failure.
+        let mut run = 1usize;
+        let mut popped: Vec<Entry> = Vec::new();
+        let mut taken: Vec<u32> = Vec::new();
+        let mut slots: Vec<(u32, usize)> = Vec::new();
+        let mut pts: Vec<([i64; 3], u8)> = Vec::new();
+        // Sequence numbers of the entries pushed by undone runs.
+        let mut dead: Vec<bool> = Vec::new();
+        let is_dead = |dead: &[bool], q: u64| dead.get(q as usize).copied().unwrap_or(false);
+        loop {
+            if run == 1 {
+                let Some(Reverse((_, _, q, t, g))) = heap.pop() else {
+                    break;
+                };
+                if new_labels[t as usize] != NONE || is_dead(&dead, q) {
+                    continue;
+                }
+                let rec = core_rec[g as usize].as_mut().expect("competing segment");
+                if rec.extend_many(&[points[t as usize]])? {
+                    new_labels[t as usize] = g;
+                    for &u in &nb[t as usize] {
+                        if new_labels[u as usize] == NONE {
+                            offer(u, g, &mut heap, &mut offered, &mut seq);
+                        }
+                    }
+                    run = 2;
+                }
                 continue;
             }
-            let rec = core_rec[g as usize].as_mut().expect("competing segment");
-            if rec.extend_many(&[points[t as usize]])? {
+            let seq0 = seq;
+            popped.clear();
+            taken.clear();
+            slots.clear();
+            let mut seg = NONE;
+            while taken.len() < run {
+                let Some(&Reverse(e)) = heap.peek() else {
+                    break;
+                };
+                let (t, g) = (e.3, e.4);
+                if is_dead(&dead, e.2) {
+                    heap.pop();
+                    continue;
+                }
+                if new_labels[t as usize] == NONE {
+                    if seg == NONE {
+                        seg = g;
+                    } else if g != seg || e.0 != 0 {
+                        break;
+                    }
+                }
+                heap.pop();
+                popped.push(e);
+                if new_labels[t as usize] != NONE {
+                    continue;
+                }
                 new_labels[t as usize] = g;
+                taken.push(t);
                 for &u in &nb[t as usize] {
                     if new_labels[u as usize] == NONE {
-                        offer(u, g, &mut heap);
+                        if let Some(k) = offer(u, g, &mut heap, &mut offered, &mut seq) {
+                            slots.push((u, k));
+                        }
                     }
                 }
             }
+            if taken.is_empty() {
+                break;
+            }
+            pts.clear();
+            pts.extend(taken.iter().map(|&t| points[t as usize]));
+            let rec = core_rec[seg as usize].as_mut().expect("competing segment");
+            if rec.extend_many(&pts)? {
+                run = (2 * run).min(MAX_BATCH);
+                continue;
+            }
+            // Undo the run: labels, offers (in reverse), pushes and pops.
+            for &t in &taken {
+                new_labels[t as usize] = NONE;
+            }
+            for &(u, k) in slots.iter().rev() {
+                offered[u as usize][k] = NONE;
+            }
+            // The run's pushes are dropped when popped (later pushes keep the order of
+            // their sequence numbers); its pops of older entries are pushed back.
+            dead.resize(seq as usize, false);
+            dead[seq0 as usize..].fill(true);
+            heap.extend(popped.iter().filter(|e| e.2 < seq0).map(|&e| Reverse(e)));
+            run = 1;
         }
         // Leftovers: a segment without a core keeps what nobody took; another segment
         // keeps a leftover of its own when it accepts it.
