@@ -203,6 +203,18 @@ pub fn segment_planes(surfels: &Surfels, num: u32, den: u32) -> CoreResult<Segme
             "surfel neighbour index out of range".into(),
         ));
     }
+    segment_timed(surfels, num, den, &mut |_| {})
+}
+
+/// [`segment_planes`] after its input checks, calling `lap(phase)` at the end of each
+/// phase (for timing them).
+fn segment_timed(
+    surfels: &Surfels,
+    num: u32,
+    den: u32,
+    lap: &mut dyn FnMut(&'static str),
+) -> CoreResult<Segmentation> {
+    let n = surfels.len();
     let points = (0..n)
         .map(|s| (surfels.voxel[s].map(|c| c as i64), surfels.dir[s]))
         .collect();
@@ -217,14 +229,22 @@ pub fn segment_planes(surfels: &Surfels, num: u32, den: u32) -> CoreResult<Segme
         smooth: smoothed_normals(surfels),
         flat: vec![0.0; n],
     };
+    lap("smooth");
     st.grow(true, true)?;
+    lap("grow1");
     st.grow(false, true)?;
+    lap("grow2");
     for _ in 0..REASSIGN_PASSES {
         st.reassign()?;
+        lap("reassign");
         st.absorb_small()?;
+        lap("absorb");
         st.merge()?;
+        lap("merge");
     }
-    st.finish()
+    let out = st.finish();
+    lap("finish");
+    out
 }
 
 impl State<'_> {
@@ -518,18 +538,26 @@ impl State<'_> {
         let mut offered: Vec<[u32; 4]> = vec![[NONE; 4]; n];
         let mut heap: BinaryHeap<Reverse<Entry>> = BinaryHeap::new();
         let mut seq = 0u64;
-        let mut offer = |t: u32, g: u32, heap: &mut BinaryHeap<Reverse<Entry>>| {
+        // Offer `t` to `g` unless it was already; returns the slot written.
+        let offer = |t: u32,
+                     g: u32,
+                     heap: &mut BinaryHeap<Reverse<Entry>>,
+                     offered: &mut Vec<[u32; 4]>,
+                     seq: &mut u64|
+         -> Option<usize> {
             let slots = &mut offered[t as usize];
-            if !slots.contains(&g) {
-                let free = slots
-                    .iter()
-                    .position(|&x| x == NONE)
-                    .expect("four neighbours");
-                slots[free] = g;
-                let (c, b) = key(t, g);
-                heap.push(Reverse((c, b, seq, t, g)));
-                seq += 1;
+            if slots.contains(&g) {
+                return None;
             }
+            let free = slots
+                .iter()
+                .position(|&x| x == NONE)
+                .expect("four neighbours");
+            slots[free] = g;
+            let (c, b) = key(t, g);
+            heap.push(Reverse((c, b, *seq, t, g)));
+            *seq += 1;
+            Some(free)
         };
         for s in 0..n as u32 {
             let g = new_labels[s as usize];
@@ -538,23 +566,104 @@ impl State<'_> {
             }
             for &t in &nb[s as usize] {
                 if new_labels[t as usize] == NONE {
-                    offer(t, g, &mut heap);
+                    offer(t, g, &mut heap, &mut offered, &mut seq);
                 }
             }
         }
-        while let Some(Reverse((_, _, _, t, g))) = heap.pop() {
-            if new_labels[t as usize] != NONE {
+        // Best first, one surfel at a time. Sped up by speculation: a run of consecutive
+        // offers (in heap order, after the first all of class "exits") to one segment is
+        // taken as if each were accepted, then offered to its recogniser at once; the
+        // union being a plane, every prefix is, so one by one each would have been
+        // accepted, with exactly these pops and pushes. Otherwise the run is undone and
+        // taken one by one. Runs double after a success (up to `MAX_BATCH`) and restart
+        // from single offers after a failure.
+        let mut run = 1usize;
+        let mut popped: Vec<Entry> = Vec::new();
+        let mut taken: Vec<u32> = Vec::new();
+        let mut slots: Vec<(u32, usize)> = Vec::new();
+        let mut pts: Vec<([i64; 3], u8)> = Vec::new();
+        // Sequence numbers of the entries pushed by undone runs.
+        let mut dead: Vec<bool> = Vec::new();
+        let is_dead = |dead: &[bool], q: u64| dead.get(q as usize).copied().unwrap_or(false);
+        loop {
+            if run == 1 {
+                let Some(Reverse((_, _, q, t, g))) = heap.pop() else {
+                    break;
+                };
+                if new_labels[t as usize] != NONE || is_dead(&dead, q) {
+                    continue;
+                }
+                let rec = core_rec[g as usize].as_mut().expect("competing segment");
+                if rec.extend_many(&[points[t as usize]])? {
+                    new_labels[t as usize] = g;
+                    for &u in &nb[t as usize] {
+                        if new_labels[u as usize] == NONE {
+                            offer(u, g, &mut heap, &mut offered, &mut seq);
+                        }
+                    }
+                    run = 2;
+                }
                 continue;
             }
-            let rec = core_rec[g as usize].as_mut().expect("competing segment");
-            if rec.extend_many(&[points[t as usize]])? {
+            let seq0 = seq;
+            popped.clear();
+            taken.clear();
+            slots.clear();
+            let mut seg = NONE;
+            while taken.len() < run {
+                let Some(&Reverse(e)) = heap.peek() else {
+                    break;
+                };
+                let (t, g) = (e.3, e.4);
+                if is_dead(&dead, e.2) {
+                    heap.pop();
+                    continue;
+                }
+                if new_labels[t as usize] == NONE {
+                    if seg == NONE {
+                        seg = g;
+                    } else if g != seg || e.0 != 0 {
+                        break;
+                    }
+                }
+                heap.pop();
+                popped.push(e);
+                if new_labels[t as usize] != NONE {
+                    continue;
+                }
                 new_labels[t as usize] = g;
+                taken.push(t);
                 for &u in &nb[t as usize] {
                     if new_labels[u as usize] == NONE {
-                        offer(u, g, &mut heap);
+                        if let Some(k) = offer(u, g, &mut heap, &mut offered, &mut seq) {
+                            slots.push((u, k));
+                        }
                     }
                 }
             }
+            if taken.is_empty() {
+                break;
+            }
+            pts.clear();
+            pts.extend(taken.iter().map(|&t| points[t as usize]));
+            let rec = core_rec[seg as usize].as_mut().expect("competing segment");
+            if rec.extend_many(&pts)? {
+                run = (2 * run).min(MAX_BATCH);
+                continue;
+            }
+            // Undo the run: labels, offers (in reverse), pushes and pops.
+            for &t in &taken {
+                new_labels[t as usize] = NONE;
+            }
+            for &(u, k) in slots.iter().rev() {
+                offered[u as usize][k] = NONE;
+            }
+            // The run's pushes are dropped when popped (later pushes keep the order of
+            // their sequence numbers); its pops of older entries are pushed back.
+            dead.resize(seq as usize, false);
+            dead[seq0 as usize..].fill(true);
+            heap.extend(popped.iter().filter(|e| e.2 < seq0).map(|&e| Reverse(e)));
+            run = 1;
         }
         // Leftovers: a segment without a core keeps what nobody took; another segment
         // keeps a leftover of its own when it accepts it.
@@ -606,7 +715,10 @@ impl State<'_> {
 
     /// Give each connected component of `seg` but the first (the one of the smallest
     /// surfel) a new label; push every label to rebuild onto `todo` (a segment without
-    /// members is deleted). `seen` is all `false` on entry and on exit.
+    /// members is deleted; a connected one whose recogniser holds as many voxels as it has
+    /// surfels keeps that recogniser: in `reassign` a recogniser holds exactly the surfels
+    /// it accepted, all labelled with its segment). `seen` is all `false` on entry and on
+    /// exit.
     fn split(&mut self, seg: u32, seen: &mut [bool], todo: &mut Vec<u32>) {
         let members = std::mem::take(&mut self.members[seg as usize]);
         if members.is_empty() {
@@ -637,6 +749,15 @@ impl State<'_> {
         }
         for &s in &members {
             seen[s as usize] = false;
+        }
+        if let [comp] = &mut comps[..] {
+            // Connected: a recogniser that holds exactly these surfels (every one it
+            // accepted is labelled `seg`, and only those) is kept as it is.
+            let held = self.recs[seg as usize].as_ref().map_or(0, |r| r.len());
+            if held == comp.len() {
+                self.members[seg as usize] = std::mem::take(comp);
+                return;
+            }
         }
         for (c, comp) in comps.into_iter().enumerate() {
             let label = if c == 0 {
@@ -1611,9 +1732,16 @@ mod tests {
         let iters = std::env::var("SEG_ITERS").map_or(3, |v| v.parse().unwrap_or(3));
         for _ in 0..iters {
             let t = std::time::Instant::now();
-            let seg = segment_planes(&s, 1, 1).unwrap();
+            let mut last = t;
+            let mut phases = String::new();
+            let seg = segment_timed(&s, 1, 1, &mut |name| {
+                let now = std::time::Instant::now();
+                phases += &format!(" {name} {:.1}", (now - last).as_secs_f64() * 1e3);
+                last = now;
+            })
+            .unwrap();
             println!(
-                "{which}: {} surfels, {:.1} ms, {} segments",
+                "{which}: {} surfels, {:.1} ms, {} segments;{phases}",
                 s.len(),
                 t.elapsed().as_secs_f64() * 1e3,
                 seg.planes.len()
