@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cadquery as cq
 import numpy as np
 import pytest
@@ -172,3 +174,45 @@ def test_genus_splits_pinched_vertices() -> None:
     pinched = FacetModel(vertices, glued, planes, segments)
     assert len(pinched.shells()) == 1
     assert pinched.shell_genera() == [0]
+
+
+DGTAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "dgtal-samples"
+
+
+@pytest.mark.parametrize(
+    ("name", "options"),
+    [
+        # The bust: the spike repair's planes left a sliver lid over a slot by the ear
+        # (labelled by its neighbours' area) with a hole beside it, a tunnel (genus 1).
+        ("Al.100.vol", {}),
+        # The bunny: a thin bridge of cells with close in/out counts (genus 1); flipping
+        # one of three (1 set / 1 unset centre, outside; 4 / 3 or 2 / 0, inside) mends it.
+        ("bunny-128.vol", {"threshold": 1, "largest": True, "min_volume": 8}),
+    ],
+    ids=["bust", "bunny"],
+)
+def test_scans_keep_the_genus_of_their_voxels(name: str, options: dict) -> None:
+    """The facet stage flips the cells that made a tunnel the voxels do not have."""
+    import warnings
+
+    import facetize
+
+    source = DGTAL / name
+    assert source.exists(), f"missing data set {source}"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = facetize.simplify(source, progress=False, **options)
+    report = result.report
+    assert report["valid"] and report["closed"]
+    assert (report["voxel_shells"], report["voxel_genus"]) == (1, 0)
+    assert (report["shells"], report["genus"]) == (1, 0)
+    assert report["topology_kept"] is True
+    assert len(result.facets.solids()) == 1
+    assert abs(report["volume_error"]) < 0.01
+
+
+def test_voxel_genus_sums_the_components() -> None:
+    from facetize.facet import voxel_genus
+
+    grid, _ = components_of(bracket_with_two_holes())
+    assert voxel_genus(surfels(grid)) == 2

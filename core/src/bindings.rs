@@ -261,9 +261,11 @@ type FacetArrays<'py> = (
 /// (vertices (v, 3), loop_vertices, loop_starts, face_loop_starts, face_plane).
 /// Loop `l` is `loop_vertices[loop_starts[l]:loop_starts[l + 1]]`; face `f` owns loops
 /// `face_loop_starts[f]:face_loop_starts[f + 1]`. With `regions`, plane `n` only cuts the
-/// cells meeting box `regions[n]` (doubled grid coordinates): the local complex.
+/// cells meeting box `regions[n]` (doubled grid coordinates): the local complex. With
+/// `genus` (the voxel surface's, summed over its components), cells are flipped while that
+/// brings the result's genus closer to it (`facet::build_facets_keeping`).
 #[pyfunction]
-#[pyo3(signature = (words, shape, planes, regions=None, max_cells=None))]
+#[pyo3(signature = (words, shape, planes, regions=None, max_cells=None, genus=None))]
 fn build_facets<'py>(
     py: Python<'py>,
     words: PyReadonlyArray1<'py, u64>,
@@ -271,14 +273,16 @@ fn build_facets<'py>(
     planes: PyReadonlyArray2<'py, i64>,
     regions: Option<PyReadonlyArray2<'py, i64>>,
     max_cells: Option<usize>,
+    genus: Option<i64>,
 ) -> PyResult<FacetArrays<'py>> {
     let grid = grid_from(&words, shape)?;
     let planes = rows::<4, i64>(&planes)?;
     let regions = regions.as_ref().map(rows::<6, i64>).transpose()?;
     let limit = max_cells.unwrap_or(crate::facet::MAX_CELLS);
-    let facets = py.detach(|| match &regions {
-        None => crate::facet::build_facets(&grid, &planes),
-        Some(r) => crate::facet::build_facets_limited(&grid, &planes, r, limit),
+    let facets = py.detach(|| match (&regions, genus) {
+        (None, None) => crate::facet::build_facets(&grid, &planes),
+        (Some(r), None) => crate::facet::build_facets_limited(&grid, &planes, r, limit),
+        (r, Some(g)) => crate::facet::build_facets_keeping(&grid, &planes, r.as_deref(), limit, g),
     })?;
     let mut loop_vertices = Vec::new();
     let mut loop_starts = vec![0u64];

@@ -36,6 +36,7 @@ def build_facets(
     planes: npt.NDArray[np.int64],
     regions: npt.NDArray[np.int64] | None = None,
     max_cells: int | None = None,
+    genus: int | None = None,
 ) -> tuple[
     npt.NDArray[np.float64],
     npt.NDArray[np.uint32],

@@ -175,6 +175,7 @@ def build_facets(
     *,
     margin: int | None = REGION_MARGIN,
     max_cells: int | None = None,
+    keep_topology: bool = True,
 ) -> FacetModel:
     """Build the watertight planar solid bounded by the segments' planes.
 
@@ -193,6 +194,11 @@ def build_facets(
     max_cells : int, optional
         Largest number of cells of the local complex (default 4 000 000, about 7 GB at
         most on a detailed scan); beyond it a `ResourceError`.
+    keep_topology : bool
+        Where the labels give the solid another genus than the voxel surface's (a sliver
+        bridging a slot thinner than the planes can follow, a hole through a thin wall),
+        flip the cells that change it, least clearly labelled first, while that brings
+        the genus closer without adding shells, non-manifold edges or pinches.
 
     Returns
     -------
@@ -211,7 +217,8 @@ def build_facets(
         boxes = segment_regions(segmentation, margin) + 2 * np.tile(shift, 2)
     group = share_planes(segmentation)
     roots = supported_groups(segmentation, group)
-    model = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells)
+    genus = voxel_genus(segmentation.surfels) if keep_topology else None
+    model = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells, genus)
     # Where shared planes or left-out specks meet at a spike far from the surface, give
     # the segments around it their own planes back and build again.
     far = _far_vertices(model, segmentation)
@@ -219,8 +226,30 @@ def build_facets(
         return model
     group, keep = _ungrouped_near(segmentation, group, model, far)
     roots = supported_groups(segmentation, group, keep)
-    again = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells)
+    again = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells, genus)
     return again if len(_far_vertices(again, segmentation)) < len(far) else model
+
+
+def voxel_genus(surface: Surfels) -> int:
+    """Return the genus of the voxel surface, summed over its components.
+
+    Components enclosing fewer than `~facetize.simplify.SPECK_VOXELS` voxels are left out,
+    as the topology report leaves them out.
+
+    Parameters
+    ----------
+    surface : Surfels
+        The digital surface.
+
+    Returns
+    -------
+    int
+        The total genus the facet stage keeps.
+    """
+    from .simplify import SPECK_VOXELS  # simplify imports this module
+
+    _, components = surface_components(surface)
+    return sum(c.genus for c in components if abs(c.volume) >= SPECK_VOXELS)
 
 
 #: A vertex farther than this (voxels, beyond the half-thickness) from every surfel centre
@@ -278,14 +307,18 @@ def _facets_of(
     shift: np.ndarray,
     boxes: np.ndarray | None,
     max_cells: int | None,
+    genus: int | None = None,
 ) -> FacetModel:
-    """Build the model of the planes of the groups `roots` in the padded `grid`."""
+    """Build the model of the planes of the groups `roots` in the padded `grid`.
+
+    With `genus`, the core flips cells while that brings the result's genus closer to it.
+    """
     rows = regularise_planes(segmentation, group, roots)
     rows[:, 3] -= 2 * rows[:, :3] @ shift  # X = X' - 2 shift in the padded grid
     regions = None if boxes is None else group_regions(boxes, group, roots)
     try:
         built = _core.build_facets(
-            grid.words, grid.shape, np.ascontiguousarray(rows), regions, max_cells
+            grid.words, grid.shape, np.ascontiguousarray(rows), regions, max_cells, genus
         )
     except InputError as err:
         if "do not enclose" not in str(err):
@@ -306,7 +339,7 @@ def _facets_of(
             whole = np.array([[0, 0, 0, *(2 * np.asarray(grid.shape))]], dtype=np.int64)
             regions = np.vstack([regions, np.repeat(whole, len(box_rows), axis=0)])
         built = _core.build_facets(
-            grid.words, grid.shape, np.ascontiguousarray(rows), regions, max_cells
+            grid.words, grid.shape, np.ascontiguousarray(rows), regions, max_cells, genus
         )
     vertices, loop_vertices, loop_starts, face_loop_starts, face_plane = built
     face_plane = face_plane.astype(np.int64)

@@ -460,9 +460,20 @@ const WEAK_CENTRES: u64 = 2;
 /// A voxel-sized cube gives 1, so single-voxel features keep their own label.
 const THIN: f64 = 0.75;
 
+/// Whether a cell with `centres` voxel centres is weak: without centres, or thin (see
+/// [`THIN`]) with at most [`WEAK_CENTRES`]; its label is then decided by its neighbours.
+pub(super) fn is_weak(centres: u64, thin: bool) -> bool {
+    centres == 0 || (centres <= WEAK_CENTRES && thin)
+}
+
 /// Per cell, whether it is thin (see [`THIN`]), from its pieces' areas and their
 /// distances to the cell's vertex centroid (rounded: it only chooses a labelling rule).
-fn thin_cells(cells: &[Cell], pieces: &[Piece], planes: &[[i64; 4]], vt: &Vertices) -> Vec<bool> {
+pub(super) fn thin_cells(
+    cells: &[Cell],
+    pieces: &[Piece],
+    planes: &[[i64; 4]],
+    vt: &Vertices,
+) -> Vec<bool> {
     let centres: Vec<[f64; 3]> = cells.iter().map(|c| vt.centroid(&c.verts)).collect();
     let (mut area, mut volume) = (vec![0f64; cells.len()], vec![0f64; cells.len()]);
     for piece in pieces {
@@ -515,10 +526,7 @@ pub(super) fn labels(
         })
         .collect();
     let thin = thin_cells(cells, pieces, planes, vt);
-    let weak = |c: usize| {
-        let centres = counts[c].0 + counts[c].1;
-        centres == 0 || (centres <= WEAK_CENTRES && thin[c])
-    };
+    let weak = |c: usize| is_weak(counts[c].0 + counts[c].1, thin[c]);
     let empty: Vec<usize> = (0..cells.len()).filter(|&c| weak(c)).collect();
     if empty.is_empty() {
         return inside;

@@ -474,3 +474,72 @@ pub(super) fn check_watertight(faces: &[Face], vt: &Vertices) -> CoreResult<()> 
     }
     Ok(())
 }
+
+/// The shells of `faces` and the genus of each, from the Euler characteristic
+/// `V - E + sum(1 - h)` per shell (a face with `h` holes counts `1 - h`), a vertex where
+/// sheets only touch counted once per sheet (once per cycle of faces around it); `None`
+/// when some directed edge is used twice (a non-manifold edge).
+pub(super) fn shell_genera(faces: &[Face]) -> Option<Vec<i64>> {
+    // Corner (face, loop, position): incoming edge lp[n-1] -> lp[n].
+    let mut incoming: HashMap<(u32, u32), usize> = HashMap::new();
+    let mut corners: Vec<(u32, u32, usize)> = Vec::new(); // (vertex, next vertex, face)
+    for (f, face) in faces.iter().enumerate() {
+        for lp in &face.loops {
+            let n = lp.len();
+            for i in 0..n {
+                let (a, v, b) = (lp[(i + n - 1) % n], lp[i], lp[(i + 1) % n]);
+                if incoming.insert((a, v), corners.len()).is_some() {
+                    return None;
+                }
+                corners.push((v, b, f));
+            }
+        }
+    }
+    let mut parent: Vec<usize> = (0..faces.len()).collect();
+    fn find(parent: &mut [usize], mut x: usize) -> usize {
+        while parent[x] != x {
+            parent[x] = parent[parent[x]];
+            x = parent[x];
+        }
+        x
+    }
+    let mut seen = vec![false; corners.len()];
+    let mut fans: Vec<(usize, i64)> = Vec::new(); // (a face of the fan, 1)
+    for start in 0..corners.len() {
+        if seen[start] {
+            continue;
+        }
+        let mut c = start;
+        loop {
+            seen[c] = true;
+            let (v, b, f) = corners[c];
+            // The twin of the outgoing edge v -> b enters v in the next face around v.
+            let next = *incoming.get(&(b, v))?;
+            let (rf, rg) = (find(&mut parent, f), find(&mut parent, corners[next].2));
+            parent[rf] = rg;
+            c = next;
+            if c == start {
+                break;
+            }
+            if seen[c] {
+                return None;
+            }
+        }
+        fans.push((corners[start].2, 1));
+    }
+    let mut chi: HashMap<usize, i64> = HashMap::new();
+    for (f, face) in faces.iter().enumerate() {
+        let r = find(&mut parent, f);
+        let edges: usize = face.loops.iter().map(Vec::len).sum();
+        // Each directed edge is half an undirected edge: E counts sum / 2 per shell.
+        *chi.entry(r).or_default() += 2 * (2 - face.loops.len() as i64) - edges as i64;
+    }
+    for (f, one) in fans {
+        let r = find(&mut parent, f);
+        *chi.entry(r).or_default() += 2 * one;
+    }
+    // chi values are doubled: 2 (V - E + F).
+    let mut roots: Vec<usize> = chi.keys().copied().collect();
+    roots.sort_unstable();
+    Some(roots.iter().map(|r| (4 - chi[r]) / 4).collect())
+}

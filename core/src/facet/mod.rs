@@ -6,12 +6,14 @@
 //! polygons with holes and stripped of collinear vertices, are the faces of the model.
 //!
 //! Submodules: `exact` (integer kernel and vertex table), `arrangement` (cells, labels),
-//! `boundary` (faces, merging, watertightness).
+//! `overlay` (facet pieces), `boundary` (faces, merging, watertightness, genus), `repair`
+//! (label flips that keep the voxels' genus, [`build_facets_keeping`]).
 
 mod arrangement;
 mod boundary;
 mod exact;
 mod overlay;
+mod repair;
 #[cfg(test)]
 mod tests;
 
@@ -75,7 +77,7 @@ pub struct Facets {
 /// Cost: `k` planes make `O(k^3)` cells; splitting is `O(cells * vertices^2)` per plane,
 /// labelling `O(bounding-box rows * planes)` per cell, the boundary `O(faces log faces)`.
 pub fn build_facets(grid: &VoxelGrid, planes: &[[i64; 4]]) -> CoreResult<Facets> {
-    build(grid, planes, None, MAX_CELLS).map(|b| b.facets)
+    build(grid, planes, None, MAX_CELLS, None).map(|b| b.facets)
 }
 
 /// [`build_facets`] where plane `n` only cuts the cells that meet `regions[n]` (in
@@ -102,7 +104,23 @@ pub fn build_facets_limited(
     regions: &[Region],
     max_cells: usize,
 ) -> CoreResult<Facets> {
-    build(grid, planes, Some(regions), max_cells).map(|b| b.facets)
+    build(grid, planes, Some(regions), max_cells, None).map(|b| b.facets)
+}
+
+/// [`build_facets_limited`] (or, without `regions`, [`build_facets`]) that keeps the
+/// topology of the voxels: when the shells' total genus differs from `genus` (the genus of
+/// the voxel surface, summed over its components), cells or groups of cells whose flip
+/// changes the topology are flipped, least clearly labelled first, while a flip brings
+/// the genus closer without adding shells, non-manifold edges or pinches (see
+/// `repair::repair_topology`; at most a few dozen trials, each one boundary extraction).
+pub fn build_facets_keeping(
+    grid: &VoxelGrid,
+    planes: &[[i64; 4]],
+    regions: Option<&[Region]>,
+    max_cells: usize,
+    genus: i64,
+) -> CoreResult<Facets> {
+    build(grid, planes, regions, max_cells, Some(genus)).map(|b| b.facets)
 }
 
 /// The distinct planes: `0..6` the grid box (`X = 0`, `X = 2 nx`, `Y = 0`, ...), then the
@@ -348,6 +366,7 @@ fn build(
     rows: &[[i64; 4]],
     regions: Option<&[Region]>,
     max_cells: usize,
+    genus: Option<i64>,
 ) -> CoreResult<Built> {
     if grid.shape.contains(&0) {
         return Err(CoreError::InvalidInput(format!(
@@ -399,6 +418,19 @@ fn build(
         faces = boundary::extract(&pieces, &inside, planes, &vt)?;
     }
     repair_pinches(&set, &cells, &pieces, &counts, &vt, &mut inside, &mut faces)?;
+    if let Some(genus) = genus {
+        repair::repair_topology(
+            &set,
+            &cells,
+            &pieces,
+            &counts,
+            &vt,
+            grid,
+            genus,
+            &mut inside,
+            &mut faces,
+        )?;
+    }
     if faces
         .iter()
         .any(|f| set.input_row(f.plane, f.orient).is_none())

@@ -5,6 +5,7 @@ use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
 use super::arrangement::{build_cells, count_centres, Incidence, MAX_CELLS};
+use super::boundary;
 use super::boundary::facet_loop;
 use super::exact::{eval, Vertices};
 use super::*;
@@ -120,7 +121,8 @@ fn check(b: &Built, rows: &[[i64; 4]]) {
 }
 
 fn run(grid: &VoxelGrid, rows: &[[i64; 4]]) -> Built {
-    let b = build(grid, rows, None, MAX_CELLS).unwrap_or_else(|e| panic!("build failed: {e}"));
+    let b =
+        build(grid, rows, None, MAX_CELLS, None).unwrap_or_else(|e| panic!("build failed: {e}"));
     check(&b, rows);
     assert_eq!(build_facets(grid, rows).unwrap(), b.facets, "deterministic");
     b
@@ -357,7 +359,7 @@ fn random_unions_of_boxes() {
             .iter()
             .flat_map(|(lo, hi)| box_planes(*lo, *hi))
             .collect();
-        match build(&grid, &rows, None, MAX_CELLS) {
+        match build(&grid, &rows, None, MAX_CELLS, None) {
             Ok(b) if has_checkerboard_edge(&grid) => {
                 // Repaired: the voxels plus the slivers filled to join them at the edges.
                 check(&b, &rows);
@@ -718,7 +720,7 @@ fn timings() {
             two_polytopes(n, size, (1 << 19) as f64)
         };
         let t = Instant::now();
-        let b = build(&grid, &rows, None, MAX_CELLS).unwrap();
+        let b = build(&grid, &rows, None, MAX_CELLS, None).unwrap();
         let dt = t.elapsed();
         check(&b, &rows);
         let rel = volume(&b.facets) / (grid.count() as f64 * 8.0) - 1.0;
@@ -778,8 +780,8 @@ fn local_regions(grid: &VoxelGrid, rows: &[[i64; 4]], margin: i64) -> Vec<Region
 }
 
 fn run_local(grid: &VoxelGrid, rows: &[[i64; 4]], regions: &[Region]) -> Built {
-    let b =
-        build(grid, rows, Some(regions), MAX_CELLS).unwrap_or_else(|e| panic!("build failed: {e}"));
+    let b = build(grid, rows, Some(regions), MAX_CELLS, None)
+        .unwrap_or_else(|e| panic!("build failed: {e}"));
     check(&b, rows);
     assert_eq!(
         build_facets_local(grid, rows, regions).unwrap(),
@@ -844,4 +846,85 @@ fn regions_must_match_the_planes() {
         matches!(&err, CoreError::InvalidInput(m) if m.contains("regions")),
         "{err}"
     );
+}
+
+/// The total genus of the model's shells (pinched vertices split), as the report counts it.
+fn model_genus(f: &Facets) -> i64 {
+    let faces: Vec<boundary::Face> = f
+        .faces
+        .iter()
+        .map(|loops| boundary::Face {
+            loops: loops.clone(),
+            plane: 0,
+            orient: 1,
+        })
+        .collect();
+    boundary::shell_genera(&faces)
+        .expect("a watertight model")
+        .iter()
+        .sum()
+}
+
+fn voxel_genus(grid: &VoxelGrid) -> i64 {
+    let (_, components) = crate::topology::components(&crate::surface::surfels(grid));
+    components.iter().map(|c| c.genus).sum()
+}
+
+/// A block with a groove along y (open at the top and at both ends: genus 0) whose right
+/// wall's plane only cuts below the top layer: the top layer's cell across the groove
+/// holds one unset centre for two set ones per row, so the majority makes it a lid and the
+/// groove a tunnel (genus 1). Keeping the voxels' genus, the lid is flipped out.
+fn lidded_groove() -> (VoxelGrid, Vec<[i64; 4]>, Vec<Region>) {
+    let grid = voxelise([9, 9, 8], |x, y, z| {
+        let inside = (4..14).contains(&x) && (4..14).contains(&y) && (4..12).contains(&z);
+        let groove = (8..10).contains(&x) && z > 6;
+        inside && !groove
+    });
+    let whole = [0, 0, 0, 18, 18, 16];
+    let mut rows = box_planes([2, 2, 2], [7, 7, 6]);
+    let mut regions = vec![whole; rows.len()];
+    // Groove: left wall (x = 4 face), bottom (z = 3 face), the top layer's bottom plane.
+    rows.extend([[1, 0, 0, -8], [0, 0, 1, -6], [0, 0, 1, -10]]);
+    regions.extend([whole; 3]);
+    // The right wall (x = 5 face) cuts only below the top layer.
+    rows.push([-1, 0, 0, 10]);
+    regions.push([8, 0, 0, 12, 18, 8]);
+    (grid, rows, regions)
+}
+
+#[test]
+fn a_lid_over_a_groove_is_flipped_to_keep_the_genus() {
+    let (grid, rows, regions) = lidded_groove();
+    assert_eq!(voxel_genus(&grid), 0);
+    let plain = build_facets_local(&grid, &rows, &regions).unwrap();
+    assert_eq!(model_genus(&plain), 1, "the lid makes a tunnel");
+    let kept = build_facets_keeping(&grid, &rows, Some(&regions), MAX_CELLS, 0).unwrap();
+    assert_eq!(model_genus(&kept), 0);
+    let b = build(&grid, &rows, Some(&regions), MAX_CELLS, Some(0)).unwrap();
+    check(&b, &rows);
+    // Keeping the genus the labels already have changes nothing.
+    let same = build_facets_keeping(&grid, &rows, Some(&regions), MAX_CELLS, 1).unwrap();
+    assert_eq!(same, plain);
+}
+
+/// A block with a slot through it (genus 1) whose planes are the block's box, one wall of
+/// the slot, its two ends and a plane across the block beyond the slot: the cell holding the
+/// slot has more set than unset centres and fills it. Keeping the voxels' genus, that cell
+/// is flipped out and the slot opens (wider).
+#[test]
+fn a_filled_slot_is_opened_to_keep_the_genus() {
+    let grid = voxelise([11, 9, 7], |x, y, z| {
+        let inside = (4..18).contains(&x) && (4..14).contains(&y) && (4..10).contains(&z);
+        let slot = (8..10).contains(&x) && (6..12).contains(&y);
+        inside && !slot
+    });
+    assert_eq!(voxel_genus(&grid), 1);
+    let mut rows = box_planes([2, 2, 2], [9, 7, 5]);
+    rows.extend([[1, 0, 0, -8], [0, -1, 0, 6], [0, 1, 0, -12], [1, 0, 0, -14]]);
+    let regions = vec![[0, 0, 0, 22, 18, 14]; rows.len()];
+    let plain = build_facets_local(&grid, &rows, &regions).unwrap();
+    assert_eq!(model_genus(&plain), 0, "the slot is filled");
+    let b = build(&grid, &rows, Some(&regions), MAX_CELLS, Some(1)).unwrap();
+    assert_eq!(model_genus(&b.facets), 1);
+    check(&b, &rows);
 }

@@ -1,0 +1,296 @@
+//! Topology repair: label changes that bring the genus of the result to the voxels'.
+//!
+//! Where a feature is about as thin as a cell, the labels can open a tunnel the voxels do
+//! not have (a sliver lid over a slot, labelled by its neighbours' area, or a hole through a
+//! thin wall) or close one they have. A cell, or a connected group of cells of one label,
+//! changes the topology when flipped only if its contact with the other cells of its own
+//! label (it then cuts that region: a bridge removed, a hole plugged) or of the other label
+//! (it joins that region) is in two parts or more; flipping a group whose contact is one
+//! disk changes nothing. So the repair tries, fewest voxel centres against the flip first:
+//!
+//! * the groups of cells whose label differs from their plain one (majority of their voxel
+//!   centres, or the voxel holding the centroid for a weak cell): the labels the
+//!   neighbour-area rule and the manifold and pinch repairs decided;
+//! * single cells whose voxel centres decide their label narrowly (see [`SINGLE_MARGIN`]),
+//!   closest in/out count first;
+//!
+//! and keeps a flip only when, after the non-manifold repair, the total genus is closer to
+//! the voxels', the shells are no more, no non-manifold edge or pinch is added and the solid
+//! stays inside the box. Each trial is one boundary extraction, so the trials are capped.
+
+use std::collections::HashMap;
+
+use crate::error::CoreResult;
+use crate::grid::VoxelGrid;
+
+use super::arrangement::{self, Cell};
+use super::boundary::{self, Face};
+use super::exact::Vertices;
+use super::overlay::{Piece, OUTSIDE};
+use super::{defects, flip_smallest_cell_around, PlaneSet, MANIFOLD_REPAIRS};
+
+/// Most flips tried in all, and most accepted (each changes the genus by one at least).
+const TRIALS: usize = 64;
+const ROUNDS: usize = 32;
+/// Single cells are tried only when at most this many more of their voxel centres vote
+/// for their label than against it, or when the vote is close (the majority holds at most
+/// three quarters of the centres); a group whose label differs from its plain one is tried
+/// whatever its centres.
+const SINGLE_MARGIN: u64 = 2;
+
+/// Connected groups of the cells `member` (joined across pieces when of one label).
+fn groups(member: &[bool], inside: &[bool], pieces: &[Piece]) -> Vec<Vec<usize>> {
+    let mut parent: Vec<usize> = (0..member.len()).collect();
+    for p in pieces {
+        let [a, b] = p.cells;
+        if a == OUTSIDE || b == OUTSIDE {
+            continue;
+        }
+        let (a, b) = (a as usize, b as usize);
+        if member[a] && member[b] && inside[a] == inside[b] {
+            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+            parent[ra] = rb;
+        }
+    }
+    let mut out: HashMap<usize, Vec<usize>> = HashMap::new();
+    for c in (0..member.len()).filter(|&c| member[c]) {
+        let r = find(&mut parent, c);
+        out.entry(r).or_default().push(c);
+    }
+    let mut out: Vec<Vec<usize>> = out.into_values().collect();
+    out.sort_unstable();
+    out
+}
+
+fn find(parent: &mut [usize], mut x: usize) -> usize {
+    while parent[x] != x {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    x
+}
+
+/// The parts of the contact of group `k` (cells with `mask` set) with the cells outside it
+/// labelled `label` (the box's outside counts as outside): its pieces, joined when they
+/// share a vertex. Two pieces meeting at a T-junction count as two parts, which only
+/// costs a trial.
+fn contact_parts(
+    k: &[usize],
+    mask: &[bool],
+    label: bool,
+    inside: &[bool],
+    pieces_of: &[Vec<u32>],
+    pieces: &[Piece],
+) -> usize {
+    let mut contact: Vec<&Piece> = Vec::new();
+    for &c in k {
+        for &pi in &pieces_of[c] {
+            let p = &pieces[pi as usize];
+            let o = if p.cells[0] == c as u32 {
+                p.cells[1]
+            } else {
+                p.cells[0]
+            };
+            if o != OUTSIDE && mask[o as usize] {
+                continue;
+            }
+            if (o != OUTSIDE && inside[o as usize]) == label {
+                contact.push(p);
+            }
+        }
+    }
+    let mut parent: Vec<usize> = (0..contact.len()).collect();
+    let mut owner: HashMap<u32, usize> = HashMap::new();
+    for (i, p) in contact.iter().enumerate() {
+        for &(v, _) in &p.lp {
+            match owner.get(&v) {
+                Some(&j) => {
+                    let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+                    parent[a] = b;
+                }
+                None => {
+                    owner.insert(v, i);
+                }
+            }
+        }
+    }
+    (0..contact.len())
+        .filter(|&i| find(&mut parent, i) == i)
+        .count()
+}
+
+/// The plain label of each cell: the majority of its voxel centres (ties outside), or for
+/// a weak cell (see `arrangement::labels`) the voxel holding its vertex centroid.
+fn plain_labels(
+    cells: &[Cell],
+    counts: &[(u64, u64)],
+    pieces: &[Piece],
+    planes: &[[i64; 4]],
+    vt: &Vertices,
+    grid: &VoxelGrid,
+) -> Vec<bool> {
+    let thin = arrangement::thin_cells(cells, pieces, planes, vt);
+    cells
+        .iter()
+        .enumerate()
+        .map(|(c, cell)| {
+            let (set, unset) = counts[c];
+            if !arrangement::is_weak(set + unset, thin[c]) {
+                return set > unset;
+            }
+            let idx = vt.centroid(&cell.verts).map(|x| (x / 2.0).floor() as i64);
+            grid.get(idx[0], idx[1], idx[2])
+        })
+        .collect()
+}
+
+/// The faces of labels `inside` after the non-manifold repair, if the solid stays inside
+/// the box; `inside` is updated with the repair's flips.
+fn faces_of(
+    set: &PlaneSet,
+    cells: &[Cell],
+    pieces: &[Piece],
+    counts: &[(u64, u64)],
+    vt: &Vertices,
+    inside: &mut [bool],
+) -> CoreResult<Option<Vec<Face>>> {
+    let planes = &set.planes;
+    let mut faces = boundary::extract(pieces, inside, planes, vt)?;
+    for _ in 0..MANIFOLD_REPAIRS {
+        let edges = boundary::non_manifold_edges(&faces);
+        if edges.is_empty() {
+            break;
+        }
+        for (a, b) in edges {
+            flip_smallest_cell_around(a, b, cells, counts, planes, vt, inside)?;
+        }
+        faces = boundary::extract(pieces, inside, planes, vt)?;
+    }
+    let enclosed = faces
+        .iter()
+        .all(|f| set.input_row(f.plane, f.orient).is_some());
+    Ok(enclosed.then_some(faces))
+}
+
+/// Flip groups of cells (see the module documentation) while the total genus of the
+/// shells of `faces` differs from `genus` and a flip brings it closer.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn repair_topology(
+    set: &PlaneSet,
+    cells: &[Cell],
+    pieces: &[Piece],
+    counts: &[(u64, u64)],
+    vt: &Vertices,
+    grid: &VoxelGrid,
+    genus: i64,
+    inside: &mut Vec<bool>,
+    faces: &mut Vec<Face>,
+) -> CoreResult<()> {
+    let Some(genera) = boundary::shell_genera(faces) else {
+        return Ok(());
+    };
+    let (mut shells, mut found) = (genera.len(), genera.iter().sum::<i64>());
+    if found == genus {
+        return Ok(());
+    }
+    let planes = &set.planes;
+    let plain = plain_labels(cells, counts, pieces, planes, vt, grid);
+    let mut pieces_of = vec![Vec::new(); cells.len()];
+    for (i, p) in pieces.iter().enumerate() {
+        for &c in &p.cells {
+            if c != OUTSIDE {
+                pieces_of[c as usize].push(i as u32);
+            }
+        }
+    }
+    let mut mask = vec![false; cells.len()];
+    let mut trials = 0;
+    for _ in 0..ROUNDS {
+        if found == genus {
+            break;
+        }
+        // Too many handles: cut a region of one label (contact with its own label in
+        // parts); too few: join the other label's region (contact with it in parts).
+        let own = found > genus;
+        let differ: Vec<bool> = (0..cells.len()).map(|c| plain[c] != inside[c]).collect();
+        let mut candidates: Vec<(u8, u64, f64, Vec<usize>)> = Vec::new();
+        let singles = (0..cells.len()).map(|c| vec![c]);
+        for (kind, k) in groups(&differ, inside, pieces)
+            .into_iter()
+            .map(|k| (0u8, k))
+            .chain(singles.map(|k| (1u8, k)))
+        {
+            let label = inside[k[0]];
+            // Evidence against the flip: the centres on the cells' side of the vote.
+            let margin: u64 = k
+                .iter()
+                .map(|&c| {
+                    let (s, u) = counts[c];
+                    if label {
+                        s.saturating_sub(u)
+                    } else {
+                        u.saturating_sub(s)
+                    }
+                })
+                .sum();
+            let centres: u64 = k.iter().map(|&c| counts[c].0 + counts[c].1).sum();
+            if kind == 1 && margin > SINGLE_MARGIN && 2 * margin > centres {
+                continue;
+            }
+            for &c in &k {
+                mask[c] = true;
+            }
+            let parts = contact_parts(&k, &mask, label == own, inside, &pieces_of, pieces);
+            for &c in &k {
+                mask[c] = false;
+            }
+            if parts < 2 {
+                continue;
+            }
+            let mut volume = 0.0;
+            for &c in &k {
+                volume += arrangement::cell_volume(&cells[c], planes, vt)?;
+            }
+            candidates.push((kind, margin, volume, k));
+        }
+        candidates.sort_by(|a, b| {
+            (a.0, a.1)
+                .cmp(&(b.0, b.1))
+                .then(a.2.total_cmp(&b.2))
+                .then(a.3.cmp(&b.3))
+        });
+        let before = defects(faces);
+        let mut accepted = false;
+        for (_, _, _, k) in candidates {
+            if trials == TRIALS {
+                return Ok(());
+            }
+            trials += 1;
+            let mut trial = inside.clone();
+            for &c in &k {
+                trial[c] = !trial[c];
+            }
+            let Some(got) = faces_of(set, cells, pieces, counts, vt, &mut trial)? else {
+                continue;
+            };
+            let Some(genera) = boundary::shell_genera(&got) else {
+                continue;
+            };
+            let sum: i64 = genera.iter().sum();
+            if genera.len() <= shells
+                && (sum - genus).abs() < (found - genus).abs()
+                && defects(&got) <= before
+            {
+                (shells, found) = (genera.len(), sum);
+                *inside = trial;
+                *faces = got;
+                accepted = true;
+                break;
+            }
+        }
+        if !accepted {
+            break;
+        }
+    }
+    Ok(())
+}
