@@ -182,11 +182,11 @@ DGTAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "dgtal-samples
 @pytest.mark.parametrize(
     ("name", "options"),
     [
-        # The bust: the spike repair's planes left a sliver lid over a slot by the ear
-        # (labelled by its neighbours' area) with a hole beside it, a tunnel (genus 1).
+        # The bust: after the spike repair, sliver cells bridged a two-voxel slot (voxels
+        # near (38, 56, 92)) and a group of cells whose centroid voxels are set, labelled
+        # outside by their neighbours' area, opened a hole beside it: a tunnel (genus 1).
         ("Al.100.vol", {}),
-        # The bunny: a thin bridge of cells with close in/out counts (genus 1); flipping
-        # one of three (1 set / 1 unset centre, outside; 4 / 3 or 2 / 0, inside) mends it.
+        # The bunny (its first build mended, see below; the spike repair's rebuild too).
         ("bunny-128.vol", {"threshold": 1, "largest": True, "min_volume": 8}),
     ],
     ids=["bust", "bunny"],
@@ -216,3 +216,25 @@ def test_voxel_genus_sums_the_components() -> None:
 
     grid, _ = components_of(bracket_with_two_holes())
     assert voxel_genus(surfels(grid)) == 2
+
+
+def test_the_bunnys_first_build_keeps_the_genus_of_its_voxels() -> None:
+    """Before the spike repair, a thin bridge of cells with close in/out counts made a
+    tunnel on the bunny (genus 1); flipping one of three cells (1 set / 1 unset centre,
+    outside; 4 / 3 or 2 / 0, inside) mends it."""
+    import warnings
+
+    import facetize
+    from facetize.facet import build_facets
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = facetize.simplify(
+            DGTAL / "bunny-128.vol", threshold=1, largest=True, min_volume=8, progress=False
+        )
+    segmentation = result.segmentation
+    plain = build_facets(segmentation, keep_topology=False, spike_repair=False)
+    assert sum(plain.shell_genera()) == 1, "the case no longer has the tunnel"
+    kept = build_facets(segmentation, spike_repair=False)
+    assert kept.is_watertight()
+    assert len(kept.shells()) == 1 and kept.shell_genera() == [0]

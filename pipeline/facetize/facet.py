@@ -176,6 +176,7 @@ def build_facets(
     margin: int | None = REGION_MARGIN,
     max_cells: int | None = None,
     keep_topology: bool = True,
+    spike_repair: bool = True,
 ) -> FacetModel:
     """Build the watertight planar solid bounded by the segments' planes.
 
@@ -199,6 +200,9 @@ def build_facets(
         bridging a slot thinner than the planes can follow, a hole through a thin wall),
         flip the cells that change it, least clearly labelled first, while that brings
         the genus closer without adding shells, non-manifold edges or pinches.
+    spike_repair : bool
+        Where a vertex lies far from every surfel centre, give the segments around it their
+        own planes back and build again (kept when it has fewer such vertices).
 
     Returns
     -------
@@ -222,7 +226,7 @@ def build_facets(
     # Where shared planes or left-out specks meet at a spike far from the surface, give
     # the segments around it their own planes back and build again.
     far = _far_vertices(model, segmentation)
-    if len(far) == 0:
+    if len(far) == 0 or not spike_repair:
         return model
     group, keep = _ungrouped_near(segmentation, group, model, far)
     roots = supported_groups(segmentation, group, keep)
