@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cadquery as cq
 import numpy as np
 import pytest
@@ -172,3 +174,67 @@ def test_genus_splits_pinched_vertices() -> None:
     pinched = FacetModel(vertices, glued, planes, segments)
     assert len(pinched.shells()) == 1
     assert pinched.shell_genera() == [0]
+
+
+DGTAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "dgtal-samples"
+
+
+@pytest.mark.parametrize(
+    ("name", "options"),
+    [
+        # The bust: after the spike repair, sliver cells bridged a two-voxel slot (voxels
+        # near (38, 56, 92)) and a group of cells whose centroid voxels are set, labelled
+        # outside by their neighbours' area, opened a hole beside it: a tunnel (genus 1).
+        ("Al.100.vol", {}),
+        # The bunny (its first build mended, see below; the spike repair's rebuild too).
+        ("bunny-128.vol", {"threshold": 1, "largest": True, "min_volume": 8}),
+    ],
+    ids=["bust", "bunny"],
+)
+def test_scans_keep_the_genus_of_their_voxels(name: str, options: dict) -> None:
+    """The facet stage flips the cells that made a tunnel the voxels do not have."""
+    import warnings
+
+    import facetize
+
+    source = DGTAL / name
+    assert source.exists(), f"missing data set {source}"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = facetize.simplify(source, progress=False, **options)
+    report = result.report
+    assert report["valid"] and report["closed"]
+    assert (report["voxel_shells"], report["voxel_genus"]) == (1, 0)
+    assert (report["shells"], report["genus"]) == (1, 0)
+    assert report["topology_kept"] is True
+    assert len(result.facets.solids()) == 1
+    assert abs(report["volume_error"]) < 0.01
+
+
+def test_voxel_genus_sums_the_components() -> None:
+    from facetize.facet import voxel_genus
+
+    grid, _ = components_of(bracket_with_two_holes())
+    assert voxel_genus(surfels(grid)) == 2
+
+
+def test_the_bunnys_first_build_keeps_the_genus_of_its_voxels() -> None:
+    """Before the spike repair, a thin bridge of cells with close in/out counts made a
+    tunnel on the bunny (genus 1); flipping one of three cells (1 set / 1 unset centre,
+    outside; 4 / 3 or 2 / 0, inside) mends it."""
+    import warnings
+
+    import facetize
+    from facetize.facet import build_facets
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = facetize.simplify(
+            DGTAL / "bunny-128.vol", threshold=1, largest=True, min_volume=8, progress=False
+        )
+    segmentation = result.segmentation
+    plain = build_facets(segmentation, keep_topology=False, spike_repair=False)
+    assert sum(plain.shell_genera()) == 1, "the case no longer has the tunnel"
+    kept = build_facets(segmentation, spike_repair=False)
+    assert kept.is_watertight()
+    assert len(kept.shells()) == 1 and kept.shell_genera() == [0]
