@@ -345,24 +345,53 @@ def _facets_of(
         built = _core.build_facets(
             grid.words, grid.shape, np.ascontiguousarray(rows), regions, max_cells, genus
         )
-    vertices, loop_vertices, loop_starts, face_loop_starts, face_plane = built
-    face_plane = face_plane.astype(np.int64)
+    xyz, faces, face_plane, planes = core_faces(built, rows, grid)
+    # The segment of each face: the first of its plane's group, -1 on a box plane.
+    segment_of_row = np.concatenate([roots, np.full(len(rows) - len(roots), -1)])
+    model = FacetModel(xyz, faces, planes, segment_of_row[face_plane])
+    return drop_strays(drop_crumbs(model, grid.pitch**3), segmentation.surfels)
+
+
+def core_faces(
+    built: tuple, rows: np.ndarray, grid: VoxelGrid
+) -> tuple[np.ndarray, list, np.ndarray, np.ndarray]:
+    """Unpack what the core's `build_facets` returns into model-space faces.
+
+    Parameters
+    ----------
+    built : tuple
+        `_core.build_facets`'s result for the integer `rows` in `grid`.
+    rows : (k, 4) int64
+        The planes it was given, in `grid`'s doubled coordinates.
+    grid : VoxelGrid
+        The grid it was given.
+
+    Returns
+    -------
+    vertices : (n, 3) float64
+        In model space.
+    faces : list of list of (m,) int64
+        Per face its loops (outer first), faces pinched at a vertex split in two.
+    face_row : (f,) int64
+        The row of `rows` each face lies on.
+    planes : (f, 4) float64
+        Each face's plane in model space, oriented by its loops (outward).
+    """
+    vertices, loop_vertices, loop_starts, face_loop_starts, face_row = built
+    face_row = face_row.astype(np.int64)
     xyz = grid.to_model(vertices)
     loops = [
         loop_vertices[loop_starts[n] : loop_starts[n + 1]].astype(np.int64)
         for n in range(len(loop_starts) - 1)
     ]
-    faces = [loops[face_loop_starts[f] : face_loop_starts[f + 1]] for f in range(len(face_plane))]
-    faces, face_plane = split_pinched_faces(xyz, faces, face_plane)
-    # The segment of each face: the first of its plane's group, -1 on a box plane.
-    segment_of_row = np.concatenate([roots, np.full(len(rows) - len(roots), -1)])
-    planes = model_planes(rows[:, :3], rows[:, 3], grid)[face_plane]
+    faces = [loops[face_loop_starts[f] : face_loop_starts[f + 1]] for f in range(len(face_row))]
+    faces, face_row = split_pinched_faces(xyz, faces, face_row)
+    planes = model_planes(rows[:, :3], rows[:, 3], grid)[face_row]
     for f, face in enumerate(faces):
         # The core orients loops counter-clockwise from outside; the plane follows them.
         if area_vector(xyz[face[0]]) @ planes[f, :3] < 0:
             planes[f] = -planes[f]
-    model = FacetModel(xyz, faces, planes, segment_of_row[face_plane])
-    return drop_strays(drop_crumbs(model, grid.pitch**3), segmentation.surfels)
+    return xyz, faces, face_row, planes
 
 
 def drop_crumbs(model: FacetModel, voxel_volume: float) -> FacetModel:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _core
-from ..types import FacetModel, VoxelGrid, area_vector, model_planes
+from ..types import FacetModel, VoxelGrid
 
 #: Largest component of a rounded normal: the rounding turns a normal by at most about
 #: ``1 / NORMAL_SCALE`` radian (0.03 degree at 2^11).
@@ -71,7 +71,7 @@ def planar_model(grid: VoxelGrid, planes: np.ndarray) -> FacetModel:
         the planes leave a cell open, on the planar solid's box (rows from ``k`` on).
     """
     from ..errors import InputError
-    from ..facet import split_pinched_faces, voxel_box_rows
+    from ..facet import core_faces, voxel_box_rows
 
     rows = grid_rows(planes, grid)
     try:
@@ -84,18 +84,5 @@ def planar_model(grid: VoxelGrid, planes: np.ndarray) -> FacetModel:
         voxels = np.argwhere(grid.occupancy)
         rows = np.vstack([rows, voxel_box_rows(voxels)])
         built = _core.build_facets(grid.words, grid.shape, np.ascontiguousarray(rows))
-    vertices, loop_vertices, loop_starts, face_loop_starts, face_plane = built
-    face_plane = face_plane.astype(np.int64)
-    xyz = grid.to_model(vertices)
-    loops = [
-        loop_vertices[loop_starts[n] : loop_starts[n + 1]].astype(np.int64)
-        for n in range(len(loop_starts) - 1)
-    ]
-    faces = [loops[face_loop_starts[f] : face_loop_starts[f + 1]] for f in range(len(face_plane))]
-    faces, face_plane = split_pinched_faces(xyz, faces, face_plane)
-    model = model_planes(rows[:, :3], rows[:, 3], grid)[face_plane]
-    for index, face in enumerate(faces):
-        # The core orients loops counter-clockwise from outside; the plane follows them.
-        if area_vector(xyz[face[0]]) @ model[index, :3] < 0:
-            model[index] = -model[index]
-    return FacetModel(xyz, faces, model, face_plane)
+    xyz, faces, face_row, planes = core_faces(built, rows, grid)
+    return FacetModel(xyz, faces, planes, face_row)
