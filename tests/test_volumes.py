@@ -39,12 +39,13 @@ def test_dgtal_bust_is_one_valid_closed_solid(tmp_path: Path) -> None:
     # Spikes where shared planes met (5 pitches from the surface) are repaired by giving
     # the segments around them their planes back.
     assert report["distance_checked"] <= 3.0 * report["pitch"]
-    # The topology is reported against the voxels', and a difference is told on stderr
-    # (the bust's voxels have genus 0; the result has had a tunnel, see the README).
+    # The topology is reported against the voxels' and kept (the bust's voxels have genus
+    # 0; the labels opened a tunnel by its ear before the facet stage's topology repair),
+    # so stderr has no topology warning.
     assert (report["voxel_shells"], report["voxel_genus"]) == (1, 0)
-    kept = (report["shells"], report["genus"]) == (1, 0)
-    assert report["topology_kept"] is kept
-    assert ("shells of total genus" in run.stderr) is not kept, run.stderr
+    assert (report["shells"], report["genus"]) == (1, 0)
+    assert report["topology_kept"] is True
+    assert "shells of total genus" not in run.stderr, run.stderr
     # The STEP file read back by OpenCascade: one valid solid.
     solids = cq.importers.importStep(str(out)).solids().vals()
     assert len(solids) == 1 and solids[0].isValid()
