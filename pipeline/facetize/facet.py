@@ -9,7 +9,7 @@ import numpy as np
 from . import _core
 from .errors import FacetizeWarning, InputError
 from .regularise import MIN_SEGMENT_SIZE, grouped, regularise_planes, share_planes
-from .surface import nearest_surfels, surface_components, surfels_near
+from .surface import nearest_surfels, solid_components, surface_components, surfels_near
 from .types import (
     DIRECTIONS,
     FacetModel,
@@ -237,8 +237,8 @@ def build_facets(
 def voxel_genus(surface: Surfels) -> int:
     """Return the genus of the voxel surface, summed over its components.
 
-    Components enclosing fewer than `~facetize.simplify.SPECK_VOXELS` voxels are left out,
-    as the topology report leaves them out.
+    Components enclosing fewer than `~facetize.surface.SPECK_VOXELS` voxels are left
+    out, as the topology report leaves them out (`~facetize.surface.solid_components`).
 
     Parameters
     ----------
@@ -250,10 +250,7 @@ def voxel_genus(surface: Surfels) -> int:
     int
         The total genus the facet stage keeps.
     """
-    from .simplify import SPECK_VOXELS  # simplify imports this module
-
-    _, components = surface_components(surface)
-    return sum(c.genus for c in components if abs(c.volume) >= SPECK_VOXELS)
+    return sum(c.genus for c in solid_components(surface))
 
 
 #: A vertex farther than this (voxels, beyond the half-thickness) from every surfel centre
@@ -320,15 +317,12 @@ def _facets_of(
     rows = regularise_planes(segmentation, group, roots)
     rows[:, 3] -= 2 * rows[:, :3] @ shift  # X = X' - 2 shift in the padded grid
     regions = None if boxes is None else group_regions(boxes, group, roots)
-    try:
-        built = _core.build_facets(
-            grid.words, grid.shape, np.ascontiguousarray(rows), regions, max_cells, genus
-        )
-    except InputError as err:
-        if "do not enclose" not in str(err):
-            raise
-        # Thick planes can swallow the sides of a part thinner than they are: close it
-        # with the planes of the voxels' box (each a face only where a side is missing).
+    box = segmentation.surfels.voxel.astype(np.int64) + shift
+    built, rows, boxed = build_closed(grid, rows, box, regions, max_cells, genus)
+    if boxed:
+        # Thick planes can swallow the sides of a part thinner than they are: it is
+        # closed with the planes of the voxels' box (each a face only where a side is
+        # missing).
         p, q = segmentation.thickness
         warnings.warn(
             f"planes {p}/{q} times as thick as naive ones swallowed a side of the part "
@@ -337,19 +331,63 @@ def _facets_of(
             FacetizeWarning,
             stacklevel=4,
         )
-        box_rows = voxel_box_rows(segmentation.surfels.voxel.astype(np.int64) + shift)
-        rows = np.vstack([rows, box_rows])
-        if regions is not None:
-            whole = np.array([[0, 0, 0, *(2 * np.asarray(grid.shape))]], dtype=np.int64)
-            regions = np.vstack([regions, np.repeat(whole, len(box_rows), axis=0)])
-        built = _core.build_facets(
-            grid.words, grid.shape, np.ascontiguousarray(rows), regions, max_cells, genus
-        )
     xyz, faces, face_plane, planes = core_faces(built, rows, grid)
     # The segment of each face: the first of its plane's group, -1 on a box plane.
     segment_of_row = np.concatenate([roots, np.full(len(rows) - len(roots), -1)])
     model = FacetModel(xyz, faces, planes, segment_of_row[face_plane])
     return drop_strays(drop_crumbs(model, grid.pitch**3), segmentation.surfels)
+
+
+def build_closed(
+    grid: VoxelGrid,
+    rows: np.ndarray,
+    voxels: np.ndarray,
+    regions: np.ndarray | None = None,
+    max_cells: int | None = None,
+    genus: int | None = None,
+) -> tuple[tuple, np.ndarray, bool]:
+    """Run the core's facet stage; where the planes leave an inside cell open, close it.
+
+    Parameters
+    ----------
+    grid : VoxelGrid
+        The cells' labels (its border layers empty).
+    rows : (k, 4) int64
+        The planes, in `grid`'s doubled coordinates.
+    voxels : (n, 3) int64
+        Voxel indices reaching every side of the set voxels' box (the set voxels, or the
+        inner voxels of their surfels).
+    regions, max_cells, genus
+        As `_core.build_facets` takes them.
+
+    Returns
+    -------
+    built : tuple
+        `_core.build_facets`'s result (see `core_faces`).
+    rows : (k', 4) int64
+        The planes it was built with: `rows`, then the voxels' box's six when the planes
+        did not enclose the solid (each box plane a face only where a side is missing;
+        its region the whole grid).
+    boxed : bool
+        Whether the box's planes were added.
+    """
+    try:
+        built = _core.build_facets(
+            grid.words, grid.shape, np.ascontiguousarray(rows), regions, max_cells, genus
+        )
+        return built, rows, False
+    except InputError as err:
+        if "do not enclose" not in str(err):
+            raise
+    box_rows = voxel_box_rows(voxels)
+    rows = np.vstack([rows, box_rows])
+    if regions is not None:
+        whole = np.array([[0, 0, 0, *(2 * np.asarray(grid.shape))]], dtype=np.int64)
+        regions = np.vstack([regions, np.repeat(whole, len(box_rows), axis=0)])
+    built = _core.build_facets(
+        grid.words, grid.shape, np.ascontiguousarray(rows), regions, max_cells, genus
+    )
+    return built, rows, True
 
 
 def core_faces(

@@ -18,7 +18,7 @@ from .errors import FacetizeError, FacetizeWarning, InputError, named
 from .facet import build_facets
 from .progress import StageProgress
 from .segment import ThicknessLike, parse_thickness, segment_planes
-from .surface import nearest_surfels, surface_components, surfels
+from .surface import SPECK_VOXELS, nearest_surfels, solid_components, surfels
 from .types import FacetModel, Mesh, Segmentation, VoxelGrid
 from .voxel import choose_fill, choose_pitch, voxelise
 
@@ -360,11 +360,6 @@ def distance_bound(segmentation: Segmentation, facets: FacetModel) -> tuple[floa
     return max(bound, checked), checked
 
 
-#: Shells enclosing fewer voxels than this are specks the topology leaves out, on both
-#: sides: a voxel of noise sealed off as a cavity, which the facet stage drops.
-SPECK_VOXELS = 8
-
-
 def topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
     """Return the shells and genus of the voxel surface and of the result.
 
@@ -386,8 +381,7 @@ def topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
         ``voxel_shells``, ``voxel_genus`` (summed over components), ``shells``,
         ``genus`` (of the result) and ``topology_kept`` (both pairs equal).
     """
-    _, components = surface_components(segmentation.surfels)
-    components = [c for c in components if abs(c.volume) >= SPECK_VOXELS]
+    components = solid_components(segmentation.surfels)
     shells = facets.shells()
     speck = SPECK_VOXELS * segmentation.surfels.grid.pitch**3
     volumes = facets.shell_volumes(shells)

@@ -93,6 +93,31 @@ def surface_components(surface: Surfels) -> tuple[np.ndarray, list[SurfaceCompon
     return labels, components
 
 
+#: Shells enclosing fewer voxels than this are specks the topology leaves out, on both
+#: sides: a voxel of noise sealed off as a cavity, which the facet stage drops.
+SPECK_VOXELS = 8
+
+
+def solid_components(surface: Surfels) -> list[SurfaceComponent]:
+    """Return the components of `surface` that enclose at least `SPECK_VOXELS` voxels.
+
+    These are the bodies and cavity walls whose topology the result keeps (the facet
+    stage's repair and the report's ``voxel_shells`` and ``voxel_genus``).
+
+    Parameters
+    ----------
+    surface : Surfels
+        Surfels with their bel adjacency (from `surfels`).
+
+    Returns
+    -------
+    list of SurfaceComponent
+        In the order of `surface_components`.
+    """
+    _, components = surface_components(surface)
+    return [c for c in components if abs(c.volume) >= SPECK_VOXELS]
+
+
 def _doubled(surface: Surfels, points: np.ndarray) -> np.ndarray:
     """Model-space points in the surfels' doubled grid coordinates, as the core takes them."""
     grid = surface.grid

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import _core
 from ..types import FacetModel, VoxelGrid
 
 #: Largest component of a rounded normal: the rounding turns a normal by at most about
@@ -70,19 +69,11 @@ def planar_model(grid: VoxelGrid, planes: np.ndarray) -> FacetModel:
         Each face on one of `planes` (`segments` holds its row in `planes`), or, where
         the planes leave a cell open, on the planar solid's box (rows from ``k`` on).
     """
-    from ..errors import InputError
-    from ..facet import core_faces, voxel_box_rows
+    from ..facet import build_closed, core_faces
 
+    # Where the planes leave a cell open (a sliver between two nearly parallel planes that
+    # runs out of the part, cut by the planar solid's box), the box closes it.
     rows = grid_rows(planes, grid)
-    try:
-        built = _core.build_facets(grid.words, grid.shape, np.ascontiguousarray(rows))
-    except InputError as err:
-        if "do not enclose" not in str(err):
-            raise
-        # A cell the planes leave open (a sliver between two nearly parallel planes that
-        # runs out of the part) was cut by the planar solid's box: close it there.
-        voxels = np.argwhere(grid.occupancy)
-        rows = np.vstack([rows, voxel_box_rows(voxels)])
-        built = _core.build_facets(grid.words, grid.shape, np.ascontiguousarray(rows))
+    built, rows, _ = build_closed(grid, rows, np.argwhere(grid.occupancy))
     xyz, faces, face_row, planes = core_faces(built, rows, grid)
     return FacetModel(xyz, faces, planes, face_row)
