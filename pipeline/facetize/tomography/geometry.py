@@ -296,6 +296,11 @@ class Geometry:
         return (len(self.views), *self.views[0].size)
 
     @property
+    def min_pitch(self) -> float:
+        """The smallest pixel pitch over the views and their two detector axes."""
+        return float(np.min([view.pitch.min() for view in self.views]))
+
+    @property
     def pixel_area(self) -> np.ndarray:
         """The (m,) pixel areas ``du dv`` of the views (in their detector planes)."""
         return np.array([view.pitch[0] * view.pitch[1] for view in self.views])

@@ -154,7 +154,7 @@ def descend(
 
         best = {"x": vertices.copy(), "j": j0}
 
-        pitch = float(np.min([view.pitch.min() for view in geometry.views]))
+        pitch = geometry.min_pitch
         reach = 4.0 * pitch if step is None else 8.0 * step
 
         # L-BFGS-B's first trial moves the variables by a unit length: in units of
@@ -195,7 +195,7 @@ def descend(
             if left <= 0 or not best["j"] < before - 1e-9 * abs(before):
                 break
         return best["x"], history
-    pitch = float(np.min([view.pitch.min() for view in geometry.views]))
+    pitch = geometry.min_pitch
     displacement = step if step is not None else 0.5 * pitch
     v, j, g = vertices, j0, g0
     for _ in range(iterations):

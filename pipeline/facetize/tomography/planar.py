@@ -572,7 +572,7 @@ def fit_cells(
     from .gradient import evaluate
 
     signs, interior, box = cells
-    pitch = float(np.min([view.pitch.min() for view in geometry.views]))
+    pitch = geometry.min_pitch
     vertices, triangles, flats, facet, owner = cell_meshes(
         planes, signs, interior, box, merge=0.25 * pitch
     )
@@ -1071,7 +1071,7 @@ def _relate(
     from .relations import prefer_related, related_normals
 
     signs, interior, box = cells
-    pitch = float(np.min([view.pitch.min() for view in geometry.views]))
+    pitch = geometry.min_pitch
     flats = cell_meshes(planes, signs, interior, box, merge=0.25 * pitch)[2]
     k = len(planes)
     meeting = {
