@@ -43,7 +43,7 @@ use std::collections::{BTreeSet, BinaryHeap, VecDeque};
 use rayon::prelude::*;
 
 use crate::error::{CoreError, CoreResult};
-use crate::plane::{rational_normal, SurfelPlaneRecognizer};
+use crate::plane::{rational_normal, DeferredRecognizer};
 use crate::surface::{Surfels, DIRECTIONS};
 
 /// One segment's plane.
@@ -87,7 +87,7 @@ struct State<'a> {
     den: u32,
     labels: Vec<u32>,
     /// Recogniser of each segment (`None`: segment deleted).
-    recs: Vec<Option<SurfelPlaneRecognizer>>,
+    recs: Vec<Option<DeferredRecognizer>>,
     members: Vec<Vec<u32>>,
     /// Smoothed unit normal of each surfel (floating point, for ordering only).
     smooth: Vec<[f64; 3]>,
@@ -248,14 +248,8 @@ fn segment_timed(
 }
 
 impl State<'_> {
-    fn new_rec(&self) -> SurfelPlaneRecognizer {
-        SurfelPlaneRecognizer::new(self.num, self.den)
-    }
-
-    fn rec(&self, seg: u32) -> CoreResult<&SurfelPlaneRecognizer> {
-        self.recs[seg as usize]
-            .as_ref()
-            .ok_or_else(|| CoreError::Internal(format!("segment {seg} has no recogniser")))
+    fn new_rec(&self) -> DeferredRecognizer {
+        DeferredRecognizer::new(self.num, self.den)
     }
 
     fn seg_points(&self, seg: u32) -> Vec<([i64; 3], u8)> {
@@ -265,15 +259,14 @@ impl State<'_> {
             .collect()
     }
 
-    /// A recogniser for the members of `seg` (they must form one digital plane).
-    fn rebuild(&self, seg: u32) -> CoreResult<SurfelPlaneRecognizer> {
-        let mut rec = self.new_rec();
-        if !rec.extend_many(&self.seg_points(seg))? {
-            return Err(CoreError::Internal(format!(
-                "segment {seg} is no longer a digital plane"
-            )));
-        }
-        Ok(rec)
+    /// A recogniser for the members of `seg` (they must form one digital plane), without
+    /// the exact preimage when `witness` holds them (a normal held by a recogniser of a
+    /// superset, see [`DeferredRecognizer::held_normal`]).
+    fn rebuild(&self, seg: u32, witness: Option<[i64; 3]>) -> CoreResult<DeferredRecognizer> {
+        DeferredRecognizer::of_points(self.seg_points(seg), self.num, self.den, witness)?
+            .ok_or_else(|| {
+                CoreError::Internal(format!("segment {seg} is no longer a digital plane"))
+            })
     }
 
     fn rebuild_members(&mut self) {
@@ -354,7 +347,7 @@ impl State<'_> {
                 continue;
             }
             let r = self.recs.len() as u32;
-            let mut rec = SurfelPlaneRecognizer::new(self.num, self.den);
+            let mut rec = DeferredRecognizer::new(self.num, self.den);
             if !rec.extend_many(&[points[seed as usize]])? {
                 return Err(CoreError::Internal("a single surfel is not a plane".into()));
             }
@@ -425,19 +418,20 @@ impl State<'_> {
     }
 
     /// The recogniser of the core of segment `g` and its [`CorePlane`].
-    fn core_plane(&self, g: usize, core: &[u32]) -> CoreResult<(SurfelPlaneRecognizer, CorePlane)> {
+    fn core_plane(&self, g: usize, core: &[u32]) -> CoreResult<(DeferredRecognizer, CorePlane)> {
         let pts: Vec<([i64; 3], u8)> = core.iter().map(|&s| self.points[s as usize]).collect();
-        let mut rec = self.new_rec();
-        if !rec.extend_many(&pts)? {
-            return Err(CoreError::Internal(format!(
-                "core of segment {g} is not a digital plane"
-            )));
-        }
+        // The segment's held normal holds all its members, so its core too.
+        let witness = self.recs[g].as_ref().and_then(|r| r.held_normal());
+        let mut rec =
+            DeferredRecognizer::of_points(pts, self.num, self.den, witness)?.ok_or_else(|| {
+                CoreError::Internal(format!("core of segment {g} is not a digital plane"))
+            })?;
         let nn = rec
-            .simplest_normal()
+            .simplest_normal()?
             .ok_or_else(|| CoreError::Internal(format!("core of {g} has no normal")))?;
-        let top = pts
+        let top = core
             .iter()
+            .map(|&s| &self.points[s as usize])
             .map(|(p, _)| (0..3).map(|a| nn[a] as f64 * p[a] as f64).sum::<f64>())
             .fold(f64::NEG_INFINITY, f64::max);
         let nf = nn.map(|c| c as f64);
@@ -482,7 +476,7 @@ impl State<'_> {
         let dist = self.boundary_distance();
         let nseg = self.recs.len();
         let mut new_labels = vec![NONE; n];
-        let mut core_rec: Vec<Option<SurfelPlaneRecognizer>> = vec![None; nseg];
+        let mut core_rec: Vec<Option<DeferredRecognizer>> = vec![None; nseg];
         // Per competing segment: integer normal, its unit vector, and the estimated
         // half-space `N . v <= c` of the inner voxels (`c` half a unit above the top).
         let mut planes: Vec<Option<CorePlane>> = vec![None; nseg];
@@ -508,7 +502,7 @@ impl State<'_> {
             }
         }
         // The cores' recognisers and planes are independent: build them in parallel.
-        let built: Vec<CoreResult<(SurfelPlaneRecognizer, CorePlane)>> = cores
+        let built: Vec<CoreResult<(DeferredRecognizer, CorePlane)>> = cores
             .par_iter()
             .map(|(g, core)| self.core_plane(*g, core))
             .collect();
@@ -705,9 +699,11 @@ impl State<'_> {
             }
         }
         // The rebuilds are independent: run them in parallel.
-        let built: Vec<CoreResult<SurfelPlaneRecognizer>> =
-            todo.par_iter().map(|&l| self.rebuild(l)).collect();
-        for (&l, rec) in todo.iter().zip(built) {
+        let built: Vec<CoreResult<DeferredRecognizer>> = todo
+            .par_iter()
+            .map(|&(l, witness)| self.rebuild(l, witness))
+            .collect();
+        for (&(l, _), rec) in todo.iter().zip(built) {
             self.recs[l as usize] = Some(rec?);
         }
         Ok(())
@@ -719,7 +715,7 @@ impl State<'_> {
     /// surfels keeps that recogniser: in `reassign` a recogniser holds exactly the surfels
     /// it accepted, all labelled with its segment). `seen` is all `false` on entry and on
     /// exit.
-    fn split(&mut self, seg: u32, seen: &mut [bool], todo: &mut Vec<u32>) {
+    fn split(&mut self, seg: u32, seen: &mut [bool], todo: &mut Vec<(u32, Option<[i64; 3]>)>) {
         let members = std::mem::take(&mut self.members[seg as usize]);
         if members.is_empty() {
             self.recs[seg as usize] = None;
@@ -759,6 +755,10 @@ impl State<'_> {
                 return;
             }
         }
+        // Every component is a subset of what the old recogniser holds (see above).
+        let witness = self.recs[seg as usize]
+            .as_ref()
+            .and_then(|r| r.held_normal());
         for (c, comp) in comps.into_iter().enumerate() {
             let label = if c == 0 {
                 seg
@@ -771,7 +771,7 @@ impl State<'_> {
                 self.labels[s as usize] = label;
             }
             self.members[label as usize] = comp;
-            todo.push(label);
+            todo.push((label, witness));
         }
     }
 
@@ -848,7 +848,7 @@ impl State<'_> {
     fn dissolve(&mut self, g: u32) -> CoreResult<bool> {
         let nb = &self.surfels.neighbours;
         // Recognisers as they were before their first change (restored on failure).
-        let mut saved: Vec<(u32, SurfelPlaneRecognizer)> = Vec::new();
+        let mut saved: Vec<(u32, DeferredRecognizer)> = Vec::new();
         let mut left = self.members[g as usize].clone();
         let mut moved: Vec<u32> = Vec::new();
         loop {
@@ -964,18 +964,20 @@ impl State<'_> {
     /// measured), else the simplest.
     fn fitted_normal(
         &self,
-        rec: &SurfelPlaneRecognizer,
+        rec: &mut DeferredRecognizer,
         fitted: &[u32],
         has_core: bool,
-    ) -> Option<[i64; 3]> {
-        let simplest = rec.simplest_normal()?;
+    ) -> CoreResult<Option<[i64; 3]>> {
+        let Some(simplest) = rec.simplest_normal()? else {
+            return Ok(None);
+        };
         let Some(fit) = self.least_squares_normal(fitted, &simplest) else {
-            return Some(simplest);
+            return Ok(Some(simplest));
         };
         let s = simplest.map(|c| c as f64);
         let cos = dot3(&s, &fit) / dot3(&s, &s).sqrt();
         if cos >= SNAP_ANGLE.cos() {
-            return Some(simplest);
+            return Ok(Some(simplest));
         }
         if self.num > self.den && has_core {
             // Thick planes are for noisy input, where extreme points (and the strip of a
@@ -983,13 +985,13 @@ impl State<'_> {
             // from the face: the least-squares normal of the core wins, inside the
             // preimage or not, with the digital bound it needs (`digital_plane_spanning`).
             if let Some(n) = rational_normal(fit, NEAR_ANGLE) {
-                return Some(n);
+                return Ok(Some(n));
             }
         }
-        if let Some(near) = rec.normal_near(fit, NEAR_ANGLE) {
-            return Some(near);
+        if let Some(near) = rec.normal_near(fit, NEAR_ANGLE)? {
+            return Ok(Some(near));
         }
-        Some(simplest)
+        Ok(Some(simplest))
     }
 
     /// Unit least-squares normal of the surfel centres of `members`, on the side of
@@ -1042,7 +1044,7 @@ impl State<'_> {
     }
 
     /// Step 5: renumber by decreasing size and fit one plane per segment.
-    fn finish(self) -> CoreResult<Segmentation> {
+    fn finish(mut self) -> CoreResult<Segmentation> {
         let mut live: Vec<u32> = (0..self.recs.len() as u32)
             .filter(|&g| self.recs[g as usize].is_some())
             .collect();
@@ -1061,9 +1063,13 @@ impl State<'_> {
         let dist = self.boundary_distance();
         // The planes are independent: fit them in parallel (the first error in label
         // order wins, as sequentially).
-        let planes: Vec<CoreResult<SegmentPlane>> = live
-            .par_iter()
-            .map(|&g| self.segment_plane(g, &dist))
+        let jobs: Vec<(u32, DeferredRecognizer)> = live
+            .iter()
+            .map(|&g| (g, self.recs[g as usize].take().expect("live segment")))
+            .collect();
+        let planes: Vec<CoreResult<SegmentPlane>> = jobs
+            .into_par_iter()
+            .map(|(g, rec)| self.segment_plane(g, rec, &dist))
             .collect();
         let planes = planes.into_iter().collect::<CoreResult<Vec<_>>>()?;
         let labels = self
@@ -1078,12 +1084,16 @@ impl State<'_> {
     }
 
     /// Step 5 for segment `g`: its fitted plane (`dist`: [`Self::boundary_distance`]).
-    fn segment_plane(&self, g: u32, dist: &[u32]) -> CoreResult<SegmentPlane> {
+    fn segment_plane(
+        &self,
+        g: u32,
+        mut rec: DeferredRecognizer,
+        dist: &[u32],
+    ) -> CoreResult<SegmentPlane> {
         let members = &self.members[g as usize];
         if members.is_empty() {
             return Err(CoreError::Internal(format!("segment {g} is empty")));
         }
-        let rec = self.rec(g)?;
         if rec.len() != members.len() {
             return Err(CoreError::Internal(format!(
                 "segment {g}: recogniser holds {} voxels for {} surfels",
@@ -1102,7 +1112,7 @@ impl State<'_> {
         let has_core = core.len() >= FIT_CORE_MIN;
         let fitted = if has_core { &core[..] } else { members };
         let (digital, bound) = self
-            .fitted_normal(rec, fitted, has_core)
+            .fitted_normal(&mut rec, fitted, has_core)?
             .and_then(|n| rec.digital_plane_spanning(n))
             .ok_or_else(|| CoreError::Internal(format!("segment {g} has no normal")))?;
         let normal = [digital[0], digital[1], digital[2]];

@@ -14,7 +14,9 @@
 //! Modules: [`preimage`] holds the surfel-aware recogniser used by the segmentation (points
 //! come with a surfel direction that fixes the outward orientation).
 
+pub mod deferred;
 pub mod preimage;
+pub use deferred::DeferredRecognizer;
 
 pub use preimage::{
     rational_normal, SurfelPlaneRecognizer, NO_DIRECTION, SIMPLEST_NORMAL_MAX_DENOMINATOR,

@@ -1197,6 +1197,12 @@ impl SurfelPlaneRecognizer {
         Some(pre.verts.iter().map(|v| [v.a, v.b, v.d]).collect())
     }
 
+    /// The surfel directions seen, as a bit mask over [`DIRS`] (bit `d` for direction `d`;
+    /// [`NO_DIRECTION`] sets none).
+    pub fn directions(&self) -> u8 {
+        self.dirs
+    }
+
     /// Number of orientations (dominant axis and sign) still feasible.
     pub fn orientations(&self) -> usize {
         self.pre.iter().flatten().count()
@@ -1440,24 +1446,7 @@ impl SurfelPlaneRecognizer {
     /// bound of [`Self::digital_plane_of`] when `n` is in the preimage, more when it is
     /// not). `None` for an empty recogniser, a zero normal or on overflow.
     pub fn digital_plane_spanning(&self, n: [i64; 3]) -> Option<([i64; 4], i64)> {
-        let mut lo = i128::MAX;
-        let mut hi = i128::MIN;
-        for p in &self.voxels {
-            let mut g = 0i128;
-            for a in 0..3 {
-                g = g.checked_add((n[a] as i128).checked_mul(p[a] as i128)?)?;
-            }
-            lo = lo.min(g);
-            hi = hi.max(g);
-        }
-        let big = n.iter().map(|c| c.unsigned_abs()).max()? as i128;
-        if big == 0 || lo > hi {
-            return None;
-        }
-        let (num, den) = (self.num as i128, self.den as i128);
-        let bound = ((num.checked_mul(big)? + den - 1) / den).max(hi - lo + 1);
-        let mu = i64::try_from(-lo).ok()?;
-        Some(([n[0], n[1], n[2], mu], i64::try_from(bound).ok()?))
+        spanning_plane(self.voxels.iter(), n, self.num, self.den)
     }
 
     /// `([a, b, c, mu], bound)` as [`Self::digital_plane`] for the normal `n`, which must
@@ -1567,6 +1556,34 @@ fn dir_mask(points: &[([i64; 3], u8)]) -> CoreResult<u8> {
         mask |= 1 << d;
     }
     Ok(mask)
+}
+
+/// [`SurfelPlaneRecognizer::digital_plane_spanning`] of the voxels `voxels` for a
+/// recogniser of thickness `num / den`.
+pub(crate) fn spanning_plane<'a>(
+    voxels: impl Iterator<Item = &'a [i64; 3]>,
+    n: [i64; 3],
+    num: u32,
+    den: u32,
+) -> Option<([i64; 4], i64)> {
+    let mut lo = i128::MAX;
+    let mut hi = i128::MIN;
+    for p in voxels {
+        let mut g = 0i128;
+        for a in 0..3 {
+            g = g.checked_add((n[a] as i128).checked_mul(p[a] as i128)?)?;
+        }
+        lo = lo.min(g);
+        hi = hi.max(g);
+    }
+    let big = n.iter().map(|c| c.unsigned_abs()).max()? as i128;
+    if big == 0 || lo > hi {
+        return None;
+    }
+    let (num, den) = (num as i128, den as i128);
+    let bound = ((num.checked_mul(big)? + den - 1) / den).max(hi - lo + 1);
+    let mu = i64::try_from(-lo).ok()?;
+    Some(([n[0], n[1], n[2], mu], i64::try_from(bound).ok()?))
 }
 
 /// All `(m, n)` with `(m / q, n / q)` in the closed square and strictly inside the data

@@ -1,0 +1,512 @@
+//! A [`SurfelPlaneRecognizer`] that answers most questions from one held normal.
+//!
+//! Growing a segment offers its recogniser one frontier surfel (or a batch) at a time, and
+//! almost every offer is accepted; yet each accepted voxel is a new extreme of the set, so
+//! the exact preimage is clipped on nearly every call, and storing a voxel in the exact
+//! recogniser (its columns and row hulls) costs thousands of instructions. Most offers can
+//! be answered without the preimage. Let `N` be an integer normal with dominant component
+//! `m`; if the points so far plus the new ones satisfy
+//!
+//! * thickness: `den (max N.v - min N.v) < num m`, strictly, and
+//! * orientation: `N . d > 0` for every surfel direction `d`, or `N . d = 0` for the
+//!   directions of a set `Z` holding no two opposite directions,
+//!
+//! then the union is a digital plane: with `t` the sum of the directions of `Z` (orthogonal
+//! unit vectors), the real normal `N / m + eps t` for a small enough `eps > 0` is a witness
+//! of the definition in [`super::preimage`] (the thickness is continuous in the normal and
+//! strict at `N / m`; every direction gets a positive product; the components off the
+//! dominant axis where `N` is non-zero do not move). So the exact recogniser would accept
+//! too. Such points are only *pending*: they reach the exact recogniser in one batch
+//! ([`DeferredRecognizer::flush`]) when an offer does not fit `N`, or when the preimage
+//! itself is needed. Every answer is the exact recogniser's, so a segmentation using this
+//! one is the same.
+//!
+//! The held normal is the exact recogniser's simplest normal (for the faces of CAD parts the
+//! face's own normal once a few points are in), chosen again after an exact extension once
+//! the exact set has grown by a fraction since the last choice (each choice scans the
+//! stored voxels once; the fraction keeps those scans linear in all).
+//!
+//! The simplest normal itself is often answered without the preimage too: when exactly one
+//! of the 26 normals with components in `{-1, 0, 1}` holds the points strictly (both
+//! conditions above with `Z` empty), that normal is the simplest one, since the exact search
+//! tries the dominant component 1 first and keeps the candidates that hold the points.
+
+use super::preimage::{spanning_plane, SurfelPlaneRecognizer, NO_DIRECTION};
+use crate::error::{CoreError, CoreResult};
+use crate::surface::DIRECTIONS;
+
+/// Largest normal component and voxel coordinate for which `N . v` is evaluated in `i64`
+/// (`3 * 2^20 * 2^20 < 2^63`).
+const FAST: i64 = 1 << 20;
+
+/// A new normal is chosen after an exact extension once the exact set has grown by at least
+/// `1 / REHOLD_FRACTION` since the last choice.
+const REHOLD_FRACTION: usize = 8;
+
+/// An integer normal that holds the points (exact and pending) of a [`DeferredRecognizer`]
+/// in the sense of the module documentation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Held {
+    normal: [i64; 3],
+    /// The largest `hi - lo` that keeps the thickness: `den (hi - lo) < num m`.
+    span: i64,
+    /// Directions `d` with `N . d > 0`, and with `N . d = 0` (bit masks over
+    /// [`DIRECTIONS`]).
+    positive: u8,
+    zero: u8,
+    /// The directions of `Z`: seen, with `N . d = 0`.
+    tilt: u8,
+    lo: i64,
+    hi: i64,
+}
+
+/// The opposite of each direction of a mask (directions come in pairs `2 a, 2 a + 1`).
+fn opposite(mask: u8) -> u8 {
+    ((mask & 0b01_0101) << 1) | ((mask & 0b10_1010) >> 1)
+}
+
+/// `normal . v` in `i64`, or `None` outside the fast range.
+fn value(normal: &[i64; 3], v: &[i64; 3]) -> Option<i64> {
+    if v.iter().any(|c| c.abs() > FAST) {
+        return None;
+    }
+    Some((0..3).map(|a| normal[a] * v[a]).sum())
+}
+
+impl Held {
+    /// `normal` before any point (`None` for a zero normal or one outside the fast range).
+    fn empty(normal: [i64; 3], num: u32, den: u32) -> Option<Held> {
+        let big = normal.iter().map(|c| c.abs()).max()?;
+        if big == 0 || big > FAST {
+            return None;
+        }
+        let (mut positive, mut zero) = (0u8, 0u8);
+        for (d, e) in DIRECTIONS.iter().enumerate() {
+            match (0..3).map(|a| normal[a] * e[a]).sum::<i64>() {
+                x if x > 0 => positive |= 1 << d,
+                0 => zero |= 1 << d,
+                _ => {}
+            }
+        }
+        let span = (num as i128 * big as i128 - 1) / den as i128;
+        Some(Held {
+            normal,
+            span: i64::try_from(span).ok()?,
+            positive,
+            zero,
+            tilt: 0,
+            lo: i64::MAX,
+            hi: i64::MIN,
+        })
+    }
+
+    /// Whether the directions of `mask` keep the orientation condition, and the new `Z`.
+    fn tilt_with(&self, mask: u8) -> Option<u8> {
+        if mask & !(self.positive | self.zero) != 0 {
+            return None;
+        }
+        let tilt = self.tilt | (mask & self.zero);
+        (tilt & opposite(tilt) == 0).then_some(tilt)
+    }
+
+    /// This normal after adding `voxels` with the directions `mask`, when it still holds.
+    fn with<'a>(&self, voxels: impl Iterator<Item = &'a [i64; 3]>, mask: u8) -> Option<Held> {
+        let tilt = self.tilt_with(mask)?;
+        let (mut lo, mut hi) = (self.lo, self.hi);
+        for v in voxels {
+            let f = value(&self.normal, v)?;
+            lo = lo.min(f);
+            hi = hi.max(f);
+            if hi - lo > self.span {
+                return None;
+            }
+        }
+        Some(Held {
+            tilt,
+            lo,
+            hi,
+            ..*self
+        })
+    }
+}
+
+/// The directions of `points` as a bit mask (`None` for a direction out of range).
+fn mask_of(points: &[([i64; 3], u8)]) -> Option<u8> {
+    let mut mask = 0u8;
+    for &(_, d) in points {
+        match d {
+            NO_DIRECTION => {}
+            0..=5 => mask |= 1 << d,
+            _ => return None,
+        }
+    }
+    Some(mask)
+}
+
+/// Exact incremental recogniser with the contract of [`SurfelPlaneRecognizer`]
+/// (`extend_many` adds all points or none, and answers exactly), answering offers that fit
+/// a held normal without touching the preimage (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct DeferredRecognizer {
+    rec: SurfelPlaneRecognizer,
+    num: u32,
+    den: u32,
+    /// Accepted points not yet handed to `rec`, and their directions.
+    pending: Vec<([i64; 3], u8)>,
+    pending_dirs: u8,
+    held: Option<Held>,
+    /// Size of `rec` when the held normal was last chosen.
+    held_at: usize,
+}
+
+impl DeferredRecognizer {
+    /// An empty recogniser of thickness `num / den`.
+    pub fn new(num: u32, den: u32) -> Self {
+        Self::holding(SurfelPlaneRecognizer::new(num, den), num, den, None)
+    }
+
+    /// Wrap `rec` (of thickness `num / den`) holding `normal` (for example its simplest
+    /// normal, already computed), or the simplest normal of `rec` for `None`; a normal that
+    /// does not hold the stored points is not held.
+    pub fn holding(
+        rec: SurfelPlaneRecognizer,
+        num: u32,
+        den: u32,
+        normal: Option<[i64; 3]>,
+    ) -> Self {
+        let mut out = DeferredRecognizer {
+            rec,
+            num,
+            den,
+            pending: Vec::new(),
+            pending_dirs: 0,
+            held: None,
+            held_at: 0,
+        };
+        out.hold(normal);
+        out
+    }
+
+    /// A recogniser of `points`, all pending when `witness` holds them, else built exactly;
+    /// `None` when they are not a digital plane.
+    pub fn of_points(
+        points: Vec<([i64; 3], u8)>,
+        num: u32,
+        den: u32,
+        witness: Option<[i64; 3]>,
+    ) -> CoreResult<Option<Self>> {
+        let mask = mask_of(&points);
+        let held = witness
+            .and_then(|n| Held::empty(n, num, den))
+            .zip(mask)
+            .and_then(|(h, mask)| h.with(points.iter().map(|p| &p.0), mask));
+        if let (Some(held), Some(mask)) = (held, mask) {
+            return Ok(Some(DeferredRecognizer {
+                rec: SurfelPlaneRecognizer::new(num, den),
+                num,
+                den,
+                pending: points,
+                pending_dirs: mask,
+                held: Some(held),
+                held_at: 0,
+            }));
+        }
+        let mut out = Self::new(num, den);
+        Ok(out.extend_many(&points)?.then_some(out))
+    }
+
+    /// Number of points accepted (exact and pending).
+    pub fn len(&self) -> usize {
+        self.rec.len() + self.pending.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The held normal, if any: it holds every accepted point (see the module
+    /// documentation), so it is a witness for any subset of them.
+    pub fn held_normal(&self) -> Option<[i64; 3]> {
+        self.held.map(|h| h.normal)
+    }
+
+    /// Add all `points` if the union stays a digital plane, else nothing.
+    pub fn extend_many(&mut self, points: &[([i64; 3], u8)]) -> CoreResult<bool> {
+        if points.is_empty() {
+            return Ok(true);
+        }
+        if let Some(next) = self.fitting(points) {
+            self.held = Some(next);
+            self.pending.extend_from_slice(points);
+            self.pending_dirs |= mask_of(points).expect("checked by `fitting`");
+            return Ok(true);
+        }
+        self.flush()?;
+        if !self.rec.extend_many(points)? {
+            return Ok(false);
+        }
+        if self.rec.len() > self.held_at + self.held_at / REHOLD_FRACTION {
+            self.hold(None);
+        } else {
+            self.held = None;
+        }
+        Ok(true)
+    }
+
+    /// Add `(voxel, dir)` if the set stays a digital plane.
+    pub fn extend(&mut self, voxel: [i64; 3], dir: u8) -> CoreResult<bool> {
+        self.extend_many(&[(voxel, dir)])
+    }
+
+    /// Whether `extend(voxel, dir)` would succeed (may hand the pending points to the exact
+    /// recogniser, which changes no answer).
+    pub fn is_extendable(&mut self, voxel: [i64; 3], dir: u8) -> CoreResult<bool> {
+        if self.fitting(&[(voxel, dir)]).is_some() {
+            return Ok(true);
+        }
+        self.exact()?.is_extendable(voxel, dir)
+    }
+
+    /// The held normal after adding `points`, when it still holds.
+    fn fitting(&self, points: &[([i64; 3], u8)]) -> Option<Held> {
+        let held = self.held.as_ref()?;
+        held.with(points.iter().map(|p| &p.0), mask_of(points)?)
+    }
+
+    /// Hand the pending points to the exact recogniser.
+    pub fn flush(&mut self) -> CoreResult<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        if !self.rec.extend_many(&self.pending)? {
+            return Err(CoreError::Internal(
+                "points held by a normal were refused by the exact recogniser".into(),
+            ));
+        }
+        self.pending.clear();
+        self.pending_dirs = 0;
+        Ok(())
+    }
+
+    /// The exact recogniser of every accepted point.
+    pub fn exact(&mut self) -> CoreResult<&SurfelPlaneRecognizer> {
+        self.flush()?;
+        Ok(&self.rec)
+    }
+
+    /// The exact recogniser of every accepted point, by value.
+    pub fn into_exact(mut self) -> CoreResult<SurfelPlaneRecognizer> {
+        self.flush()?;
+        Ok(self.rec)
+    }
+
+    /// Every accepted voxel, exact then pending.
+    fn voxels(&self) -> impl Iterator<Item = &[i64; 3]> {
+        self.rec
+            .voxels()
+            .iter()
+            .chain(self.pending.iter().map(|p| &p.0))
+    }
+
+    /// [`SurfelPlaneRecognizer::simplest_normal`] of every accepted point: the one normal
+    /// in `{-1, 0, 1}^3` that holds them strictly when there is exactly one (see the module
+    /// documentation), else the exact recogniser's.
+    pub fn simplest_normal(&mut self) -> CoreResult<Option<[i64; 3]>> {
+        if let Some(n) = self.unit_simplest() {
+            return Ok(Some(n));
+        }
+        Ok(self.exact()?.simplest_normal())
+    }
+
+    /// The only normal with components in `{-1, 0, 1}` holding the points strictly, if
+    /// exactly one does and it is an axis.
+    fn unit_simplest(&self) -> Option<[i64; 3]> {
+        if self.is_empty() {
+            return None;
+        }
+        let dirs = self.rec.directions() | self.pending_dirs;
+        let mut found = None;
+        for code in 0..27 {
+            let normal = [code / 9 - 1, code / 3 % 3 - 1, code % 3 - 1];
+            let Some(start) = Held::empty(normal, self.num, self.den) else {
+                continue;
+            };
+            if dirs & !start.positive != 0 {
+                continue;
+            }
+            if start.with(self.voxels(), 0).is_some() {
+                if found.is_some() {
+                    return None;
+                }
+                found = Some(normal);
+            }
+        }
+        // A normal with two non-zero components lies on the boundary of the square the
+        // exact search ranges over: leave that case to it.
+        found.filter(|n| n.iter().filter(|&&c| c != 0).count() == 1)
+    }
+
+    /// [`SurfelPlaneRecognizer::normal_near`] of every accepted point.
+    pub fn normal_near(
+        &mut self,
+        target: [f64; 3],
+        tolerance: f64,
+    ) -> CoreResult<Option<[i64; 3]>> {
+        Ok(self.exact()?.normal_near(target, tolerance))
+    }
+
+    /// [`SurfelPlaneRecognizer::digital_plane_spanning`] of every accepted point.
+    pub fn digital_plane_spanning(&self, n: [i64; 3]) -> Option<([i64; 4], i64)> {
+        spanning_plane(self.voxels(), n, self.num, self.den)
+    }
+
+    /// Hold `normal` (or the simplest normal of the exact points) when it holds every
+    /// accepted point; no held normal otherwise. Needs no pending points.
+    fn hold(&mut self, normal: Option<[i64; 3]>) {
+        debug_assert!(self.pending.is_empty());
+        self.held_at = self.rec.len();
+        self.held = normal
+            .or_else(|| self.rec.simplest_normal())
+            .and_then(|n| Held::empty(n, self.num, self.den))
+            .and_then(|h| h.with(self.rec.voxels().iter(), self.rec.directions()))
+            .filter(|h| h.lo <= h.hi);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The exact recogniser is the oracle: fed the same batches, the deferred one must give
+    //! the same answers, the same simplest normal and the same digital planes.
+    use super::*;
+    use crate::testing::Rng;
+
+    /// Surfels of a random naive or thick plane piece around the origin, with directions
+    /// mostly along its dominant axis and now and then a side one (an edge surfel), some
+    /// points moved off the plane.
+    fn random_points(rng: &mut Rng) -> Vec<([i64; 3], u8)> {
+        let c = rng.range(1, 5);
+        let (a, b, mu) = (rng.range(-c, c), rng.range(-c, c), rng.range(-4, 4));
+        let axis = rng.range(0, 2) as usize;
+        let up = rng.range(0, 1) as u8;
+        let n = rng.range(1, 60) as usize;
+        (0..n)
+            .map(|_| {
+                let (x, y) = (rng.range(-6, 6), rng.range(-6, 6));
+                let mut p = [x, y, -(a * x + b * y + mu).div_euclid(c)];
+                if rng.below(0, 20) == 0 {
+                    p[rng.range(0, 2) as usize] += rng.range(-1, 1);
+                }
+                p.swap(axis, 2);
+                let dir = match rng.below(0, 8) {
+                    0 => rng.range(0, 5) as u8,
+                    1 => NO_DIRECTION,
+                    _ => 2 * axis as u8 + up,
+                };
+                (p, dir)
+            })
+            .collect()
+    }
+
+    /// Feed `points` to both recognisers in random batches; compare every answer, then the
+    /// simplest normal and the digital plane of every normal tried.
+    fn compare(rng: &mut Rng, points: &[([i64; 3], u8)], num: u32, den: u32) -> usize {
+        let mut exact = SurfelPlaneRecognizer::new(num, den);
+        let mut deferred = DeferredRecognizer::new(num, den);
+        let mut at = 0;
+        let mut accepted = 0;
+        while at < points.len() {
+            let len = (rng.range(1, 6) as usize).min(points.len() - at);
+            let batch = &points[at..at + len];
+            at += len;
+            let want = exact.extend_many(batch).unwrap();
+            assert_eq!(deferred.extend_many(batch).unwrap(), want, "{batch:?}");
+            accepted += usize::from(want);
+            assert_eq!(deferred.len(), exact.len());
+            let probe = points[rng.below(0, points.len() as i64) as usize];
+            assert_eq!(
+                deferred.is_extendable(probe.0, probe.1).unwrap(),
+                exact.is_extendable(probe.0, probe.1).unwrap()
+            );
+        }
+        let simplest = exact.simplest_normal();
+        assert_eq!(deferred.simplest_normal().unwrap(), simplest);
+        if let Some(n) = simplest {
+            assert_eq!(
+                deferred.digital_plane_spanning(n),
+                exact.digital_plane_spanning(n)
+            );
+        }
+        // The same voxels and feasible orientations (the polygons may start at another
+        // vertex: the batches differ).
+        let done = deferred.into_exact().unwrap();
+        let sorted = |r: &SurfelPlaneRecognizer| {
+            let mut v = r.voxels().to_vec();
+            v.sort_unstable();
+            v
+        };
+        assert_eq!(sorted(&done), sorted(&exact));
+        assert_eq!(done.orientations(), exact.orientations());
+        accepted
+    }
+
+    #[test]
+    fn answers_as_the_exact_recogniser() {
+        let mut rng = Rng(0x5eed_d3f3);
+        let mut accepted = 0;
+        for case in 0..3000 {
+            let points = random_points(&mut rng);
+            let (num, den) = [(1, 1), (3, 2), (2, 1)][case % 3];
+            accepted += compare(&mut rng, &points, num, den);
+        }
+        // Both answers occur often (the comparison is not all refusals).
+        assert!(accepted > 3000, "{accepted}");
+    }
+
+    #[test]
+    fn a_face_is_answered_without_the_preimage() {
+        // A 20 x 20 face x = 3, outward +x: every offer after the first fits (1, 0, 0).
+        let mut deferred = DeferredRecognizer::new(1, 1);
+        for y in 0..20 {
+            for z in 0..20 {
+                assert!(deferred.extend_many(&[([3, y, z], 0)]).unwrap());
+            }
+        }
+        assert_eq!(deferred.rec.len(), 1);
+        assert_eq!(deferred.pending.len(), 399);
+        // Edge surfels of its +y rim tilt the witness towards +y: still a plane.
+        assert!(deferred.extend_many(&[([3, 19, 5], 2)]).unwrap());
+        assert_eq!(deferred.rec.len(), 1);
+        // The opposite rim as well cannot tilt both ways: the exact recogniser refuses.
+        assert!(!deferred.extend_many(&[([3, 0, 5], 3)]).unwrap());
+        assert_eq!(deferred.rec.len(), 401);
+        // The simplest normal comes from the unit normals, and is the exact one.
+        let mut fresh = DeferredRecognizer::new(1, 1);
+        let face: Vec<([i64; 3], u8)> = (0..100).map(|i| ([3, i / 10, i % 10], 0)).collect();
+        assert!(fresh.extend_many(&face).unwrap());
+        assert_eq!(fresh.unit_simplest(), Some([1, 0, 0]));
+        assert_eq!(
+            fresh.clone().into_exact().unwrap().simplest_normal(),
+            Some([1, 0, 0])
+        );
+    }
+
+    #[test]
+    fn a_witness_that_does_not_hold_is_checked() {
+        let face: Vec<([i64; 3], u8)> = (0..50).map(|i| ([i / 7, i % 7, 2], 4)).collect();
+        // (0, 1, 0) does not hold a face z = 2: built exactly instead.
+        let rec = DeferredRecognizer::of_points(face.clone(), 1, 1, Some([0, 1, 0]))
+            .unwrap()
+            .unwrap();
+        assert_eq!(rec.rec.len(), 50);
+        let rec = DeferredRecognizer::of_points(face.clone(), 1, 1, Some([0, 0, 1]))
+            .unwrap()
+            .unwrap();
+        assert_eq!((rec.rec.len(), rec.pending.len()), (0, 50));
+        // Points that are no plane are refused whatever the witness.
+        let mut bad = face;
+        bad.push(([0, 0, 4], 4));
+        assert!(DeferredRecognizer::of_points(bad, 1, 1, Some([0, 0, 1]))
+            .unwrap()
+            .is_none());
+    }
+}
