@@ -1,7 +1,7 @@
 //! Segmentation: `Surfels` -> digital-plane segments and one fitted plane each.
 //!
 //! 0. **Smoothed normals** (floating point, used for *ordering only*; plane membership is
-//!    always decided by the exact [`SurfelPlaneRecognizer`]): starting from the surfel
+//!    always decided by the exact [`SurfelPlaneRecognizer`](crate::plane::SurfelPlaneRecognizer)): starting from the surfel
 //!    directions, each normal is replaced `SMOOTH_ITERS` times by the normalised sum of
 //!    itself and its four neighbours. The *flatness* of a surfel is the mean agreement
 //!    (cosine) of its smoothed normal with those of its 2-ring.
@@ -36,6 +36,12 @@
 //! 5. Labels are renumbered `0..s` by decreasing size (ties: smallest surfel index).
 //!
 //! Every segment is connected in the adjacency and is recognised as one digital plane.
+//!
+//! Every segment's recogniser is a [`DeferredRecognizer`]: offers that fit its held normal
+//! (for a face of a CAD part, the face's normal once a few surfels are in) are answered
+//! without the exact preimage, which is built only where an offer does not fit or the
+//! preimage itself is asked for; its answers are the exact recogniser's, so the
+//! segmentation is the same as with exact recognisers throughout.
 
 use std::cmp::Reverse;
 use std::collections::{BTreeSet, BinaryHeap, VecDeque};

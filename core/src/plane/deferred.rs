@@ -40,8 +40,11 @@ use crate::surface::DIRECTIONS;
 const FAST: i64 = 1 << 20;
 
 /// A new normal is chosen after an exact extension once the exact set has grown by at least
-/// `1 / REHOLD_FRACTION` since the last choice.
+/// `1 / REHOLD_FRACTION` since the last choice, and by `REHOLD_MIN` points (a small
+/// segment of a curved surface changes its normal with nearly every point: choosing costs
+/// more than it saves there).
 const REHOLD_FRACTION: usize = 8;
+const REHOLD_MIN: usize = 8;
 
 /// An integer normal that holds the points (exact and pending) of a [`DeferredRecognizer`]
 /// in the sense of the module documentation.
@@ -245,7 +248,7 @@ impl DeferredRecognizer {
         if !self.rec.extend_many(points)? {
             return Ok(false);
         }
-        if self.rec.len() > self.held_at + self.held_at / REHOLD_FRACTION {
+        if self.rec.len() >= self.held_at + (self.held_at / REHOLD_FRACTION).max(REHOLD_MIN) {
             self.hold(None);
         } else {
             self.held = None;
@@ -464,18 +467,19 @@ mod tests {
 
     #[test]
     fn a_face_is_answered_without_the_preimage() {
-        // A 20 x 20 face x = 3, outward +x: every offer after the first fits (1, 0, 0).
+        // A 20 x 20 face x = 3, outward +x: every offer after the first `REHOLD_MIN` fits
+        // (1, 0, 0).
         let mut deferred = DeferredRecognizer::new(1, 1);
         for y in 0..20 {
             for z in 0..20 {
                 assert!(deferred.extend_many(&[([3, y, z], 0)]).unwrap());
             }
         }
-        assert_eq!(deferred.rec.len(), 1);
-        assert_eq!(deferred.pending.len(), 399);
+        assert_eq!(deferred.rec.len(), REHOLD_MIN);
+        assert_eq!(deferred.pending.len(), 400 - REHOLD_MIN);
         // Edge surfels of its +y rim tilt the witness towards +y: still a plane.
         assert!(deferred.extend_many(&[([3, 19, 5], 2)]).unwrap());
-        assert_eq!(deferred.rec.len(), 1);
+        assert_eq!(deferred.rec.len(), REHOLD_MIN);
         // The opposite rim as well cannot tilt both ways: the exact recogniser refuses.
         assert!(!deferred.extend_many(&[([3, 0, 5], 3)]).unwrap());
         assert_eq!(deferred.rec.len(), 401);
