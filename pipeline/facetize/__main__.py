@@ -1,7 +1,5 @@
 """``python -m facetize`` runs the command line."""
 
-import sys
+from facetize.cli import run
 
-from facetize.cli import main
-
-sys.exit(main())
+run()

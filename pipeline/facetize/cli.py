@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import logging
+import os
 import re
 import sys
+import threading
 import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -129,7 +132,18 @@ def _simplify_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _parser() -> argparse.ArgumentParser:
+#: The commands whose parser is built here; the others' parsers live in their own modules.
+_OWN_COMMANDS = ("simplify", "egi", "demo", "info")
+
+
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """Return the command line's parser; with one of `_OWN_COMMANDS`, without the others.
+
+    Only the chosen command's parser reads the arguments after its name, so the
+    ``freecad``, ``batch`` and ``radiographs`` parsers (and their modules: 70 ms, most of it
+    `facetize.tomography` importing all its stages) are needed only for themselves and for
+    the top-level help and errors (a `command` that is None or not one of these).
+    """
     parser = _Parser(
         prog="facetize",
         description="Turn solids, meshes and voxel scans into light, exact, planar CAD parts.",
@@ -222,6 +236,9 @@ def _parser() -> argparse.ArgumentParser:
         "--pitch", metavar="P", help="volumes: the voxel size when the file gives none"
     )
     _volume_arguments(info)
+
+    if command in _OWN_COMMANDS:
+        return parser
 
     from .freecad_setup import add_parser as add_freecad_parser
 
@@ -462,7 +479,8 @@ def _radiographs(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status (0 ok, 1 a batch part failed, 2 bad input)."""
     logging.basicConfig(level=logging.WARNING, format="facetize: %(levelname)s: %(message)s")
-    args = _parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = _parser(argv[0] if argv else None).parse_args(argv)
     handlers = {
         "simplify": _simplify,
         "egi": _egi,
@@ -482,5 +500,41 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def run(argv: Sequence[str] | None = None) -> NoReturn:
+    """Run the command line as a program (``facetize``, ``python -m facetize``) and exit.
+
+    `main` does the work and returns the status (for calls in a running program); this
+    then leaves the process at once, without the interpreter's teardown.
+    """
+    status = main(argv)
+    # Why not sys.exit(status): once OCP (cadquery-ocp's one giant extension module) is
+    # imported, the interpreter's normal exit spends 0.6-0.9 s tearing down its thousands of
+    # types and OpenCascade's static objects, a fifth of a `facetize simplify`. By now the
+    # command is over and its files are written, closed and renamed (`export.write_result`,
+    # `batch` closes its Dask cluster and client before returning). So do the part of the
+    # exit that matters, the atexit handlers (logging's flush, multiprocessing's, Dask's,
+    # pyvista's and temporary directories' clean-up) and flushing stdout and stderr, then
+    # end the process with os._exit. While another non-daemon thread still runs, exit the
+    # normal way, which waits for it.
+    main_thread = threading.main_thread()
+    if any(not t.daemon for t in threading.enumerate() if t is not main_thread):
+        sys.exit(status)
+    atexit._run_exitfuncs()
+    _exit_now(status)
+
+
+def _exit_now(status: int) -> NoReturn:
+    """Flush stdout and stderr and end the process with `status` (120 if stdout fails)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            if stream is not None:
+                stream.flush()
+        except (OSError, ValueError):
+            # As the interpreter: a stdout it cannot flush (a closed pipe) makes status 120.
+            if stream is sys.stdout and status == 0:
+                status = 120
+    os._exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()
