@@ -10,6 +10,7 @@ path imports none of the heavy modules it does not need.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -51,15 +52,20 @@ HEAVY = (
 RESOLUTION = "48"
 
 
+#: The environment of the subprocesses: stdout block-buffered into its pipe, as users have
+#: it (PYTHONUNBUFFERED would hide an exit that does not flush it).
+ENV = {key: value for key, value in os.environ.items() if key != "PYTHONUNBUFFERED"}
+
+
 def python(*args: object) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, *map(str, args)], capture_output=True, text=True, timeout=600
+        [sys.executable, *map(str, args)], capture_output=True, text=True, timeout=600, env=ENV
     )
 
 
 def facetize(entry: str, *args: object) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [*ENTRIES[entry], *map(str, args)], capture_output=True, text=True, timeout=600
+        [*ENTRIES[entry], *map(str, args)], capture_output=True, text=True, timeout=600, env=ENV
     )
 
 
