@@ -5,23 +5,35 @@ square through hole and a chamfer), written to STEP by cadquery, simplified by
 
     facetize simplify part.step -o out.step --resolution 256 -q --report report.json
 
-in a fresh interpreter each run, as a user would call it. Printed per run: the wall time
+in a fresh interpreter each run, as a user would call it: through the console script's
+entry `facetize.cli.run` (`main`, then the fast exit that skips the interpreter's
+teardown; ``--normal-exit``: `main`, then ``sys.exit``, as before session 7). Printed per
+run: the wall time
 of the whole command; "imports" (facetize, numpy and OCP, measured in the same process:
 OpenCascade's one extension module is most of it); per stage, the seconds the report's
 ``timings`` give (load, tessellate, voxelise, surfels, segment, facets, brep, check:
 the distance bound, export: writing the STEP file); "command" (the command's own work
 beyond the stages: argument parsing, its lazy imports, writing the report); and
-"start-up and exit" (the wall time outside: starting the interpreter, freeing
-everything at exit). The table gives the median of each over the runs and its share of
-the median wall time (medians do not add up exactly).
+"start-up and exit" (the wall time outside: starting the interpreter, the atexit
+handlers, and with ``--normal-exit`` freeing everything at exit). The table gives the
+median of each over the runs and its share of the median wall time (medians do not add
+up exactly).
 
-Usage: python benchmarks/step_to_step.py [--runs 5] [--resolution 256]
+Python's bytecode is cached as on a user's installation (pip compiles it when it installs):
+this machine sets PYTHONDONTWRITEBYTECODE, so the runs get a cache folder of their own
+(PYTHONPYCACHEPREFIX) and one warm-up run that is not counted. ``--no-bytecode-cache``
+keeps the environment as it is, as in sessions 5 and 6: every run then compiles the
+modules whose cached bytecode is missing or stale (facetize's, in a fresh worktree all).
+
+Usage: python benchmarks/step_to_step.py [--runs 5] [--resolution 256] [--normal-exit]
+                                         [--no-bytecode-cache]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -31,25 +43,35 @@ from pathlib import Path
 
 from voxel import twenty_face_part
 
-# The CLI, with the wall time of its imports measured in the same process (to stderr).
+# The CLI as the console script runs it, with the wall time of its imports measured in the
+# same process; an atexit handler prints it and the command's seconds (to stderr) as soon
+# as the command is over, before the exit (`run` runs the atexit handlers too).
 RUN_CLI = """
-import sys, time
+import atexit, sys, time
 start = time.perf_counter()
-import facetize.simplify, facetize.backends.ocp
+import facetize.cli, facetize.simplify, facetize.backends.ocp
 imported = time.perf_counter()
-from facetize.cli import main
-status = main(sys.argv[1:])
-print(imported - start, time.perf_counter() - imported, file=sys.stderr)
-sys.exit(status)
+atexit.register(lambda: print(imported - start, time.perf_counter() - imported, file=sys.stderr))
+{ending}
 """
+FAST_EXIT = "facetize.cli.run(sys.argv[1:])"
+NORMAL_EXIT = "sys.exit(facetize.cli.main(sys.argv[1:]))"
 
 
-def run_once(step: Path, out: Path, report: Path, resolution: int) -> tuple[dict, dict]:
+def run_once(
+    step: Path,
+    out: Path,
+    report: Path,
+    resolution: int,
+    ending: str = FAST_EXIT,
+    env: dict[str, str] | None = None,
+) -> tuple[dict, dict]:
     """One CLI run in a fresh interpreter: wall, imports and stage seconds, and the report."""
-    command = [sys.executable, "-c", RUN_CLI, "simplify", str(step), "-o", str(out)]
+    code = RUN_CLI.format(ending=ending)
+    command = [sys.executable, "-c", code, "simplify", str(step), "-o", str(out)]
     command += ["--resolution", str(resolution), "-q", "--report", str(report)]
     start = time.perf_counter()
-    done = subprocess.run(command, check=True, capture_output=True, text=True)
+    done = subprocess.run(command, check=True, capture_output=True, text=True, env=env)
     seconds = time.perf_counter() - start
     figures = json.loads(report.read_text())
     imports, command_seconds = map(float, done.stderr.split())
@@ -60,30 +82,54 @@ def run_once(step: Path, out: Path, report: Path, resolution: int) -> tuple[dict
     return row, figures
 
 
+def cached_bytecode(folder: Path) -> dict[str, str]:
+    """Return the environment with Python's bytecode cached under `folder`."""
+    env = {key: value for key, value in os.environ.items() if key != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = str(folder)
+    return env
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--resolution", type=int, default=256)
+    parser.add_argument(
+        "--normal-exit",
+        action="store_true",
+        help="main() then sys.exit, the interpreter's teardown included (before session 7)",
+    )
+    parser.add_argument(
+        "--no-bytecode-cache",
+        action="store_true",
+        help="keep the environment's PYTHONDONTWRITEBYTECODE (as in sessions 5 and 6)",
+    )
     args = parser.parse_args()
+    ending = NORMAL_EXIT if args.normal_exit else FAST_EXIT
     import cadquery as cq
 
     with tempfile.TemporaryDirectory() as folder:
         here = Path(folder)
         step = here / "part.step"
         cq.exporters.export(twenty_face_part(), str(step))
-        runs = [
-            run_once(step, here / "out.step", here / "report.json", args.resolution)
-            for _ in range(args.runs)
-        ]
+        env = None if args.no_bytecode_cache else cached_bytecode(here / "pycache")
+        once = [step, here / "out.step", here / "report.json", args.resolution, ending, env]
+        if env is not None:
+            run_once(*once)  # warm-up: fills the bytecode cache
+        load = os.getloadavg()[0]
+        runs = [run_once(*once) for _ in range(args.runs)]
+        load = (load, os.getloadavg()[0])
     rows = [row for row, _ in runs]
     report = runs[0][1]
     parts = [key for key in rows[0] if key != "wall"]
     median = {key: statistics.median(row[key] for row in rows) for key in rows[0]}
     print(
         f"20-face part at {args.resolution}: {report['surfels']} surfels, "
-        f"{report['faces']} faces out; {args.runs} runs, median wall "
+        f"{report['faces']} faces out; {'normal' if args.normal_exit else 'fast'} exit; "
+        f"{args.runs} runs, median wall "
         f"{median['wall']:.2f} s (min {min(r['wall'] for r in rows):.2f}, "
-        f"max {max(r['wall'] for r in rows):.2f})"
+        f"max {max(r['wall'] for r in rows):.2f}); bytecode "
+        f"{'compiled each run' if env is None else 'cached'}; load (1 min) "
+        f"{load[0]:.2f} before, {load[1]:.2f} after"
     )
     print("| part | seconds | share |")
     print("|---|---|---|")
