@@ -254,6 +254,23 @@ def test_run_waits_for_a_running_thread(part: Path, tmp_path: Path) -> None:
     assert flag.read_text() == "done"
 
 
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+@pytest.mark.parametrize("call", ["run()", "sys.exit(main())"])
+def test_an_unwritable_stdout_gives_status_120_as_a_normal_exit(call: str, part: Path) -> None:
+    code = f"import sys\nfrom facetize.cli import main, run\n{call}\n"
+    with open("/dev/full", "w") as full:
+        run = subprocess.run(
+            [sys.executable, "-c", code, "info", str(part)],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=600,
+            env=ENV,
+        )
+    assert run.returncode == 120, run.stderr
+    assert "No space left on device" in run.stderr
+
+
 def test_the_help_lists_every_command(capsys) -> None:
     with pytest.raises(SystemExit) as exit_:
         main(["--help"])

@@ -140,9 +140,10 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     """Return the command line's parser; with one of `_OWN_COMMANDS`, without the others.
 
     Only the chosen command's parser reads the arguments after its name, so the
-    ``freecad``, ``batch`` and ``radiographs`` parsers (and their modules: 70 ms, most of it
-    `facetize.tomography` importing all its stages) are needed only for themselves and for
-    the top-level help and errors (a `command` that is None or not one of these).
+    ``freecad``, ``batch`` and ``radiographs`` parsers (and their modules, 25 ms from cached
+    bytecode, most of it `facetize.tomography` importing all its stages) are needed only
+    for themselves and for the top-level help and errors (a `command` that is None or not
+    one of these).
     """
     parser = _Parser(
         prog="facetize",
@@ -524,15 +525,20 @@ def run(argv: Sequence[str] | None = None) -> NoReturn:
 
 
 def _exit_now(status: int) -> NoReturn:
-    """Flush stdout and stderr and end the process with `status` (120 if stdout fails)."""
+    """Flush stdout and stderr and end the process with `status`, as the interpreter would.
+
+    Like the interpreter's exit, a stream that cannot be flushed (stdout into a closed
+    pipe or onto a full disk) makes the status 120.
+    """
     for stream in (sys.stdout, sys.stderr):
+        if stream is None or getattr(stream, "closed", False):
+            continue
         try:
-            if stream is not None:
-                stream.flush()
-        except (OSError, ValueError):
-            # As the interpreter: a stdout it cannot flush (a closed pipe) makes status 120.
-            if stream is sys.stdout and status == 0:
-                status = 120
+            stream.flush()
+        except (OSError, ValueError) as err:
+            status = 120
+            with contextlib.suppress(OSError, ValueError):
+                os.write(2, f"facetize: error: cannot write {stream.name}: {err}\n".encode())
     os._exit(status)
 
 
