@@ -204,7 +204,7 @@ def test_simplify_imports_nothing_heavy_and_leaves_nothing_open(
 
 # An object freed by the interpreter's teardown says so; an atexit handler prints to stdout.
 TEARDOWN = """
-import atexit, os, sys
+import atexit, os, runpy, sys
 class Teardown:
     def __del__(self, write=os.write):
         write(2, b"torn down\\n")
@@ -216,7 +216,14 @@ from facetize.cli import main, run
 
 
 @pytest.mark.parametrize(
-    ("call", "torn_down"), [("run()", False), ("sys.exit(main())", True)], ids=["run", "main"]
+    ("call", "torn_down"),
+    [
+        ("run()", False),
+        ("runpy.run_module('facetize', run_name='__main__')", False),  # python -m facetize
+        ("runpy.run_module('facetize.cli', run_name='__main__')", False),  # -m facetize.cli
+        ("sys.exit(main())", True),
+    ],
+    ids=["run", "-m facetize", "-m facetize.cli", "main"],
 )
 def test_run_skips_the_teardown_but_not_atexit(call: str, torn_down: bool, part: Path) -> None:
     run = python("-c", TEARDOWN.format(call=call), "info", part)
