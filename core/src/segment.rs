@@ -823,7 +823,7 @@ impl State<'_> {
             let mut done = false;
             for b in self.neighbours_of(g) {
                 let rec = self.recs[b as usize].as_mut().expect("live neighbour");
-                if rec.extend_many(&pts)? {
+                if rec.extend_many_unlikely(&pts)? {
                     self.relabel(g, b);
                     done = true;
                     break;
@@ -943,7 +943,7 @@ impl State<'_> {
                     };
                 let pts = self.seg_points(small);
                 let rec = self.recs[big as usize].as_mut().expect("live segment");
-                if rec.extend_many(&pts)? {
+                if rec.extend_many_unlikely(&pts)? {
                     self.relabel(small, big);
                     touched[a as usize] = true;
                     touched[b as usize] = true;

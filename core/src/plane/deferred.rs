@@ -30,8 +30,13 @@
 //! of the 26 normals with components in `{-1, 0, 1}` holds the points strictly (both
 //! conditions above with `Z` empty), that normal is the simplest one, since the exact search
 //! tries the dominant component 1 first and keeps the candidates that hold the points.
+//! Otherwise, for many pending points, the simplest normal (and the normal near a fit) come
+//! from the exact recogniser of a *reduced* set with the same preimages ([`reduced`]), so
+//! the points stay pending and the full exact recogniser is built only if an offer needs it.
 
-use super::preimage::{spanning_plane, SurfelPlaneRecognizer, NO_DIRECTION};
+use super::preimage::{
+    spanning_plane, SurfelPlaneRecognizer, NO_DIRECTION, SIMPLEST_NORMAL_MAX_DENOMINATOR,
+};
 use crate::error::{CoreError, CoreResult};
 use crate::surface::DIRECTIONS;
 
@@ -45,6 +50,87 @@ const FAST: i64 = 1 << 20;
 /// more than it saves there).
 const REHOLD_FRACTION: usize = 8;
 const REHOLD_MIN: usize = 8;
+
+/// The simplest normal of at least this many pending points comes from [`reduced`] ones.
+const REDUCE_MIN: usize = 256;
+
+/// A subset of `voxels` (a digital plane of thickness `num / den` whose surfel directions
+/// are the bit mask `dirs`) with the same preimages in every orientation, each point with
+/// a direction, so that its recogniser answers [`SurfelPlaneRecognizer::simplest_normal`]
+/// and [`SurfelPlaneRecognizer::normal_near`] as one of all the voxels would. It holds
+///
+/// * the vertices of the convex hull of every slice of constant `x`: a vertex of the 3D
+///   hull is the only maximiser of some linear function with a non-zero part in `y, z`,
+///   so a vertex of its slice's hull; the thickness `W = max f - min f` of every normal
+///   is reached at vertices of the 3D hull, so the polygons `W <= t` are the same;
+/// * each direction of `dirs` once (the orientation constraints do not depend on which
+///   voxel carries a direction).
+///
+/// The recogniser's column rule (two voxels in one column of the dominant axis at least
+/// `t` apart kill both orientations of the axis) needs nothing more: it changes the answer
+/// only where the polygon has an interior, on which `W >= t` (the pair) and `W <= t`, so
+/// `W = t` on an open set; there the maximiser and the minimiser of `f` are fixed hull
+/// vertices whose difference does not depend on the normal, that is, a pair in one column:
+/// the reduced set holds it.
+///
+/// `None` for no voxels or coordinates beyond `FAST` (the packed sort keys).
+fn reduced(voxels: &[[i64; 3]], dirs: u8) -> Option<Vec<([i64; 3], u8)>> {
+    const BITS: u32 = 21;
+    let first = *voxels.first()?;
+    if voxels.iter().flatten().any(|c| c.abs() >= FAST) {
+        return None;
+    }
+    let field = |key: u64, n: u32| ((key >> (BITS * (2 - n))) & ((1 << BITS) - 1)) as i64 - FAST;
+    let mut keys: Vec<u64> = voxels
+        .iter()
+        .map(|v| {
+            v.iter()
+                .fold(0u64, |key, &c| (key << BITS) | (c + FAST) as u64)
+        })
+        .collect();
+    keys.sort_unstable();
+    keys.dedup();
+    let mut out: Vec<([i64; 3], u8)> = Vec::new();
+    // Slices of constant x, sorted by (y, z): their hulls by monotone chains.
+    for slice in keys.chunk_by(|a, b| a >> (2 * BITS) == b >> (2 * BITS)) {
+        let pts: Vec<[i64; 3]> = slice
+            .iter()
+            .map(|&key| [field(key, 0), field(key, 1), field(key, 2)])
+            .collect();
+        out.extend(slice_hull(&pts).into_iter().map(|v| (v, NO_DIRECTION)));
+    }
+    for d in (0..6u8).filter(|d| dirs >> d & 1 == 1) {
+        out.push((first, d));
+    }
+    Some(out)
+}
+
+/// The vertices of the convex hull of `pts` in the `(y, z)` plane (`pts` sorted by `(y, z)`,
+/// distinct), by Andrew's monotone chain: strict turns only, so no point inside an edge.
+fn slice_hull(pts: &[[i64; 3]]) -> Vec<[i64; 3]> {
+    if pts.len() <= 2 {
+        return pts.to_vec();
+    }
+    let cross = |o: &[i64; 3], a: &[i64; 3], b: &[i64; 3]| -> i64 {
+        (a[1] - o[1]) * (b[2] - o[2]) - (a[2] - o[2]) * (b[1] - o[1])
+    };
+    let mut hull: Vec<[i64; 3]> = Vec::with_capacity(pts.len() + 1);
+    let chain = |iter: &mut dyn Iterator<Item = &[i64; 3]>, hull: &mut Vec<[i64; 3]>| {
+        let start = hull.len();
+        for p in iter {
+            while hull.len() >= start + 2
+                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], p) <= 0
+            {
+                hull.pop();
+            }
+            hull.push(*p);
+        }
+        hull.pop(); // the last point starts the other chain
+    };
+    chain(&mut pts.iter(), &mut hull);
+    chain(&mut pts.iter().rev(), &mut hull);
+    hull
+}
 
 /// An integer normal that holds the points (exact and pending) of a [`DeferredRecognizer`]
 /// in the sense of the module documentation.
@@ -160,6 +246,9 @@ pub struct DeferredRecognizer {
     held: Option<Held>,
     /// Size of `rec` when the held normal was last chosen.
     held_at: usize,
+    /// The exact recogniser of the [`reduced`] points of every accepted point, once built
+    /// (until the next accepted point).
+    hull: Option<SurfelPlaneRecognizer>,
 }
 
 impl DeferredRecognizer {
@@ -185,6 +274,7 @@ impl DeferredRecognizer {
             pending_dirs: 0,
             held: None,
             held_at: 0,
+            hull: None,
         };
         out.hold(normal);
         out
@@ -212,6 +302,7 @@ impl DeferredRecognizer {
                 pending_dirs: mask,
                 held: Some(held),
                 held_at: 0,
+                hull: None,
             }));
         }
         let mut out = Self::new(num, den);
@@ -240,6 +331,7 @@ impl DeferredRecognizer {
         }
         if let Some(next) = self.fitting(points) {
             self.held = Some(next);
+            self.hull = None;
             self.pending.extend_from_slice(points);
             self.pending_dirs |= mask_of(points).expect("checked by `fitting`");
             return Ok(true);
@@ -248,12 +340,35 @@ impl DeferredRecognizer {
         if !self.rec.extend_many(points)? {
             return Ok(false);
         }
+        self.hull = None;
         if self.rec.len() >= self.held_at + (self.held_at / REHOLD_FRACTION).max(REHOLD_MIN) {
             self.hold(None);
         } else {
             self.held = None;
         }
         Ok(true)
+    }
+
+    /// [`Self::extend_many`] for offers that usually fail (a neighbouring segment's points,
+    /// in merging and absorbing): with many points pending, the question is first put to
+    /// the exact recogniser of the [`reduced`] union (its hull vertices are the union's:
+    /// the same preimages, so the same answer), so that a refusal costs no full preimage.
+    pub fn extend_many_unlikely(&mut self, points: &[([i64; 3], u8)]) -> CoreResult<bool> {
+        if self.fitting(points).is_none() && self.pending.len() >= REDUCE_MIN {
+            // The hull vertices of the union are among those of the two sets.
+            let theirs = if points.len() >= REDUCE_MIN {
+                let voxels: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
+                mask_of(points).and_then(|dirs| reduced(&voxels, dirs))
+            } else {
+                Some(points.to_vec())
+            };
+            if let (Some(mine), Some(theirs)) = (self.reduced_exact()?, theirs) {
+                if !mine.clone().extend_many(&theirs)? {
+                    return Ok(false);
+                }
+            }
+        }
+        self.extend_many(points)
     }
 
     /// Add `(voxel, dir)` if the set stays a digital plane.
@@ -318,7 +433,41 @@ impl DeferredRecognizer {
         if let Some(n) = self.unit_simplest() {
             return Ok(Some(n));
         }
+        if let Some(rec) = self.reduced_exact()? {
+            // Beyond the search's largest denominator the answer is a vertex centroid,
+            // which depends on how the polygon is stored: leave that to the full one.
+            let n = rec.simplest_normal();
+            let searched = |n: &[i64; 3]| {
+                n.iter().map(|c| c.abs()).max() <= Some(SIMPLEST_NORMAL_MAX_DENOMINATOR)
+            };
+            if n.as_ref().is_some_and(searched) {
+                return Ok(n);
+            }
+        }
         Ok(self.exact()?.simplest_normal())
+    }
+
+    /// The exact recogniser of [`reduced`] points when many points are pending (`None`
+    /// otherwise, or when they are outside its range).
+    fn reduced_exact(&mut self) -> CoreResult<Option<&SurfelPlaneRecognizer>> {
+        if self.pending.len() < REDUCE_MIN {
+            return Ok(None);
+        }
+        if self.hull.is_none() {
+            let dirs = self.rec.directions() | self.pending_dirs;
+            let voxels: Vec<[i64; 3]> = self.voxels().copied().collect();
+            let Some(points) = reduced(&voxels, dirs) else {
+                return Ok(None);
+            };
+            let mut rec = SurfelPlaneRecognizer::new(self.num, self.den);
+            if !rec.extend_many(&points)? {
+                return Err(CoreError::Internal(
+                    "a subset of a digital plane was refused by the exact recogniser".into(),
+                ));
+            }
+            self.hull = Some(rec);
+        }
+        Ok(self.hull.as_ref())
     }
 
     /// The only normal with components in `{-1, 0, 1}` holding the points strictly, if
@@ -349,12 +498,16 @@ impl DeferredRecognizer {
         found.filter(|n| n.iter().filter(|&&c| c != 0).count() == 1)
     }
 
-    /// [`SurfelPlaneRecognizer::normal_near`] of every accepted point.
+    /// [`SurfelPlaneRecognizer::normal_near`] of every accepted point (from the reduced
+    /// set's recogniser for many pending points: the same preimages give the same answer).
     pub fn normal_near(
         &mut self,
         target: [f64; 3],
         tolerance: f64,
     ) -> CoreResult<Option<[i64; 3]>> {
+        if let Some(rec) = self.reduced_exact()? {
+            return Ok(rec.normal_near(target, tolerance));
+        }
         Ok(self.exact()?.normal_near(target, tolerance))
     }
 
@@ -463,6 +616,82 @@ mod tests {
         }
         // Both answers occur often (the comparison is not all refusals).
         assert!(accepted > 3000, "{accepted}");
+    }
+
+    /// A piece of a random plane of normal `(a, b, c)` over `size x size` columns, with
+    /// outward directions and now and then a side direction; `None` when it is not one
+    /// digital plane of the thickness.
+    fn plane_piece(rng: &mut Rng, size: i64, num: u32, den: u32) -> Vec<([i64; 3], u8)> {
+        let c = rng.range(1, 40);
+        let (a, b, mu) = (rng.range(-c, c), rng.range(-c, c), rng.range(-50, 50));
+        let axis = rng.range(0, 2) as usize;
+        let (lo, hi) = (-rng.range(0, size), rng.range(1, size));
+        let mut out = Vec::new();
+        for x in lo..=hi {
+            for y in lo..=hi {
+                if rng.below(0, 5) == 0 {
+                    continue; // holes: not every column
+                }
+                let z = -(a * x + b * y + mu).div_euclid(c);
+                let mut p = [x, y, z];
+                // A thick plane takes a second voxel now and then.
+                if num > den && rng.below(0, 4) == 0 {
+                    p[2] += 1;
+                }
+                p.swap(axis, 2);
+                let dir = if rng.below(0, 30) == 0 {
+                    rng.range(0, 5) as u8
+                } else {
+                    2 * axis as u8
+                };
+                out.push((p, dir));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn reduced_points_have_the_same_preimages() {
+        let mut rng = Rng(0x00c0_ffee);
+        let mut compared = 0;
+        for case in 0..1500 {
+            let (num, den) = [(1, 1), (3, 2), (2, 1)][case % 3];
+            let points = plane_piece(&mut rng, 4 + case as i64 % 25, num, den);
+            let mut full = SurfelPlaneRecognizer::new(num, den);
+            if points.is_empty() || !full.extend_many(&points).unwrap() {
+                continue;
+            }
+            let voxels: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
+            let few = reduced(&voxels, full.directions()).unwrap();
+            let mut small = SurfelPlaneRecognizer::new(num, den);
+            assert!(small.extend_many(&few).unwrap());
+            assert_eq!(small.directions(), full.directions());
+            assert_eq!(small.orientations(), full.orientations());
+            for axis in 0..3 {
+                let sorted = |r: &SurfelPlaneRecognizer| {
+                    r.preimage(axis).map(|mut v| {
+                        v.sort_unstable();
+                        v
+                    })
+                };
+                assert_eq!(sorted(&small), sorted(&full), "axis {axis}");
+            }
+            assert_eq!(small.simplest_normal(), full.simplest_normal());
+            let target = [rng.range(-9, 9) as f64, rng.range(-9, 9) as f64, 9.5];
+            assert_eq!(
+                small.normal_near(target, 0.2),
+                full.normal_near(target, 0.2)
+            );
+            // And through the deferred recogniser, with the points pending.
+            let witness = full.simplest_normal();
+            let mut deferred = DeferredRecognizer::of_points(points, num, den, witness)
+                .unwrap()
+                .unwrap();
+            assert_eq!(deferred.simplest_normal().unwrap(), full.simplest_normal());
+            compared += 1;
+            assert!(few.len() <= voxels.len() + 12);
+        }
+        assert!(compared > 150, "{compared}");
     }
 
     #[test]
