@@ -2,13 +2,49 @@
 //! maximal polygons with holes, collinear vertices removed, watertightness checked.
 
 use std::cmp::Ordering;
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
 
 use crate::error::{CoreError, CoreResult};
 
 use super::arrangement::{Cell, Incidence};
 use super::exact::{cross, dot, normal, reduce, Vec3, Vertices};
 use super::overlay::{Piece, OUTSIDE};
+
+/// A fast hash for the integer keys of the whole-model passes ([`shell_genera`],
+/// [`non_manifold_edges`]) that the topology repair runs once per trial: the default
+/// (SipHash) took about a sixth of a trial on a CT scan. Their results do not depend on
+/// the maps' order (sorted or only looked up).
+#[derive(Default)]
+struct FxHasher(u64);
+
+impl Hasher for FxHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.add(b as u64);
+        }
+    }
+    fn write_u32(&mut self, i: u32) {
+        self.add(i as u64);
+    }
+    fn write_u64(&mut self, i: u64) {
+        self.add(i);
+    }
+    fn write_usize(&mut self, i: usize) {
+        self.add(i as u64);
+    }
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+impl FxHasher {
+    fn add(&mut self, w: u64) {
+        self.0 = (self.0.rotate_left(5) ^ w).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+type FxMap<K, V> = HashMap<K, V, BuildHasherDefault<FxHasher>>;
 
 fn internal(msg: impl Into<String>) -> CoreError {
     CoreError::Internal(format!("facet boundary: {}", msg.into()))
@@ -426,7 +462,7 @@ pub(super) fn pinched_vertices(faces: &[Face]) -> Vec<u32> {
 /// The undirected edges `(a, b)`, `a < b`, used more than once in each direction: where
 /// two inside cells meet only along an edge (non-manifold), in a deterministic order.
 pub(super) fn non_manifold_edges(faces: &[Face]) -> Vec<(u32, u32)> {
-    let mut count: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut count: FxMap<(u32, u32), u32> = FxMap::default();
     for lp in faces.iter().flat_map(|f| &f.loops) {
         for (n, &a) in lp.iter().enumerate() {
             *count.entry((a, lp[(n + 1) % lp.len()])).or_default() += 1;
@@ -481,7 +517,7 @@ pub(super) fn check_watertight(faces: &[Face], vt: &Vertices) -> CoreResult<()> 
 /// when some directed edge is used twice (a non-manifold edge).
 pub(super) fn shell_genera(faces: &[Face]) -> Option<Vec<i64>> {
     // Corner (face, loop, position): incoming edge lp[n-1] -> lp[n].
-    let mut incoming: HashMap<(u32, u32), usize> = HashMap::new();
+    let mut incoming: FxMap<(u32, u32), usize> = FxMap::default();
     let mut corners: Vec<(u32, u32, usize)> = Vec::new(); // (vertex, next vertex, face)
     for (f, face) in faces.iter().enumerate() {
         for lp in &face.loops {
@@ -527,7 +563,7 @@ pub(super) fn shell_genera(faces: &[Face]) -> Option<Vec<i64>> {
         }
         fans.push((corners[start].2, 1));
     }
-    let mut chi: HashMap<usize, i64> = HashMap::new();
+    let mut chi: FxMap<usize, i64> = FxMap::default();
     for (f, face) in faces.iter().enumerate() {
         let r = find(&mut parent, f);
         let edges: usize = face.loops.iter().map(Vec::len).sum();
@@ -542,4 +578,276 @@ pub(super) fn shell_genera(faces: &[Face]) -> Option<Vec<i64>> {
     let mut roots: Vec<usize> = chi.keys().copied().collect();
     roots.sort_unstable();
     Some(roots.iter().map(|r| (4 - chi[r]) / 4).collect())
+}
+
+/// A line's canonical key ([`line_key`]).
+type LineKey = ([i128; 3], [i128; 3]);
+
+/// Which group of [`extract`] a piece falls in under labels `inside`: `(plane, 1)` when
+/// its negative side is inside and its positive side not, `(plane, -1)` the other way,
+/// `None` when it is not on the boundary.
+fn side_of(piece: &Piece, inside: &[bool]) -> Option<(usize, i8)> {
+    let is_in = |c: u32| c != OUTSIDE && inside[c as usize];
+    match (is_in(piece.cells[0]), is_in(piece.cells[1])) {
+        (true, false) => Some((piece.plane, 1)),
+        (false, true) => Some((piece.plane, -1)),
+        _ => None,
+    }
+}
+
+/// The boundary pieces' edges on one line: how many of them end at each vertex, the
+/// distinct ends sorted along the line (the T-vertices [`insert_t_vertices`] inserts),
+/// and how many lie in each group.
+struct Line {
+    t: Vec3,
+    ends: HashMap<u32, u32>,
+    sorted: Vec<u32>,
+    groups: HashMap<(usize, i8), u32>,
+}
+
+/// [`extract`] kept up to date while labels change a few cells at a time (the topology
+/// repair's trials): the faces are kept per group of one plane and orientation, and a
+/// change recomputes only the groups that gain or lose a piece and those with an edge on
+/// a line whose set of piece ends changes (their T-vertices may change). Each group is
+/// recomputed exactly as [`extract`] computes it, from its pieces in index order, so
+/// [`Self::faces`] is always equal to `extract(pieces, inside, planes, vt)`.
+pub(super) struct Boundary<'a> {
+    pieces: &'a [Piece],
+    planes: &'a [[i64; 4]],
+    vt: &'a Vertices,
+    /// The pieces of each cell.
+    pieces_of: Vec<Vec<u32>>,
+    inside: Vec<bool>,
+    /// The line of each edge of a piece (in the order of `lp`), once it was on the boundary.
+    edge_lines: HashMap<u32, Vec<u32>>,
+    line_ids: HashMap<LineKey, u32>,
+    lines: Vec<Line>,
+    /// Per group, its pieces (in index order, as [`extract`] takes them) and its faces.
+    groups: BTreeMap<(usize, i8), (BTreeSet<u32>, Vec<Face>)>,
+}
+
+impl<'a> Boundary<'a> {
+    /// The boundary of labels `inside` over `cells` cells.
+    pub(super) fn new(
+        pieces: &'a [Piece],
+        cells: usize,
+        inside: &[bool],
+        planes: &'a [[i64; 4]],
+        vt: &'a Vertices,
+    ) -> CoreResult<Boundary<'a>> {
+        let mut pieces_of = vec![Vec::new(); cells];
+        for (i, p) in pieces.iter().enumerate() {
+            for &c in &p.cells {
+                if c != OUTSIDE {
+                    pieces_of[c as usize].push(i as u32);
+                }
+            }
+        }
+        let mut b = Boundary {
+            pieces,
+            planes,
+            vt,
+            pieces_of,
+            inside: inside.to_vec(),
+            edge_lines: HashMap::new(),
+            line_ids: HashMap::new(),
+            lines: Vec::new(),
+            groups: BTreeMap::new(),
+        };
+        let mut dirty_lines = HashSet::new();
+        for (i, p) in pieces.iter().enumerate() {
+            if let Some(g) = side_of(p, inside) {
+                b.add(i as u32, g, &mut dirty_lines)?;
+            }
+        }
+        let all: HashSet<(usize, i8)> = b.groups.keys().copied().collect();
+        b.refresh(dirty_lines, all)?;
+        Ok(b)
+    }
+
+    /// The pieces of each cell.
+    pub(super) fn pieces_of(&self) -> &[Vec<u32>] {
+        &self.pieces_of
+    }
+
+    /// The faces, as [`extract`] gives them for the current labels.
+    pub(super) fn faces(&self) -> Vec<Face> {
+        self.groups
+            .values()
+            .flat_map(|(_, faces)| faces.iter().cloned())
+            .collect()
+    }
+
+    /// Change the labels to `inside`; the work is proportional to the pieces of the cells
+    /// that change and to the groups they touch (plus one pass over the labels).
+    pub(super) fn update(&mut self, inside: &[bool]) -> CoreResult<()> {
+        let mut changed: Vec<u32> = Vec::new();
+        for (c, (&new, old)) in inside.iter().zip(self.inside.iter_mut()).enumerate() {
+            if new != *old {
+                changed.extend_from_slice(&self.pieces_of[c]);
+            }
+        }
+        changed.sort_unstable();
+        changed.dedup();
+        let before: Vec<Option<(usize, i8)>> = changed
+            .iter()
+            .map(|&p| side_of(&self.pieces[p as usize], &self.inside))
+            .collect();
+        self.inside.copy_from_slice(inside);
+        let (mut dirty_lines, mut dirty_groups) = (HashSet::new(), HashSet::new());
+        for (&p, old) in changed.iter().zip(before) {
+            let new = side_of(&self.pieces[p as usize], inside);
+            if new == old {
+                continue;
+            }
+            if let Some(g) = old {
+                self.remove(p, g, &mut dirty_lines);
+                dirty_groups.insert(g);
+            }
+            if let Some(g) = new {
+                self.add(p, g, &mut dirty_lines)?;
+                dirty_groups.insert(g);
+            }
+        }
+        self.refresh(dirty_lines, dirty_groups)
+    }
+
+    /// The lines of piece `p`'s edges (computed once).
+    fn lines_of(&mut self, p: u32) -> CoreResult<&[u32]> {
+        if !self.edge_lines.contains_key(&p) {
+            let piece = &self.pieces[p as usize];
+            let mut ids = Vec::with_capacity(piece.lp.len());
+            for &(_, r) in &piece.lp {
+                let key = line_key(&self.planes[piece.plane], &self.planes[r as usize])?;
+                let next = self.lines.len() as u32;
+                let id = *self.line_ids.entry(key).or_insert(next);
+                if id == next {
+                    self.lines.push(Line {
+                        t: key.0,
+                        ends: HashMap::new(),
+                        sorted: Vec::new(),
+                        groups: HashMap::new(),
+                    });
+                }
+                ids.push(id);
+            }
+            self.edge_lines.insert(p, ids);
+        }
+        Ok(&self.edge_lines[&p])
+    }
+
+    /// Put piece `p` in group `g`; the lines whose set of ends grows go to `dirty`.
+    fn add(&mut self, p: u32, g: (usize, i8), dirty: &mut HashSet<u32>) -> CoreResult<()> {
+        let ids = self.lines_of(p)?.to_vec();
+        let lp = &self.pieces[p as usize].lp;
+        for (n, &id) in ids.iter().enumerate() {
+            let line = &mut self.lines[id as usize];
+            for v in [lp[n].0, lp[(n + 1) % lp.len()].0] {
+                let count = line.ends.entry(v).or_default();
+                *count += 1;
+                if *count == 1 {
+                    dirty.insert(id);
+                }
+            }
+            *line.groups.entry(g).or_default() += 1;
+        }
+        self.groups.entry(g).or_default().0.insert(p);
+        Ok(())
+    }
+
+    /// Take piece `p` out of group `g`; the lines whose set of ends shrinks go to `dirty`.
+    fn remove(&mut self, p: u32, g: (usize, i8), dirty: &mut HashSet<u32>) {
+        let ids = &self.edge_lines[&p];
+        let lp = &self.pieces[p as usize].lp;
+        for (n, &id) in ids.iter().enumerate() {
+            let line = &mut self.lines[id as usize];
+            for v in [lp[n].0, lp[(n + 1) % lp.len()].0] {
+                let count = line.ends.get_mut(&v).expect("an end of a boundary edge");
+                *count -= 1;
+                if *count == 0 {
+                    line.ends.remove(&v);
+                    dirty.insert(id);
+                }
+            }
+            let count = line.groups.get_mut(&g).expect("a group of a boundary edge");
+            *count -= 1;
+            if *count == 0 {
+                line.groups.remove(&g);
+            }
+        }
+        if let Some(group) = self.groups.get_mut(&g) {
+            group.0.remove(&p);
+        }
+    }
+
+    /// Sort the ends of the `lines` again and recompute the faces of the `groups` and of
+    /// every group with an edge on one of those lines.
+    fn refresh(&mut self, lines: HashSet<u32>, mut groups: HashSet<(usize, i8)>) -> CoreResult<()> {
+        for id in lines {
+            let line = &mut self.lines[id as usize];
+            let mut vs: Vec<u32> = line.ends.keys().copied().collect();
+            vs.sort_unstable();
+            sort_along(&mut vs, &line.t, self.vt)?;
+            line.sorted = vs;
+            groups.extend(line.groups.keys().copied());
+        }
+        for g in groups {
+            let faces = self.group_faces(g)?;
+            match faces {
+                Some(faces) => self.groups.entry(g).or_default().1 = faces,
+                None => {
+                    self.groups.remove(&g);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The faces of group `g` as [`extract`] computes them (`None` for an empty group):
+    /// its pieces' loops, oriented, with the T-vertices of their lines, merged.
+    fn group_faces(&self, g: (usize, i8)) -> CoreResult<Option<Vec<Face>>> {
+        let Some((members, _)) = self.groups.get(&g) else {
+            return Ok(None);
+        };
+        if members.is_empty() {
+            return Ok(None);
+        }
+        let (q, orient) = g;
+        let mut polys = Vec::with_capacity(members.len());
+        for &p in members {
+            let piece = &self.pieces[p as usize];
+            let ids = &self.edge_lines[&p];
+            let n = piece.lp.len();
+            let lp = if orient == 1 {
+                piece.lp.clone()
+            } else {
+                reversed(&piece.lp)
+            };
+            // Edge `i` of the reversed loop is edge `(2 n - 2 - i) % n` of `lp` (see `reversed`).
+            let line_of = |i: usize| if orient == 1 { i } else { (2 * n - 2 - i) % n };
+            let mut out: Loop = Vec::with_capacity(n);
+            for (i, &(a, r)) in lp.iter().enumerate() {
+                out.push((a, r));
+                let vs = &self.lines[ids[line_of(i)] as usize].sorted;
+                if vs.len() == 2 {
+                    continue;
+                }
+                let b = lp[(i + 1) % n].0;
+                let (ia, ib) = (
+                    vs.iter().position(|&x| x == a),
+                    vs.iter().position(|&x| x == b),
+                );
+                let (Some(ia), Some(ib)) = (ia, ib) else {
+                    return Err(internal("an edge end missing from its line"));
+                };
+                if ia < ib {
+                    out.extend(vs[ia + 1..ib].iter().map(|&w| (w, r)));
+                } else {
+                    out.extend(vs[ib + 1..ia].iter().rev().map(|&w| (w, r)));
+                }
+            }
+            polys.push(out);
+        }
+        merge_group(q, orient, &polys, self.planes, self.vt).map(Some)
+    }
 }

@@ -16,15 +16,25 @@
 //!
 //! and keeps a flip only when, after the non-manifold repair, the total genus is closer to
 //! the voxels', the shells are no more, no non-manifold edge or pinch is added and the solid
-//! stays inside the box. Each trial is one boundary extraction, so the trials are capped.
+//! stays inside the box.
+//!
+//! Cost: a trial does not extract the boundary anew (seconds on a CT scan of millions of
+//! cells) but updates it where its cells change ([`Boundary`]: the groups of one plane and
+//! orientation that gain or lose a piece or whose T-vertices change, each recomputed as
+//! the extraction computes it, so the faces are the same); what remains is one pass over
+//! the labels and over the faces (genus, defects). The single-cell candidates are kept
+//! from round to round and looked at again only around the cells a flip changed. The
+//! trials stay capped ([`TRIALS`], [`ROUNDS`]): each accepted flip changes the genus by
+//! about one, so a model whose labels miss more handles than that keeps the rest of the
+//! difference (the lobster scan: genus 155 against its voxels' 267).
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 use crate::error::CoreResult;
 use crate::grid::VoxelGrid;
 
 use super::arrangement::{self, Cell};
-use super::boundary::{self, Face};
+use super::boundary::{self, Boundary, Face};
 use super::exact::Vertices;
 use super::overlay::{Piece, OUTSIDE};
 use super::{defects, flip_smallest_cell_around, PlaneSet, MANIFOLD_REPAIRS};
@@ -145,17 +155,18 @@ fn plain_labels(
 }
 
 /// The faces of labels `inside` after the non-manifold repair, if the solid stays inside
-/// the box; `inside` is updated with the repair's flips.
+/// the box; `inside` is updated with the repair's flips, and `surface` to `inside`.
 fn faces_of(
     set: &PlaneSet,
     cells: &[Cell],
-    pieces: &[Piece],
     counts: &[(u64, u64)],
     vt: &Vertices,
+    surface: &mut Boundary,
     inside: &mut [bool],
 ) -> CoreResult<Option<Vec<Face>>> {
     let planes = &set.planes;
-    let mut faces = boundary::extract(pieces, inside, planes, vt)?;
+    surface.update(inside)?;
+    let mut faces = surface.faces();
     for _ in 0..MANIFOLD_REPAIRS {
         let edges = boundary::non_manifold_edges(&faces);
         if edges.is_empty() {
@@ -164,12 +175,176 @@ fn faces_of(
         for (a, b) in edges {
             flip_smallest_cell_around(a, b, cells, counts, planes, vt, inside)?;
         }
-        faces = boundary::extract(pieces, inside, planes, vt)?;
+        surface.update(inside)?;
+        faces = surface.faces();
     }
     let enclosed = faces
         .iter()
         .all(|f| set.input_row(f.plane, f.orient).is_some());
     Ok(enclosed.then_some(faces))
+}
+
+/// A flip to try: its kind (0 a group whose label differs from its plain one, 1 a single
+/// cell), the voxel centres against it, its volume and its cells; tried in this order.
+type Candidate = (u8, u64, f64, Vec<usize>);
+
+/// The centres of the cells `k` against flipping them from `label` (those on its side of
+/// the vote) and all their centres.
+fn margin_of(k: &[usize], label: bool, counts: &[(u64, u64)]) -> (u64, u64) {
+    let margin = k
+        .iter()
+        .map(|&c| {
+            let (s, u) = counts[c];
+            if label {
+                s.saturating_sub(u)
+            } else {
+                u.saturating_sub(s)
+            }
+        })
+        .sum();
+    let centres = k.iter().map(|&c| counts[c].0 + counts[c].1).sum();
+    (margin, centres)
+}
+
+/// Whether flipping the cells `k` (of one label) may change the topology: their contact
+/// with the label the flip must cut (`own`: their own) or join is in two parts or more.
+fn may_change_topology(
+    k: &[usize],
+    own: bool,
+    inside: &[bool],
+    mask: &mut [bool],
+    pieces_of: &[Vec<u32>],
+    pieces: &[Piece],
+) -> bool {
+    let label = inside[k[0]];
+    for &c in k {
+        mask[c] = true;
+    }
+    let parts = contact_parts(k, mask, label == own, inside, pieces_of, pieces);
+    for &c in k {
+        mask[c] = false;
+    }
+    parts >= 2
+}
+
+/// The margin of cell `c` as a single-cell candidate, if it is one: narrowly labelled
+/// (see [`SINGLE_MARGIN`]) and [`may_change_topology`].
+fn single(
+    c: usize,
+    own: bool,
+    inside: &[bool],
+    counts: &[(u64, u64)],
+    mask: &mut [bool],
+    pieces_of: &[Vec<u32>],
+    pieces: &[Piece],
+) -> Option<u64> {
+    let (margin, centres) = margin_of(&[c], inside[c], counts);
+    if margin > SINGLE_MARGIN && 2 * margin > centres {
+        return None;
+    }
+    may_change_topology(&[c], own, inside, mask, pieces_of, pieces).then_some(margin)
+}
+
+/// The single-cell candidates, kept from round to round: whether a cell is one depends
+/// only on its label and its neighbours' (the cells across its pieces), so after a flip
+/// only the flipped cells and their neighbours are looked at again (a scan's millions of
+/// cells took seconds a round).
+struct Singles {
+    /// The direction and the labels the margins were found for (`None` before the first).
+    own: Option<bool>,
+    labels: Vec<bool>,
+    margins: BTreeMap<usize, u64>,
+}
+
+impl Singles {
+    fn update(
+        &mut self,
+        own: bool,
+        inside: &[bool],
+        counts: &[(u64, u64)],
+        mask: &mut [bool],
+        pieces_of: &[Vec<u32>],
+        pieces: &[Piece],
+    ) {
+        let dirty: Vec<usize> = if self.own == Some(own) {
+            let mut dirty = Vec::new();
+            for c in (0..inside.len()).filter(|&c| inside[c] != self.labels[c]) {
+                dirty.push(c);
+                for &pi in &pieces_of[c] {
+                    dirty.extend(
+                        pieces[pi as usize]
+                            .cells
+                            .iter()
+                            .filter(|&&o| o != OUTSIDE)
+                            .map(|&o| o as usize),
+                    );
+                }
+            }
+            dirty.sort_unstable();
+            dirty.dedup();
+            dirty
+        } else {
+            self.margins.clear();
+            (0..inside.len()).collect()
+        };
+        for c in dirty {
+            match single(c, own, inside, counts, mask, pieces_of, pieces) {
+                Some(m) => self.margins.insert(c, m),
+                None => self.margins.remove(&c),
+            };
+        }
+        self.own = Some(own);
+        self.labels.clear();
+        self.labels.extend_from_slice(inside);
+    }
+}
+
+/// The candidates of a round, in the order they are tried: the groups of cells whose
+/// label differs from their plain one, then the single cells, each fewest centres against
+/// the flip first, then smallest volume (`volumes` keeps each cell's once computed).
+#[allow(clippy::too_many_arguments)]
+fn candidates(
+    own: bool,
+    plain: &[bool],
+    inside: &[bool],
+    singles: &Singles,
+    cells: &[Cell],
+    pieces: &[Piece],
+    pieces_of: &[Vec<u32>],
+    counts: &[(u64, u64)],
+    planes: &[[i64; 4]],
+    vt: &Vertices,
+    mask: &mut [bool],
+    volumes: &mut HashMap<usize, f64>,
+) -> CoreResult<Vec<Candidate>> {
+    let differ: Vec<bool> = (0..cells.len()).map(|c| plain[c] != inside[c]).collect();
+    let mut out: Vec<Candidate> = Vec::new();
+    for k in groups(&differ, inside, pieces) {
+        if may_change_topology(&k, own, inside, mask, pieces_of, pieces) {
+            let (margin, _) = margin_of(&k, inside[k[0]], counts);
+            out.push((0, margin, 0.0, k));
+        }
+    }
+    out.extend(singles.margins.iter().map(|(&c, &m)| (1, m, 0.0, vec![c])));
+    for (_, _, volume, k) in &mut out {
+        for &c in k.iter() {
+            *volume += match volumes.get(&c) {
+                Some(&v) => v,
+                None => {
+                    let v = arrangement::cell_volume(&cells[c], planes, vt)?;
+                    volumes.insert(c, v);
+                    v
+                }
+            };
+        }
+    }
+    out.sort_by(|a, b| {
+        (a.0, a.1)
+            .cmp(&(b.0, b.1))
+            .then(a.2.total_cmp(&b.2))
+            .then(a.3.cmp(&b.3))
+    });
+    Ok(out)
 }
 
 /// Flip groups of cells (see the module documentation) while the total genus of the
@@ -195,15 +370,16 @@ pub(super) fn repair_topology(
     }
     let planes = &set.planes;
     let plain = plain_labels(cells, counts, pieces, planes, vt, grid);
-    let mut pieces_of = vec![Vec::new(); cells.len()];
-    for (i, p) in pieces.iter().enumerate() {
-        for &c in &p.cells {
-            if c != OUTSIDE {
-                pieces_of[c as usize].push(i as u32);
-            }
-        }
-    }
+    // Each trial changes a few cells: the boundary is updated where they change instead
+    // of extracted anew (the lobster scan's extraction takes seconds).
+    let mut surface = Boundary::new(pieces, cells.len(), inside, planes, vt)?;
     let mut mask = vec![false; cells.len()];
+    let mut singles = Singles {
+        own: None,
+        labels: Vec::new(),
+        margins: BTreeMap::new(),
+    };
+    let mut volumes = HashMap::new();
     let mut trials = 0;
     for _ in 0..ROUNDS {
         if found == genus {
@@ -212,53 +388,22 @@ pub(super) fn repair_topology(
         // Too many handles: cut a region of one label (contact with its own label in
         // parts); too few: join the other label's region (contact with it in parts).
         let own = found > genus;
-        let differ: Vec<bool> = (0..cells.len()).map(|c| plain[c] != inside[c]).collect();
-        let mut candidates: Vec<(u8, u64, f64, Vec<usize>)> = Vec::new();
-        let singles = (0..cells.len()).map(|c| vec![c]);
-        for (kind, k) in groups(&differ, inside, pieces)
-            .into_iter()
-            .map(|k| (0u8, k))
-            .chain(singles.map(|k| (1u8, k)))
-        {
-            let label = inside[k[0]];
-            // Evidence against the flip: the centres on the cells' side of the vote.
-            let margin: u64 = k
-                .iter()
-                .map(|&c| {
-                    let (s, u) = counts[c];
-                    if label {
-                        s.saturating_sub(u)
-                    } else {
-                        u.saturating_sub(s)
-                    }
-                })
-                .sum();
-            let centres: u64 = k.iter().map(|&c| counts[c].0 + counts[c].1).sum();
-            if kind == 1 && margin > SINGLE_MARGIN && 2 * margin > centres {
-                continue;
-            }
-            for &c in &k {
-                mask[c] = true;
-            }
-            let parts = contact_parts(&k, &mask, label == own, inside, &pieces_of, pieces);
-            for &c in &k {
-                mask[c] = false;
-            }
-            if parts < 2 {
-                continue;
-            }
-            let mut volume = 0.0;
-            for &c in &k {
-                volume += arrangement::cell_volume(&cells[c], planes, vt)?;
-            }
-            candidates.push((kind, margin, volume, k));
-        }
-        candidates.sort_by(|a, b| {
-            (a.0, a.1)
-                .cmp(&(b.0, b.1))
-                .then(a.2.total_cmp(&b.2))
-                .then(a.3.cmp(&b.3))
-        });
+        let pieces_of = surface.pieces_of();
+        singles.update(own, inside, counts, &mut mask, pieces_of, pieces);
+        let candidates = candidates(
+            own,
+            &plain,
+            inside,
+            &singles,
+            cells,
+            pieces,
+            pieces_of,
+            counts,
+            planes,
+            vt,
+            &mut mask,
+            &mut volumes,
+        )?;
         let before = defects(faces);
         let mut accepted = false;
         for (_, _, _, k) in candidates {
@@ -270,16 +415,18 @@ pub(super) fn repair_topology(
             for &c in &k {
                 trial[c] = !trial[c];
             }
-            let Some(got) = faces_of(set, cells, pieces, counts, vt, &mut trial)? else {
+            let Some(got) = faces_of(set, cells, counts, vt, &mut surface, &mut trial)? else {
                 continue;
             };
             let Some(genera) = boundary::shell_genera(&got) else {
                 continue;
             };
             let sum: i64 = genera.iter().sum();
+            // With shell genera, no directed edge is used twice: no non-manifold edge,
+            // so the defects are the pinches alone.
             if genera.len() <= shells
                 && (sum - genus).abs() < (found - genus).abs()
-                && defects(&got) <= before
+                && boundary::pinched_vertices(&got).len() <= before
             {
                 (shells, found) = (genera.len(), sum);
                 *inside = trial;

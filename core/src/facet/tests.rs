@@ -928,3 +928,77 @@ fn a_filled_slot_is_opened_to_keep_the_genus() {
     assert_eq!(model_genus(&b.facets), 1);
     check(&b, &rows);
 }
+
+/// The boundary kept up to date under label changes (the topology repair's trials) is the
+/// boundary extracted anew, face for face, on local complexes (whose pieces meet in
+/// T-junctions) with an oblique plane, under random flips of a few cells at a time.
+#[test]
+fn updated_boundary_is_the_extracted_one() {
+    let mut rng = Rng(0x2545_F491_4F6C_DD1D);
+    let shape = [12, 11, 10];
+    let (mut compared, mut failed) = (0, 0);
+    for _ in 0..12 {
+        let mut rows = Vec::new();
+        let mut regions = Vec::new();
+        for _ in 0..rng.below(2, 4) {
+            let lo = [rng.below(1, 8), rng.below(1, 7), rng.below(1, 6)];
+            let hi = [
+                rng.below(lo[0] + 1, 11),
+                rng.below(lo[1] + 1, 10),
+                rng.below(lo[2] + 1, 9),
+            ];
+            let planes = box_planes(lo, hi);
+            let region = [
+                2 * lo[0] - 4,
+                2 * lo[1] - 4,
+                2 * lo[2] - 4,
+                2 * hi[0] + 4,
+                2 * hi[1] + 4,
+                2 * hi[2] + 4,
+            ];
+            regions.extend(std::iter::repeat_n(region, planes.len()));
+            rows.extend(planes);
+        }
+        rows.push([1, 1, 2, -rng.below(10, 40)]);
+        regions.push([0, 0, 0, 24, 22, 20]);
+        let grid = voxelise_planes(shape, &rows[..rows.len() - 1]);
+        let set = PlaneSet::new(grid.shape, &rows).unwrap();
+        let planes = &set.planes;
+        let (cut, order) = regions_and_order(&set, Some(&regions)).unwrap();
+        let mut vt = Vertices::default();
+        let cells = build_cells(planes, &cut, &order, MAX_CELLS, &mut vt).unwrap();
+        let counts = count_centres(&cells, planes, &grid).unwrap();
+        let pieces = overlay::pieces(&cells, planes, &mut vt).unwrap();
+        let mut inside = arrangement::labels(&cells, &counts, &pieces, planes, &vt, &grid);
+        let mut live = boundary::Boundary::new(&pieces, cells.len(), &inside, planes, &vt).unwrap();
+        for _ in 0..40 {
+            let flips: Vec<usize> = (0..rng.below(1, 4))
+                .map(|_| rng.below(0, cells.len() as i64) as usize)
+                .collect();
+            for &c in &flips {
+                inside[c] = !inside[c];
+            }
+            let updated = live.update(&inside);
+            match boundary::extract(&pieces, &inside, planes, &vt) {
+                Ok(faces) => {
+                    updated.unwrap();
+                    assert_eq!(live.faces(), faces);
+                    compared += 1;
+                }
+                Err(_) => {
+                    // Random flips can make boundary loops cross: the update fails too;
+                    // go back to the labels before and start afresh from them.
+                    assert!(updated.is_err());
+                    failed += 1;
+                    for &c in flips.iter().rev() {
+                        inside[c] = !inside[c];
+                    }
+                    live = boundary::Boundary::new(&pieces, cells.len(), &inside, planes, &vt)
+                        .unwrap();
+                }
+            }
+        }
+    }
+    println!("{compared} compared, {failed} failed");
+    assert!(compared > 300, "{compared} compared, {failed} failed");
+}
