@@ -154,8 +154,9 @@ fn plain_labels(
         .collect()
 }
 
-/// The faces of labels `inside` after the non-manifold repair, if the solid stays inside
-/// the box; `inside` is updated with the repair's flips, and `surface` to `inside`.
+/// The faces of labels `inside` after the non-manifold repair and their shells' genera,
+/// if the repair leaves no non-manifold edge and the solid stays inside the box; `inside`
+/// is updated with the repair's flips, and `surface` to `inside`.
 fn faces_of(
     set: &PlaneSet,
     cells: &[Cell],
@@ -163,25 +164,31 @@ fn faces_of(
     vt: &Vertices,
     surface: &mut Boundary,
     inside: &mut [bool],
-) -> CoreResult<Option<Vec<Face>>> {
+) -> CoreResult<Option<(Vec<Face>, Vec<i64>)>> {
     let planes = &set.planes;
     surface.update(inside)?;
     let mut faces = surface.faces();
-    for _ in 0..MANIFOLD_REPAIRS {
-        let edges = boundary::non_manifold_edges(&faces);
-        if edges.is_empty() {
-            break;
+    let mut repairs = 0;
+    loop {
+        // Shell genera exist only where no directed edge is used twice, so where no edge
+        // is non-manifold: most trials need this one pass over the faces, not two.
+        if let Some(genera) = boundary::shell_genera(&faces) {
+            let enclosed = faces
+                .iter()
+                .all(|f| set.input_row(f.plane, f.orient).is_some());
+            return Ok(enclosed.then_some((faces, genera)));
         }
+        let edges = boundary::non_manifold_edges(&faces);
+        if edges.is_empty() || repairs == MANIFOLD_REPAIRS {
+            return Ok(None);
+        }
+        repairs += 1;
         for (a, b) in edges {
             flip_smallest_cell_around(a, b, cells, counts, planes, vt, inside)?;
         }
         surface.update(inside)?;
         faces = surface.faces();
     }
-    let enclosed = faces
-        .iter()
-        .all(|f| set.input_row(f.plane, f.orient).is_some());
-    Ok(enclosed.then_some(faces))
 }
 
 /// A flip to try: its kind (0 a group whose label differs from its plain one, 1 a single
@@ -415,10 +422,8 @@ pub(super) fn repair_topology(
             for &c in &k {
                 trial[c] = !trial[c];
             }
-            let Some(got) = faces_of(set, cells, counts, vt, &mut surface, &mut trial)? else {
-                continue;
-            };
-            let Some(genera) = boundary::shell_genera(&got) else {
+            let Some((got, genera)) = faces_of(set, cells, counts, vt, &mut surface, &mut trial)?
+            else {
                 continue;
             };
             let sum: i64 = genera.iter().sum();
