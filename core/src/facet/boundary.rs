@@ -347,6 +347,27 @@ fn line_key(q: &[i64; 4], r: &[i64; 4]) -> CoreResult<([i128; 3], [i128; 3])> {
     Ok((t, [xu / g, xv / g, w / g]))
 }
 
+/// Append to `out`, each with `r`, the vertices of a line (`vs`, sorted along it) strictly
+/// between the ends `a` and `b` of an edge on it, from `a` to `b`: the T-vertices the
+/// edge must pass through so that every edge is shared by exactly two faces.
+fn push_between(out: &mut Loop, vs: &[u32], a: u32, b: u32, r: u32) -> CoreResult<()> {
+    if vs.len() == 2 {
+        return Ok(());
+    }
+    let (Some(ia), Some(ib)) = (
+        vs.iter().position(|&x| x == a),
+        vs.iter().position(|&x| x == b),
+    ) else {
+        return Err(internal("an edge end missing from its line"));
+    };
+    if ia < ib {
+        out.extend(vs[ia + 1..ib].iter().map(|&w| (w, r)));
+    } else {
+        out.extend(vs[ib + 1..ia].iter().rev().map(|&w| (w, r)));
+    }
+    Ok(())
+}
+
 /// Sort `vs` along `t` exactly.
 fn sort_along(vs: &mut [u32], t: &Vec3, vt: &Vertices) -> CoreResult<()> {
     let mut err = None;
@@ -399,22 +420,7 @@ fn insert_t_vertices(
                 let key = next_key
                     .next()
                     .ok_or_else(|| internal("edge keys out of step"))?;
-                let vs = &lines[key];
-                if vs.len() == 2 {
-                    continue;
-                }
-                let (ia, ib) = (
-                    vs.iter().position(|&x| x == a),
-                    vs.iter().position(|&x| x == b),
-                );
-                let (Some(ia), Some(ib)) = (ia, ib) else {
-                    return Err(internal("an edge end missing from its line"));
-                };
-                if ia < ib {
-                    out.extend(vs[ia + 1..ib].iter().map(|&w| (w, r)));
-                } else {
-                    out.extend(vs[ib + 1..ia].iter().rev().map(|&w| (w, r)));
-                }
+                push_between(&mut out, &lines[key], a, b, r)?;
             }
             *lp = out;
         }
@@ -828,23 +834,14 @@ impl<'a> Boundary<'a> {
             let mut out: Loop = Vec::with_capacity(n);
             for (i, &(a, r)) in lp.iter().enumerate() {
                 out.push((a, r));
-                let vs = &self.lines[ids[line_of(i)] as usize].sorted;
-                if vs.len() == 2 {
-                    continue;
-                }
                 let b = lp[(i + 1) % n].0;
-                let (ia, ib) = (
-                    vs.iter().position(|&x| x == a),
-                    vs.iter().position(|&x| x == b),
-                );
-                let (Some(ia), Some(ib)) = (ia, ib) else {
-                    return Err(internal("an edge end missing from its line"));
-                };
-                if ia < ib {
-                    out.extend(vs[ia + 1..ib].iter().map(|&w| (w, r)));
-                } else {
-                    out.extend(vs[ib + 1..ia].iter().rev().map(|&w| (w, r)));
-                }
+                push_between(
+                    &mut out,
+                    &self.lines[ids[line_of(i)] as usize].sorted,
+                    a,
+                    b,
+                    r,
+                )?;
             }
             polys.push(out);
         }
