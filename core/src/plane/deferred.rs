@@ -75,11 +75,70 @@ const REDUCE_MIN: usize = 256;
 ///
 /// `None` for no voxels or coordinates beyond `FAST` (the packed sort keys).
 fn reduced(voxels: &[[i64; 3]], dirs: u8) -> Option<Vec<([i64; 3], u8)>> {
-    const BITS: u32 = 21;
     let first = *voxels.first()?;
     if voxels.iter().flatten().any(|c| c.abs() >= FAST) {
         return None;
     }
+    let mut out: Vec<([i64; 3], u8)> = Vec::new();
+    let mut hull_of = |slice: &[[i64; 3]]| {
+        out.extend(slice_hull(slice).into_iter().map(|v| (v, NO_DIRECTION)));
+    };
+    if !dense_slices(voxels, &mut hull_of) {
+        sorted_slices(voxels, &mut hull_of);
+    }
+    for d in (0..6u8).filter(|d| dirs >> d & 1 == 1) {
+        out.push((first, d));
+    }
+    Some(out)
+}
+
+/// Hand `each` every slice of constant `x` of `voxels`, sorted by `(y, z)`, keeping only
+/// the lowest and highest `z` of each `(x, y)` column (no other voxel of a column can be
+/// a vertex of its slice's hull), from a dense table of the columns: `false` (nothing
+/// done) when the `(x, y)` box is much larger than the voxels.
+fn dense_slices(voxels: &[[i64; 3]], each: &mut dyn FnMut(&[[i64; 3]])) -> bool {
+    let (mut lo, mut hi) = ([i64::MAX; 2], [i64::MIN; 2]);
+    for v in voxels {
+        for a in 0..2 {
+            lo[a] = lo[a].min(v[a]);
+            hi[a] = hi[a].max(v[a]);
+        }
+    }
+    let (w, h) = ((hi[0] - lo[0] + 1) as usize, (hi[1] - lo[1] + 1) as usize);
+    if w.saturating_mul(h) > 8 * voxels.len() + 1024 {
+        return false;
+    }
+    let mut low = vec![i64::MAX; w * h];
+    let mut high = vec![i64::MIN; w * h];
+    for v in voxels {
+        let at = (v[0] - lo[0]) as usize * h + (v[1] - lo[1]) as usize;
+        low[at] = low[at].min(v[2]);
+        high[at] = high[at].max(v[2]);
+    }
+    let mut slice: Vec<[i64; 3]> = Vec::new();
+    for i in 0..w {
+        slice.clear();
+        for j in 0..h {
+            let at = i * h + j;
+            let (x, y) = (lo[0] + i as i64, lo[1] + j as i64);
+            if low[at] <= high[at] {
+                slice.push([x, y, low[at]]);
+            }
+            if low[at] < high[at] {
+                slice.push([x, y, high[at]]);
+            }
+        }
+        if !slice.is_empty() {
+            each(&slice);
+        }
+    }
+    true
+}
+
+/// [`dense_slices`] by sorting packed keys instead (any box within the fast range), with
+/// every distinct voxel.
+fn sorted_slices(voxels: &[[i64; 3]], each: &mut dyn FnMut(&[[i64; 3]])) {
+    const BITS: u32 = 21;
     let field = |key: u64, n: u32| ((key >> (BITS * (2 - n))) & ((1 << BITS) - 1)) as i64 - FAST;
     let mut keys: Vec<u64> = voxels
         .iter()
@@ -90,19 +149,13 @@ fn reduced(voxels: &[[i64; 3]], dirs: u8) -> Option<Vec<([i64; 3], u8)>> {
         .collect();
     keys.sort_unstable();
     keys.dedup();
-    let mut out: Vec<([i64; 3], u8)> = Vec::new();
-    // Slices of constant x, sorted by (y, z): their hulls by monotone chains.
     for slice in keys.chunk_by(|a, b| a >> (2 * BITS) == b >> (2 * BITS)) {
         let pts: Vec<[i64; 3]> = slice
             .iter()
             .map(|&key| [field(key, 0), field(key, 1), field(key, 2)])
             .collect();
-        out.extend(slice_hull(&pts).into_iter().map(|v| (v, NO_DIRECTION)));
+        each(&pts);
     }
-    for d in (0..6u8).filter(|d| dirs >> d & 1 == 1) {
-        out.push((first, d));
-    }
-    Some(out)
 }
 
 /// The vertices of the convex hull of `pts` in the `(y, z)` plane (`pts` sorted by `(y, z)`,
@@ -663,6 +716,19 @@ mod tests {
             }
             let voxels: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
             let few = reduced(&voxels, full.directions()).unwrap();
+            // The dense and the sorted slicing keep the same hull vertices.
+            let hulls = |dense: bool| {
+                let mut got: Vec<[i64; 3]> = Vec::new();
+                let mut each = |slice: &[[i64; 3]]| got.extend(slice_hull(slice));
+                if dense {
+                    assert!(dense_slices(&voxels, &mut each));
+                } else {
+                    sorted_slices(&voxels, &mut each);
+                }
+                got.sort_unstable();
+                got
+            };
+            assert_eq!(hulls(true), hulls(false));
             let mut small = SurfelPlaneRecognizer::new(num, den);
             assert!(small.extend_many(&few).unwrap());
             assert_eq!(small.directions(), full.directions());
