@@ -446,7 +446,9 @@ impl State<'_> {
     }
 
     /// Bel distance of each surfel to the nearest surfel of another segment (0 on a
-    /// segment's boundary; `u32::MAX` for a segment that is the whole surface).
+    /// segment's boundary) up to `CORE_DIST`, `u32::MAX` beyond (and for a segment that
+    /// is the whole surface): the callers only compare it with `CORE_DIST` and less, so
+    /// the search stops there instead of crossing every face.
     fn boundary_distance(&self) -> Vec<u32> {
         let n = self.labels.len();
         let nb = &self.surfels.neighbours;
@@ -460,6 +462,9 @@ impl State<'_> {
             }
         }
         while let Some(s) = queue.pop_front() {
+            if dist[s as usize] >= CORE_DIST {
+                continue;
+            }
             for &t in &nb[s as usize] {
                 if labels[t as usize] == labels[s as usize] && dist[t as usize] == u32::MAX {
                     dist[t as usize] = dist[s as usize] + 1;
