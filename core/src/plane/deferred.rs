@@ -305,22 +305,10 @@ pub struct DeferredRecognizer {
 }
 
 impl DeferredRecognizer {
-    /// An empty recogniser of thickness `num / den`.
+    /// An empty recogniser of thickness `num / den` (it holds no normal before a point).
     pub fn new(num: u32, den: u32) -> Self {
-        Self::holding(SurfelPlaneRecognizer::new(num, den), num, den, None)
-    }
-
-    /// Wrap `rec` (of thickness `num / den`) holding `normal` (for example its simplest
-    /// normal, already computed), or the simplest normal of `rec` for `None`; a normal that
-    /// does not hold the stored points is not held.
-    pub fn holding(
-        rec: SurfelPlaneRecognizer,
-        num: u32,
-        den: u32,
-        normal: Option<[i64; 3]>,
-    ) -> Self {
-        let mut out = DeferredRecognizer {
-            rec,
+        DeferredRecognizer {
+            rec: SurfelPlaneRecognizer::new(num, den),
             num,
             den,
             pending: Vec::new(),
@@ -328,9 +316,7 @@ impl DeferredRecognizer {
             held: None,
             held_at: 0,
             hull: None,
-        };
-        out.hold(normal);
-        out
+        }
     }
 
     /// A recogniser of `points`, all pending when `witness` holds them, else built exactly;
@@ -346,19 +332,11 @@ impl DeferredRecognizer {
             .and_then(|n| Held::empty(n, num, den))
             .zip(mask)
             .and_then(|(h, mask)| h.with(points.iter().map(|p| &p.0), mask));
-        if let (Some(held), Some(mask)) = (held, mask) {
-            return Ok(Some(DeferredRecognizer {
-                rec: SurfelPlaneRecognizer::new(num, den),
-                num,
-                den,
-                pending: points,
-                pending_dirs: mask,
-                held: Some(held),
-                held_at: 0,
-                hull: None,
-            }));
-        }
         let mut out = Self::new(num, den);
+        if let (Some(held), Some(mask)) = (held, mask) {
+            (out.pending, out.pending_dirs, out.held) = (points, mask, Some(held));
+            return Ok(Some(out));
+        }
         Ok(out.extend_many(&points)?.then_some(out))
     }
 
@@ -395,7 +373,7 @@ impl DeferredRecognizer {
         }
         self.hull = None;
         if self.rec.len() >= self.held_at + (self.held_at / REHOLD_FRACTION).max(REHOLD_MIN) {
-            self.hold(None);
+            self.hold();
         } else {
             self.held = None;
         }
@@ -445,7 +423,7 @@ impl DeferredRecognizer {
     }
 
     /// Hand the pending points to the exact recogniser.
-    pub fn flush(&mut self) -> CoreResult<()> {
+    fn flush(&mut self) -> CoreResult<()> {
         if self.pending.is_empty() {
             return Ok(());
         }
@@ -460,7 +438,7 @@ impl DeferredRecognizer {
     }
 
     /// The exact recogniser of every accepted point.
-    pub fn exact(&mut self) -> CoreResult<&SurfelPlaneRecognizer> {
+    fn exact(&mut self) -> CoreResult<&SurfelPlaneRecognizer> {
         self.flush()?;
         Ok(&self.rec)
     }
@@ -469,6 +447,11 @@ impl DeferredRecognizer {
     pub fn into_exact(mut self) -> CoreResult<SurfelPlaneRecognizer> {
         self.flush()?;
         Ok(self.rec)
+    }
+
+    /// The surfel directions of every accepted point (a bit mask over [`DIRECTIONS`]).
+    fn directions(&self) -> u8 {
+        self.rec.directions() | self.pending_dirs
     }
 
     /// Every accepted voxel, exact then pending.
@@ -507,7 +490,7 @@ impl DeferredRecognizer {
             return Ok(None);
         }
         if self.hull.is_none() {
-            let dirs = self.rec.directions() | self.pending_dirs;
+            let dirs = self.directions();
             let voxels: Vec<[i64; 3]> = self.voxels().copied().collect();
             let Some(points) = reduced(&voxels, dirs) else {
                 return Ok(None);
@@ -529,7 +512,7 @@ impl DeferredRecognizer {
         if self.is_empty() {
             return None;
         }
-        let dirs = self.rec.directions() | self.pending_dirs;
+        let dirs = self.directions();
         let mut found = None;
         for code in 0..27 {
             let normal = [code / 9 - 1, code / 3 % 3 - 1, code % 3 - 1];
@@ -569,13 +552,14 @@ impl DeferredRecognizer {
         spanning_plane(self.voxels(), n, self.num, self.den)
     }
 
-    /// Hold `normal` (or the simplest normal of the exact points) when it holds every
-    /// accepted point; no held normal otherwise. Needs no pending points.
-    fn hold(&mut self, normal: Option<[i64; 3]>) {
+    /// Hold the simplest normal of the exact points when it holds every accepted point;
+    /// no held normal otherwise. Needs no pending points.
+    fn hold(&mut self) {
         debug_assert!(self.pending.is_empty());
         self.held_at = self.rec.len();
-        self.held = normal
-            .or_else(|| self.rec.simplest_normal())
+        self.held = self
+            .rec
+            .simplest_normal()
             .and_then(|n| Held::empty(n, self.num, self.den))
             .and_then(|h| h.with(self.rec.voxels().iter(), self.rec.directions()))
             .filter(|h| h.lo <= h.hi);
