@@ -6,6 +6,7 @@ pub mod error;
 pub mod exact;
 pub mod facet;
 pub mod grid;
+mod hash;
 pub mod plane;
 pub mod segment;
 pub mod surface;

@@ -3,48 +3,13 @@
 
 use std::cmp::Ordering;
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
-use std::hash::{BuildHasherDefault, Hasher};
 
 use crate::error::{CoreError, CoreResult};
+use crate::hash::FastMap;
 
 use super::arrangement::{Cell, Incidence};
 use super::exact::{cross, dot, normal, reduce, Vec3, Vertices};
 use super::overlay::{Piece, OUTSIDE};
-
-/// A fast hash for the integer keys of the whole-model passes ([`shell_genera`],
-/// [`non_manifold_edges`]) that the topology repair runs once per trial: the default
-/// (SipHash) took about a sixth of a trial on a CT scan. Their results do not depend on
-/// the maps' order (sorted or only looked up).
-#[derive(Default)]
-struct FxHasher(u64);
-
-impl Hasher for FxHasher {
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.add(b as u64);
-        }
-    }
-    fn write_u32(&mut self, i: u32) {
-        self.add(i as u64);
-    }
-    fn write_u64(&mut self, i: u64) {
-        self.add(i);
-    }
-    fn write_usize(&mut self, i: usize) {
-        self.add(i as u64);
-    }
-    fn finish(&self) -> u64 {
-        self.0
-    }
-}
-
-impl FxHasher {
-    fn add(&mut self, w: u64) {
-        self.0 = (self.0.rotate_left(5) ^ w).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-}
-
-type FxMap<K, V> = HashMap<K, V, BuildHasherDefault<FxHasher>>;
 
 fn internal(msg: impl Into<String>) -> CoreError {
     CoreError::Internal(format!("facet boundary: {}", msg.into()))
@@ -288,21 +253,10 @@ pub(super) fn extract(
     planes: &[[i64; 4]],
     vt: &Vertices,
 ) -> CoreResult<Vec<Face>> {
-    let is_in = |c: u32| c != OUTSIDE && inside[c as usize];
     let mut groups: BTreeMap<(usize, i8), Vec<Loop>> = BTreeMap::new();
     for piece in pieces {
-        let [neg, pos] = piece.cells;
-        // `lp` winds counter-clockwise seen from the positive side of the plane.
-        match (is_in(neg), is_in(pos)) {
-            (true, false) => groups
-                .entry((piece.plane, 1))
-                .or_default()
-                .push(piece.lp.clone()),
-            (false, true) => groups
-                .entry((piece.plane, -1))
-                .or_default()
-                .push(reversed(&piece.lp)),
-            _ => {}
+        if let Some(g) = side_of(piece, inside) {
+            groups.entry(g).or_default().push(wound(piece, g.1));
         }
     }
     insert_t_vertices(&mut groups, planes, vt)?;
@@ -468,7 +422,7 @@ pub(super) fn pinched_vertices(faces: &[Face]) -> Vec<u32> {
 /// The undirected edges `(a, b)`, `a < b`, used more than once in each direction: where
 /// two inside cells meet only along an edge (non-manifold), in a deterministic order.
 pub(super) fn non_manifold_edges(faces: &[Face]) -> Vec<(u32, u32)> {
-    let mut count: FxMap<(u32, u32), u32> = FxMap::default();
+    let mut count: FastMap<(u32, u32), u32> = FastMap::default();
     for lp in faces.iter().flat_map(|f| &f.loops) {
         for (n, &a) in lp.iter().enumerate() {
             *count.entry((a, lp[(n + 1) % lp.len()])).or_default() += 1;
@@ -523,7 +477,7 @@ pub(super) fn check_watertight(faces: &[Face], vt: &Vertices) -> CoreResult<()> 
 /// when some directed edge is used twice (a non-manifold edge).
 pub(super) fn shell_genera(faces: &[Face]) -> Option<Vec<i64>> {
     // Corner (face, loop, position): incoming edge lp[n-1] -> lp[n].
-    let mut incoming: FxMap<(u32, u32), usize> = FxMap::default();
+    let mut incoming: FastMap<(u32, u32), usize> = FastMap::default();
     let mut corners: Vec<(u32, u32, usize)> = Vec::new(); // (vertex, next vertex, face)
     for (f, face) in faces.iter().enumerate() {
         for lp in &face.loops {
@@ -569,7 +523,7 @@ pub(super) fn shell_genera(faces: &[Face]) -> Option<Vec<i64>> {
         }
         fans.push((corners[start].2, 1));
     }
-    let mut chi: FxMap<usize, i64> = FxMap::default();
+    let mut chi: FastMap<usize, i64> = FastMap::default();
     for (f, face) in faces.iter().enumerate() {
         let r = find(&mut parent, f);
         let edges: usize = face.loops.iter().map(Vec::len).sum();
@@ -588,6 +542,16 @@ pub(super) fn shell_genera(faces: &[Face]) -> Option<Vec<i64>> {
 
 /// A line's canonical key ([`line_key`]).
 type LineKey = ([i128; 3], [i128; 3]);
+
+/// The loop of `piece` for its group of orientation `orient`: `lp` winds counter-clockwise
+/// seen from the positive side of the plane, so it is reversed for `-1`.
+fn wound(piece: &Piece, orient: i8) -> Loop {
+    if orient == 1 {
+        piece.lp.clone()
+    } else {
+        reversed(&piece.lp)
+    }
+}
 
 /// Which group of [`extract`] a piece falls in under labels `inside`: `(plane, 1)` when
 /// its negative side is inside and its positive side not, `(plane, -1)` the other way,
@@ -824,11 +788,7 @@ impl<'a> Boundary<'a> {
             let piece = &self.pieces[p as usize];
             let ids = &self.edge_lines[&p];
             let n = piece.lp.len();
-            let lp = if orient == 1 {
-                piece.lp.clone()
-            } else {
-                reversed(&piece.lp)
-            };
+            let lp = wound(piece, orient);
             // Edge `i` of the reversed loop is edge `(2 n - 2 - i) % n` of `lp` (see `reversed`).
             let line_of = |i: usize| if orient == 1 { i } else { (2 * n - 2 - i) % n };
             let mut out: Loop = Vec::with_capacity(n);

@@ -51,11 +51,10 @@
 //! operations return [`CoreError::Overflow`] instead of a wrong answer.
 
 use std::cell::{Cell, RefCell};
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
 
 use super::hull::RowHulls;
 use crate::error::{CoreError, CoreResult};
+use crate::hash::FastMap;
 use crate::surface::DIRECTIONS as DIRS;
 
 /// Largest denominator (dominant normal component) tried by
@@ -335,28 +334,8 @@ impl Preimage {
     }
 }
 
-#[derive(Default, Clone, Copy)]
-struct ColumnHasher(u64);
-
-impl Hasher for ColumnHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(b as u64);
-        }
-    }
-    fn write_u64(&mut self, x: u64) {
-        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x517c_c1b7_2722_0a95);
-    }
-    fn write_i64(&mut self, x: i64) {
-        self.write_u64(x as u64);
-    }
-}
-
 /// Per dominant axis: (coordinate on the other two axes) -> (min, max) on the axis.
-type ColumnMap = HashMap<(i64, i64), (i64, i64), BuildHasherDefault<ColumnHasher>>;
+type ColumnMap = FastMap<(i64, i64), (i64, i64)>;
 
 /// Stored voxels plus the candidates being tried, indexed as one list.
 struct Points<'a> {
