@@ -2,6 +2,12 @@
 //! planar facets. Each stage lives in its own module and is pure Rust; this file only
 //! declares the modules and, behind the `python` feature, the PyO3 bindings.
 
+/// mimalloc keeps freed pages for reuse: the segmentation and facet stages allocate and
+/// drop many large vectors, which with the system allocator cost fresh zeroed pages
+/// (page faults were a sixth of the segmentation's time).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 pub mod error;
 pub mod exact;
 pub mod facet;

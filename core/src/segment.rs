@@ -1790,17 +1790,29 @@ mod tests {
                 })
             }),
         ];
+        // Repeated (`SEG_ITERS`, default 7): the minimum and the median are what the
+        // benchmark docs quote, a single run on a shared VM varies by tens of percent.
+        let iters = std::env::var("SEG_ITERS").map_or(7, |v| v.parse().unwrap_or(7));
         for (name, g) in cases {
             let t0 = Instant::now();
             let s = surfels(&g);
             let t1 = Instant::now();
-            let seg = segment_planes(&s, 1, 1).unwrap();
-            let t2 = Instant::now();
+            let mut times = Vec::new();
+            let mut seg = Segmentation::default();
+            for _ in 0..iters.max(1) {
+                let t = Instant::now();
+                seg = segment_planes(&s, 1, 1).unwrap();
+                times.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+            times.sort_by(f64::total_cmp);
+            let (min, median) = (times[0], times[times.len() / 2]);
             println!(
-                "{name}: {} surfels, surfels() {:.1} ms, segment_planes {:.1} ms, {} segments",
+                "{name}: {} surfels, surfels() {:.1} ms, segment_planes min {min:.1} ms, \
+                 median {median:.1} ms of {} ({:.2} M surfels/s at the minimum), {} segments",
                 s.len(),
                 (t1 - t0).as_secs_f64() * 1e3,
-                (t2 - t1).as_secs_f64() * 1e3,
+                times.len(),
+                s.len() as f64 / min / 1e3,
                 seg.planes.len()
             );
             check(&s, &seg);
