@@ -97,7 +97,7 @@ struct State<'a> {
     members: Vec<Vec<u32>>,
     /// Smoothed unit normal of each surfel (floating point, for ordering only).
     smooth: Vec<[f64; 3]>,
-    /// Flatness of each unlabelled surfel (set by `seed_order`).
+    /// Flatness of each surfel (see [`flatness`]; depends only on the smoothed normals).
     flat: Vec<f64>,
 }
 
@@ -175,6 +175,68 @@ fn smoothed_normals(surfels: &Surfels) -> Vec<[f64; 3]> {
     cur
 }
 
+/// Flatness of every surfel: the mean agreement (cosine) of its smoothed normal with those
+/// of its 2-ring, summed in increasing surfel index.
+fn flatness(surfels: &Surfels, nrm: &[[f64; 3]]) -> Vec<f64> {
+    let nb = &surfels.neighbours;
+    // Independent per surfel: in parallel (the collected order is the sequential one).
+    (0..nb.len() as u32)
+        .into_par_iter()
+        .map(|s| {
+            // The 2-ring (at most 4 + 16 surfels) on the stack, sorted and deduplicated
+            // (the summation order).
+            let mut buf = [0u32; 20];
+            let mut len = 0;
+            for &a in &nb[s as usize] {
+                buf[len] = a;
+                buf[len + 1..len + 5].copy_from_slice(&nb[a as usize]);
+                len += 5;
+            }
+            let ring = &mut buf[..len];
+            ring.sort_unstable();
+            let (mut sum, mut cnt, mut prev) = (0.0, 0usize, NONE);
+            for &t in ring.iter() {
+                if t != prev && t != s {
+                    sum += dot3(&nrm[s as usize], &nrm[t as usize]);
+                    cnt += 1;
+                }
+                prev = t;
+            }
+            sum / cnt.max(1) as f64
+        })
+        .collect()
+}
+
+/// Buckets of the counting sort in [`order_by_flatness`] per unit of `1 - flatness`.
+const FLAT_BUCKETS: f64 = 16384.0;
+
+/// `seeds` (in increasing index) sorted by decreasing `flat`, ties by index: a counting
+/// sort on `1 - flat` (monotone, so buckets never invert the order), then a stable sort
+/// of each bucket (already in index order; mostly equal values on a CAD part's faces).
+fn order_by_flatness(seeds: Vec<u32>, flat: &[f64]) -> Vec<u32> {
+    let bucket = |s: u32| ((1.0 - flat[s as usize]).clamp(0.0, 2.0) * FLAT_BUCKETS) as usize;
+    let mut start = vec![0usize; 2 * FLAT_BUCKETS as usize + 2];
+    for &s in &seeds {
+        start[bucket(s) + 1] += 1;
+    }
+    for b in 1..start.len() {
+        start[b] += start[b - 1];
+    }
+    let mut order = vec![0u32; seeds.len()];
+    let mut next = start.clone();
+    for &s in &seeds {
+        let b = bucket(s);
+        order[next[b]] = s;
+        next[b] += 1;
+    }
+    for w in start.windows(2) {
+        if w[1] - w[0] > 1 {
+            order[w[0]..w[1]].sort_by(|&a, &b| flat[b as usize].total_cmp(&flat[a as usize]));
+        }
+    }
+    order
+}
+
 /// Segment `surfels` into digital planes of thickness `num/den` times the naive one.
 ///
 /// Deterministic (the result depends only on the input arrays). Cost: about
@@ -224,6 +286,8 @@ fn segment_timed(
     let points = (0..n)
         .map(|s| (surfels.voxel[s].map(|c| c as i64), surfels.dir[s]))
         .collect();
+    let smooth = smoothed_normals(surfels);
+    let flat = flatness(surfels, &smooth);
     let mut st = State {
         surfels,
         points,
@@ -232,8 +296,8 @@ fn segment_timed(
         labels: vec![NONE; n],
         recs: Vec::new(),
         members: Vec::new(),
-        smooth: smoothed_normals(surfels),
-        flat: vec![0.0; n],
+        smooth,
+        flat,
     };
     lap("smooth");
     st.grow(true, true)?;
@@ -284,55 +348,25 @@ impl State<'_> {
         }
     }
 
-    /// Seed order of the unlabelled surfels: flattest first (mean agreement of the smoothed
-    /// normal with those of the 2-ring), ties by index.
-    fn seed_order(&mut self) -> Vec<u32> {
-        let nb = &self.surfels.neighbours;
-        let nrm = &self.smooth;
+    /// Seed order of the unlabelled surfels of flatness at least `min_flat`: flattest
+    /// first, ties by index.
+    fn seed_order(&self, min_flat: f64) -> Vec<u32> {
         let labels = &self.labels;
-        // Independent per surfel: in parallel (the collected order is the sequential one).
-        let mut flat: Vec<(f64, u32)> = (0..labels.len() as u32)
-            .into_par_iter()
-            .filter(|&s| labels[s as usize] == NONE)
-            .map(|s| {
-                // The 2-ring (at most 4 + 16 surfels) on the stack, sorted and deduplicated
-                // (the summation order).
-                let mut buf = [0u32; 20];
-                let mut len = 0;
-                for &a in &nb[s as usize] {
-                    buf[len] = a;
-                    buf[len + 1..len + 5].copy_from_slice(&nb[a as usize]);
-                    len += 5;
-                }
-                let ring = &mut buf[..len];
-                ring.sort_unstable();
-                let (mut sum, mut cnt, mut prev) = (0.0, 0usize, NONE);
-                for &t in ring.iter() {
-                    if t != prev && t != s {
-                        sum += dot3(&nrm[s as usize], &nrm[t as usize]);
-                        cnt += 1;
-                    }
-                    prev = t;
-                }
-                (sum / cnt.max(1) as f64, s)
-            })
+        let seeds: Vec<u32> = (0..labels.len() as u32)
+            .filter(|&s| labels[s as usize] == NONE && self.flat[s as usize] >= min_flat)
             .collect();
-        for &(f, s) in &flat {
-            self.flat[s as usize] = f;
-        }
-        // The keys are distinct (index tie-break): an unstable sort gives the same order.
-        flat.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-        flat.into_iter().map(|(_, s)| s).collect()
+        order_by_flatness(seeds, &self.flat)
     }
 
     /// Step 1: seeded best-first region growth of the unlabelled surfels (see the module
     /// documentation). New segments are appended.
     fn grow(&mut self, flat_seeds: bool, limited: bool) -> CoreResult<()> {
         let n = self.labels.len();
-        let mut order = self.seed_order();
-        if flat_seeds {
-            order.retain(|&s| self.flat[s as usize] >= SEED_FLATNESS);
-        }
+        let order = self.seed_order(if flat_seeds {
+            SEED_FLATNESS
+        } else {
+            f64::NEG_INFINITY
+        });
         let stop = if limited {
             bucket(GROW_AGREEMENT)
         } else {
