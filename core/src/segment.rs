@@ -785,11 +785,19 @@ impl State<'_> {
                     }
                 }
             }
-            comp.sort_unstable();
             comps.push(comp);
         }
         for &s in &members {
             seen[s as usize] = false;
+        }
+        // Members in increasing index, as `rebuild_members` makes them; a connected
+        // segment's sorted member list is that order already (no sort of the whole face).
+        if comps.len() == 1 && members.is_sorted() {
+            comps[0] = members;
+        } else {
+            for comp in &mut comps {
+                comp.sort_unstable();
+            }
         }
         if let [comp] = &mut comps[..] {
             // Connected: a recogniser that holds exactly these surfels (every one it
@@ -862,7 +870,7 @@ impl State<'_> {
             let mut done = false;
             for b in self.neighbours_of(g) {
                 let rec = self.recs[b as usize].as_mut().expect("live neighbour");
-                if rec.extend_many_unlikely(&pts)? {
+                if rec.extend_many_unlikely(&pts, None)? {
                     self.relabel(g, b);
                     done = true;
                     break;
@@ -981,8 +989,15 @@ impl State<'_> {
                         (b, a)
                     };
                 let pts = self.seg_points(small);
+                // The small segment's recogniser holds exactly `pts`: its reduced points
+                // are cached there for its other pairs.
+                let theirs = self.recs[small as usize]
+                    .as_mut()
+                    .expect("live segment")
+                    .reduced_points()
+                    .map(<[_]>::to_vec);
                 let rec = self.recs[big as usize].as_mut().expect("live segment");
-                if rec.extend_many_unlikely(&pts)? {
+                if rec.extend_many_unlikely(&pts, theirs.as_deref())? {
                     self.relabel(small, big);
                     touched[a as usize] = true;
                     touched[b as usize] = true;

@@ -302,6 +302,9 @@ pub struct DeferredRecognizer {
     /// The exact recogniser of the [`reduced`] points of every accepted point, once built
     /// (until the next accepted point).
     hull: Option<SurfelPlaneRecognizer>,
+    /// The [`reduced`] points of every accepted point, once computed (until the next
+    /// accepted point).
+    reduced: Option<Vec<([i64; 3], u8)>>,
 }
 
 impl DeferredRecognizer {
@@ -316,6 +319,7 @@ impl DeferredRecognizer {
             held: None,
             held_at: 0,
             hull: None,
+            reduced: None,
         }
     }
 
@@ -362,7 +366,7 @@ impl DeferredRecognizer {
         }
         if let Some(next) = self.fitting(points) {
             self.held = Some(next);
-            self.hull = None;
+            (self.hull, self.reduced) = (None, None);
             self.pending.extend_from_slice(points);
             self.pending_dirs |= mask_of(points).expect("checked by `fitting`");
             return Ok(true);
@@ -371,7 +375,7 @@ impl DeferredRecognizer {
         if !self.rec.extend_many(points)? {
             return Ok(false);
         }
-        self.hull = None;
+        (self.hull, self.reduced) = (None, None);
         if self.rec.len() >= self.held_at + (self.held_at / REHOLD_FRACTION).max(REHOLD_MIN) {
             self.hold();
         } else {
@@ -384,22 +388,46 @@ impl DeferredRecognizer {
     /// in merging and absorbing): with many points pending, the question is first put to
     /// the exact recogniser of the [`reduced`] union (its hull vertices are the union's:
     /// the same preimages, so the same answer), so that a refusal costs no full preimage.
-    pub fn extend_many_unlikely(&mut self, points: &[([i64; 3], u8)]) -> CoreResult<bool> {
+    /// `theirs`: the [`Self::reduced_points`] of a recogniser holding exactly `points`,
+    /// when the caller has one (else they are reduced here).
+    pub fn extend_many_unlikely(
+        &mut self,
+        points: &[([i64; 3], u8)],
+        theirs: Option<&[([i64; 3], u8)]>,
+    ) -> CoreResult<bool> {
         if self.fitting(points).is_none() && self.pending.len() >= REDUCE_MIN {
             // The hull vertices of the union are among those of the two sets.
-            let theirs = if points.len() >= REDUCE_MIN {
-                let voxels: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
-                mask_of(points).and_then(|dirs| reduced(&voxels, dirs))
-            } else {
-                Some(points.to_vec())
+            let reduced_here;
+            let theirs = match theirs {
+                Some(t) => Some(t),
+                None if points.len() >= REDUCE_MIN => {
+                    let voxels: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
+                    reduced_here = mask_of(points).and_then(|dirs| reduced(&voxels, dirs));
+                    reduced_here.as_deref()
+                }
+                None => Some(points),
             };
             if let (Some(mine), Some(theirs)) = (self.reduced_exact()?, theirs) {
-                if !mine.clone().extend_many(&theirs)? {
+                if !mine.clone().extend_many(theirs)? {
                     return Ok(false);
                 }
             }
         }
         self.extend_many(points)
+    }
+
+    /// The [`reduced`] points of every accepted point (the same preimages with far fewer
+    /// points), cached until the next accepted point; `None` for fewer than `REDUCE_MIN`
+    /// points (not worth it) or coordinates outside its range.
+    pub fn reduced_points(&mut self) -> Option<&[([i64; 3], u8)]> {
+        if self.len() < REDUCE_MIN {
+            return None;
+        }
+        if self.reduced.is_none() {
+            let voxels: Vec<[i64; 3]> = self.voxels().copied().collect();
+            self.reduced = reduced(&voxels, self.directions());
+        }
+        self.reduced.as_deref()
     }
 
     /// Add `(voxel, dir)` if the set stays a digital plane.
@@ -490,13 +518,11 @@ impl DeferredRecognizer {
             return Ok(None);
         }
         if self.hull.is_none() {
-            let dirs = self.directions();
-            let voxels: Vec<[i64; 3]> = self.voxels().copied().collect();
-            let Some(points) = reduced(&voxels, dirs) else {
+            let mut rec = SurfelPlaneRecognizer::new(self.num, self.den);
+            let Some(points) = self.reduced_points() else {
                 return Ok(None);
             };
-            let mut rec = SurfelPlaneRecognizer::new(self.num, self.den);
-            if !rec.extend_many(&points)? {
+            if !rec.extend_many(points)? {
                 return Err(CoreError::Internal(
                     "a subset of a digital plane was refused by the exact recogniser".into(),
                 ));
