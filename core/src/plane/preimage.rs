@@ -1211,7 +1211,9 @@ impl SurfelPlaneRecognizer {
             pre: &'a Preimage,
             centre: [f64; 2],
             swap: bool,
+            /// The vertices' range along the narrower axis, then the other.
             range: [f64; 2],
+            other: [f64; 2],
         }
         let live: Vec<Live> = self
             .pre
@@ -1245,6 +1247,7 @@ impl SurfelPlaneRecognizer {
                     centre,
                     swap,
                     range: if swap { eb } else { ea },
+                    other: if swap { ea } else { eb },
                 }
             })
             .collect();
@@ -1253,7 +1256,8 @@ impl SurfelPlaneRecognizer {
             for l in &live {
                 // Cheap float pre-filter: no multiple of 1/q in the outer range.
                 let qf = q as f64;
-                if (qf * l.range[1] + 1e-6).floor() < (qf * l.range[0] - 1e-6).ceil() {
+                let none_in = |r: &[f64; 2]| (qf * r[1] + 1e-6).floor() < (qf * r[0] - 1e-6).ceil();
+                if none_in(&l.range) || none_in(&l.other) {
                     continue;
                 }
                 let mut cands = lattice_points(l.pre, q, l.swap)?;
@@ -1664,6 +1668,53 @@ fn nearest_inside(pre: &Preimage, point: [f64; 2]) -> [f64; 2] {
 }
 
 fn lattice_points(pre: &Preimage, q: i64, swap: bool) -> CoreResult<Vec<(i64, i64)>> {
+    if let Some(out) = lattice_points_i64(pre, q, swap) {
+        return Ok(out);
+    }
+    lattice_points_i128(pre, q, swap)
+}
+
+/// [`lattice_points`] in checked `i64` (`None` on an overflow): the same steps, without
+/// the `i128` divisions, which cost most of the simplest-normal search on small segments.
+fn lattice_points_i64(pre: &Preimage, q: i64, swap: bool) -> Option<Vec<(i64, i64)>> {
+    let (mut lo, mut hi) = (i64::MAX, i64::MIN);
+    for v in &pre.verts {
+        let c = i64::try_from(if swap { v.b } else { v.a }).ok()?;
+        let d = i64::try_from(v.d).ok()?;
+        let x = c.checked_mul(q)?;
+        lo = lo.min(-(x.checked_neg()?).div_euclid(d));
+        hi = hi.max(x.div_euclid(d));
+    }
+    let mut out = Vec::new();
+    for m in lo..=hi {
+        let (mut nlo, mut nhi) = (-q, q);
+        for l in &pre.lines {
+            let (co, ci) = if swap { (l.v, l.u) } else { (l.u, l.v) };
+            let mut r = l.w.checked_mul(q)?.checked_sub(co.checked_mul(m)?)?;
+            if l.strict {
+                r = r.checked_sub(1)?;
+            }
+            match ci.cmp(&0) {
+                std::cmp::Ordering::Greater => nhi = nhi.min(r.div_euclid(ci)),
+                std::cmp::Ordering::Less => nlo = nlo.max(-(r.div_euclid(ci.checked_neg()?))),
+                std::cmp::Ordering::Equal => {
+                    if r < 0 {
+                        nhi = nlo - 1;
+                    }
+                }
+            }
+            if nlo > nhi {
+                break;
+            }
+        }
+        for n in nlo..=nhi {
+            out.push(if swap { (n, m) } else { (m, n) });
+        }
+    }
+    Some(out)
+}
+
+fn lattice_points_i128(pre: &Preimage, q: i64, swap: bool) -> CoreResult<Vec<(i64, i64)>> {
     let q = q as i128;
     let (mut lo, mut hi) = (i128::MAX, i128::MIN);
     for v in &pre.verts {
