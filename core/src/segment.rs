@@ -43,13 +43,13 @@
 //! preimage itself is asked for; its answers are the exact recogniser's, so the
 //! segmentation is the same as with exact recognisers throughout.
 
-use std::cmp::Reverse;
-use std::collections::{BTreeSet, BinaryHeap, VecDeque};
+use std::collections::{BTreeSet, VecDeque};
 
 use rayon::prelude::*;
 
 use crate::error::{CoreError, CoreResult};
 use crate::plane::{rational_normal, DeferredRecognizer};
+use crate::queue::BucketQueue;
 use crate::surface::{Surfels, DIRECTIONS};
 
 /// One segment's plane.
@@ -143,6 +143,9 @@ fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
 fn bucket(cos: f64) -> u32 {
     ((1.0 - cos).clamp(0.0, 2.0) * 4096.0) as u32
 }
+
+/// Number of agreement buckets (`bucket(-1) + 1`).
+const AGREEMENT_KEYS: usize = 2 * 4096 + 1;
 
 /// Smoothed normals: starting from the surfel directions, `SMOOTH_ITERS` times replace
 /// each normal by the normalised sum of itself and its four neighbours.
@@ -379,8 +382,9 @@ impl State<'_> {
         // Region that queued each surfel (a surfel is offered at most once per region: its
         // preimage only shrinks, a rejected surfel would be rejected again).
         let mut queued = vec![NONE; n];
-        let mut heap: BinaryHeap<Reverse<(u32, u64, u32)>> = BinaryHeap::new();
-        let mut batch: Vec<(u32, u64, u32)> = Vec::new();
+        // Frontier by agreement bucket, first in first out among equals.
+        let mut frontier: BucketQueue<u32> = BucketQueue::new(AGREEMENT_KEYS);
+        let mut batch: Vec<u32> = Vec::new();
         let mut pts: Vec<([i64; 3], u8)> = Vec::new();
         for &seed in &order {
             if labels[seed as usize] != NONE {
@@ -392,36 +396,34 @@ impl State<'_> {
                 return Err(CoreError::Internal("a single surfel is not a plane".into()));
             }
             queued[seed as usize] = r;
-            heap.clear();
-            let mut seq = 0u64;
+            frontier.clear();
             let mut sum = [0.0f64; 3];
             let mut size = 0usize;
             // Label `t`, and queue its unlabelled neighbours by agreement with the region.
-            let mut accept =
-                |t: u32, labels: &mut Vec<u32>, heap: &mut BinaryHeap<Reverse<(u32, u64, u32)>>| {
-                    labels[t as usize] = r;
-                    size += 1;
-                    for a in 0..3 {
-                        sum[a] += nrm[t as usize][a];
+            let mut accept = |t: u32, labels: &mut Vec<u32>, frontier: &mut BucketQueue<u32>| {
+                labels[t as usize] = r;
+                size += 1;
+                for a in 0..3 {
+                    sum[a] += nrm[t as usize][a];
+                }
+                let len = dot3(&sum, &sum).sqrt().max(1e-300);
+                for &u in &nb[t as usize] {
+                    if labels[u as usize] == NONE && queued[u as usize] != r {
+                        queued[u as usize] = r;
+                        frontier.push(bucket(dot3(&nrm[u as usize], &sum) / len), u);
                     }
-                    let len = dot3(&sum, &sum).sqrt().max(1e-300);
-                    for &u in &nb[t as usize] {
-                        if labels[u as usize] == NONE && queued[u as usize] != r {
-                            queued[u as usize] = r;
-                            let key = bucket(dot3(&nrm[u as usize], &sum) / len);
-                            heap.push(Reverse((key, seq, u)));
-                            seq += 1;
-                        }
-                    }
-                    size
-                };
-            let mut size_now = accept(seed, labels, &mut heap);
+                }
+                size
+            };
+            let mut size_now = accept(seed, labels, &mut frontier);
             let mut want = 1usize;
             loop {
                 batch.clear();
                 while batch.len() < want {
-                    match heap.pop() {
-                        Some(Reverse(e)) if e.0 <= stop => batch.push(e),
+                    match frontier.min_key() {
+                        Some(key) if key <= stop => {
+                            batch.push(frontier.pop().expect("occupied").1);
+                        }
                         _ => break,
                     }
                 }
@@ -431,10 +433,10 @@ impl State<'_> {
                 let cap = (size_now / BATCH_FRACTION).clamp(1, MAX_BATCH);
                 if batch.len() > 1 {
                     pts.clear();
-                    pts.extend(batch.iter().map(|e| points[e.2 as usize]));
+                    pts.extend(batch.iter().map(|&t| points[t as usize]));
                     if rec.extend_many(&pts)? {
-                        for e in &batch {
-                            size_now = accept(e.2, labels, &mut heap);
+                        for &t in &batch {
+                            size_now = accept(t, labels, &mut frontier);
                         }
                         want = (2 * want).min(cap);
                         continue;
@@ -442,9 +444,9 @@ impl State<'_> {
                     want = (want / 4).max(1);
                 }
                 // Singles, in priority order (a failed batch, or a batch of one).
-                for e in &batch {
-                    if rec.extend_many(&[points[e.2 as usize]])? {
-                        size_now = accept(e.2, labels, &mut heap);
+                for &t in &batch {
+                    if rec.extend_many(&[points[t as usize]])? {
+                        size_now = accept(t, labels, &mut frontier);
                         if batch.len() == 1 {
                             want = (2 * want).min(cap);
                         }
@@ -561,9 +563,10 @@ impl State<'_> {
         }
         let points = &self.points;
         let nrm = &self.smooth;
-        // (class, agreement bucket, sequence, surfel, segment), smallest first.
-        type Entry = (u8, u32, u64, u32, u32);
-        let key = |t: u32, g: u32| -> (u8, u32) {
+        // Offers keyed by (class, agreement bucket), smallest first, first in first out
+        // among equal keys; an entry is (sequence, surfel, segment).
+        type Entry = (u64, u32, u32);
+        let key = |t: u32, g: u32| -> u32 {
             let (nn, unit, c) = planes[g as usize].expect("competing segment");
             let (p, d) = points[t as usize];
             let e = DIRECTIONS[d as usize];
@@ -571,16 +574,17 @@ impl State<'_> {
             let f = (0..3).map(|a| nn[a] as f64 * p[a] as f64).sum::<f64>();
             // Inner voxel inside (f <= c), outer voxel outside (f + nd > c).
             let exits = nd > 0.0 && f <= c && f + nd > c;
-            (u8::from(!exits), bucket(dot3(&nrm[t as usize], &unit)))
+            u32::from(!exits) * AGREEMENT_KEYS as u32 + bucket(dot3(&nrm[t as usize], &unit))
         };
+        let class = |key: u32| key / AGREEMENT_KEYS as u32;
         // Segments `t` was offered to: only by its (at most four) neighbours' segments.
         let mut offered: Vec<[u32; 4]> = vec![[NONE; 4]; n];
-        let mut heap: BinaryHeap<Reverse<Entry>> = BinaryHeap::new();
+        let mut heap: BucketQueue<Entry> = BucketQueue::new(2 * AGREEMENT_KEYS);
         let mut seq = 0u64;
         // Offer `t` to `g` unless it was already; returns the slot written.
         let offer = |t: u32,
                      g: u32,
-                     heap: &mut BinaryHeap<Reverse<Entry>>,
+                     heap: &mut BucketQueue<Entry>,
                      offered: &mut Vec<[u32; 4]>,
                      seq: &mut u64|
          -> Option<usize> {
@@ -593,8 +597,7 @@ impl State<'_> {
                 .position(|&x| x == NONE)
                 .expect("four neighbours");
             slots[free] = g;
-            let (c, b) = key(t, g);
-            heap.push(Reverse((c, b, *seq, t, g)));
+            heap.push(key(t, g), (*seq, t, g));
             *seq += 1;
             Some(free)
         };
@@ -617,7 +620,7 @@ impl State<'_> {
         // taken one by one. Runs double after a success (up to `MAX_BATCH`) and restart
         // from single offers after a failure.
         let mut run = 1usize;
-        let mut popped: Vec<Entry> = Vec::new();
+        let mut popped: Vec<(u32, Entry)> = Vec::new();
         let mut taken: Vec<u32> = Vec::new();
         let mut slots: Vec<(u32, usize)> = Vec::new();
         let mut pts: Vec<([i64; 3], u8)> = Vec::new();
@@ -626,7 +629,7 @@ impl State<'_> {
         let is_dead = |dead: &[bool], q: u64| dead.get(q as usize).copied().unwrap_or(false);
         loop {
             if run == 1 {
-                let Some(Reverse((_, _, q, t, g))) = heap.pop() else {
+                let Some((_, (q, t, g))) = heap.pop() else {
                     break;
                 };
                 if new_labels[t as usize] != NONE || is_dead(&dead, q) {
@@ -650,23 +653,23 @@ impl State<'_> {
             slots.clear();
             let mut seg = NONE;
             while taken.len() < run {
-                let Some(&Reverse(e)) = heap.peek() else {
+                let Some((k, &e)) = heap.peek() else {
                     break;
                 };
-                let (t, g) = (e.3, e.4);
-                if is_dead(&dead, e.2) {
+                let (q, t, g) = e;
+                if is_dead(&dead, q) {
                     heap.pop();
                     continue;
                 }
                 if new_labels[t as usize] == NONE {
                     if seg == NONE {
                         seg = g;
-                    } else if g != seg || e.0 != 0 {
+                    } else if g != seg || class(k) != 0 {
                         break;
                     }
                 }
                 heap.pop();
-                popped.push(e);
+                popped.push((k, e));
                 if new_labels[t as usize] != NONE {
                     continue;
                 }
@@ -698,10 +701,13 @@ impl State<'_> {
                 offered[u as usize][k] = NONE;
             }
             // The run's pushes are dropped when popped (later pushes keep the order of
-            // their sequence numbers); its pops of older entries are pushed back.
+            // their sequence numbers); its pops of older entries are put back in front of
+            // their keys, in reverse, which restores the order they had.
             dead.resize(seq as usize, false);
             dead[seq0 as usize..].fill(true);
-            heap.extend(popped.iter().filter(|e| e.2 < seq0).map(|&e| Reverse(e)));
+            for &(k, e) in popped.iter().rev().filter(|(_, e)| e.0 < seq0) {
+                heap.push_front(k, e);
+            }
             run = 1;
         }
         // Leftovers: a segment without a core keeps what nobody took; another segment
