@@ -156,58 +156,68 @@ fn smoothed_normals(surfels: &Surfels) -> Vec<[f64; 3]> {
         .iter()
         .map(|&d| DIRECTIONS[d as usize].map(|c| c as f64))
         .collect();
+    let mut next = cur.clone();
     for _ in 0..SMOOTH_ITERS {
-        cur = (0..cur.len())
-            .into_par_iter()
-            .map(|s| {
-                let mut m = cur[s];
-                for &t in &nb[s] {
-                    for a in 0..3 {
-                        m[a] += cur[t as usize][a];
-                    }
+        per_chunk(&mut next, |s, out| {
+            let mut m = cur[s];
+            for &t in &nb[s] {
+                let v = &cur[t as usize];
+                for a in 0..3 {
+                    m[a] += v[a];
                 }
-                let len = dot3(&m, &m).sqrt();
-                if len > 1e-9 {
-                    m.map(|c| c / len)
-                } else {
-                    cur[s]
-                }
-            })
-            .collect();
+            }
+            let len = dot3(&m, &m).sqrt();
+            *out = if len > 1e-9 {
+                m.map(|c| c / len)
+            } else {
+                cur[s]
+            };
+        });
+        std::mem::swap(&mut cur, &mut next);
     }
     cur
+}
+
+/// Surfels a parallel task handles in [`per_chunk`].
+const CHUNK: usize = 4096;
+
+/// `each(s, &mut out[s])` for every `s`, in parallel over chunks of [`CHUNK`] (a plain loop
+/// per chunk: a per-item parallel iterator costs more than the work of these passes).
+fn per_chunk<T: Send>(out: &mut [T], each: impl Fn(usize, &mut T) + Sync) {
+    out.par_chunks_mut(CHUNK)
+        .enumerate()
+        .for_each(|(c, chunk)| {
+            for (i, o) in chunk.iter_mut().enumerate() {
+                each(c * CHUNK + i, o);
+            }
+        });
 }
 
 /// Flatness of every surfel: the mean agreement (cosine) of its smoothed normal with those
 /// of its 2-ring, summed in increasing surfel index.
 fn flatness(surfels: &Surfels, nrm: &[[f64; 3]]) -> Vec<f64> {
     let nb = &surfels.neighbours;
-    // Independent per surfel: in parallel (the collected order is the sequential one).
-    (0..nb.len() as u32)
-        .into_par_iter()
-        .map(|s| {
-            // The 2-ring (at most 4 + 16 surfels) on the stack, sorted and deduplicated
-            // (the summation order).
-            let mut buf = [0u32; 20];
-            let mut len = 0;
-            for &a in &nb[s as usize] {
-                buf[len] = a;
-                buf[len + 1..len + 5].copy_from_slice(&nb[a as usize]);
-                len += 5;
+    let mut flat = vec![0.0; nb.len()];
+    per_chunk(&mut flat, |s, out| {
+        // The 2-ring (4 + 16 surfels, with repeats) on the stack, sorted and deduplicated
+        // (the summation order).
+        let mut buf = [0u32; 20];
+        for (k, &a) in nb[s].iter().enumerate() {
+            buf[5 * k] = a;
+            buf[5 * k + 1..5 * k + 5].copy_from_slice(&nb[a as usize]);
+        }
+        buf.sort_unstable();
+        let (mut sum, mut cnt, mut prev) = (0.0, 0usize, NONE);
+        for &t in buf.iter() {
+            if t != prev && t as usize != s {
+                sum += dot3(&nrm[s], &nrm[t as usize]);
+                cnt += 1;
             }
-            let ring = &mut buf[..len];
-            ring.sort_unstable();
-            let (mut sum, mut cnt, mut prev) = (0.0, 0usize, NONE);
-            for &t in ring.iter() {
-                if t != prev && t != s {
-                    sum += dot3(&nrm[s as usize], &nrm[t as usize]);
-                    cnt += 1;
-                }
-                prev = t;
-            }
-            sum / cnt.max(1) as f64
-        })
-        .collect()
+            prev = t;
+        }
+        *out = sum / cnt.max(1) as f64;
+    });
+    flat
 }
 
 /// Buckets of the counting sort in [`order_by_flatness`] per unit of `1 - flatness`.
@@ -290,7 +300,9 @@ fn segment_timed(
         .map(|s| (surfels.voxel[s].map(|c| c as i64), surfels.dir[s]))
         .collect();
     let smooth = smoothed_normals(surfels);
+    lap("smooth");
     let flat = flatness(surfels, &smooth);
+    lap("flatness");
     let mut st = State {
         surfels,
         points,
@@ -302,7 +314,6 @@ fn segment_timed(
         smooth,
         flat,
     };
-    lap("smooth");
     st.grow(true, true)?;
     lap("grow1");
     st.grow(false, true)?;
