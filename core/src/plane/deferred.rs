@@ -290,14 +290,22 @@ fn mask_of(points: &[([i64; 3], u8)]) -> Option<u8> {
 /// a held normal without touching the preimage (see the module documentation).
 #[derive(Debug, Clone)]
 pub struct DeferredRecognizer {
+    /// Exact recogniser of a set with the preimages of the flushed points: they
+    /// themselves, or for a batch of at least `REDUCE_MIN` its [`reduced`] points (the
+    /// preimages of a union depend on each part only through its hull vertices and
+    /// directions, see [`reduced`]), so a face's thousands of voxels cost the exact
+    /// recogniser a few hundred.
     rec: SurfelPlaneRecognizer,
+    /// The voxels of every flushed point, and their number of points.
+    flushed: Vec<[i64; 3]>,
+    flushed_len: usize,
     num: u32,
     den: u32,
     /// Accepted points not yet handed to `rec`, and their directions.
     pending: Vec<([i64; 3], u8)>,
     pending_dirs: u8,
     held: Option<Held>,
-    /// Size of `rec` when the held normal was last chosen.
+    /// Number of flushed points when the held normal was last chosen.
     held_at: usize,
     /// The exact recogniser of the [`reduced`] points of every accepted point, once built
     /// (until the next accepted point).
@@ -312,6 +320,8 @@ impl DeferredRecognizer {
     pub fn new(num: u32, den: u32) -> Self {
         DeferredRecognizer {
             rec: SurfelPlaneRecognizer::new(num, den),
+            flushed: Vec::new(),
+            flushed_len: 0,
             num,
             den,
             pending: Vec::new(),
@@ -346,7 +356,7 @@ impl DeferredRecognizer {
 
     /// Number of points accepted (exact and pending).
     pub fn len(&self) -> usize {
-        self.rec.len() + self.pending.len()
+        self.flushed_len + self.pending.len()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -372,11 +382,11 @@ impl DeferredRecognizer {
             return Ok(true);
         }
         self.flush()?;
-        if !self.rec.extend_many(points)? {
+        if !self.commit(points)? {
             return Ok(false);
         }
         (self.hull, self.reduced) = (None, None);
-        if self.rec.len() >= self.held_at + (self.held_at / REHOLD_FRACTION).max(REHOLD_MIN) {
+        if self.flushed_len >= self.held_at + (self.held_at / REHOLD_FRACTION).max(REHOLD_MIN) {
             self.hold();
         } else {
             self.held = None;
@@ -455,26 +465,42 @@ impl DeferredRecognizer {
         if self.pending.is_empty() {
             return Ok(());
         }
-        if !self.rec.extend_many(&self.pending)? {
+        let pending = std::mem::take(&mut self.pending);
+        if !self.commit(&pending)? {
             return Err(CoreError::Internal(
                 "points held by a normal were refused by the exact recogniser".into(),
             ));
         }
+        self.pending = pending;
         self.pending.clear();
         self.pending_dirs = 0;
         Ok(())
     }
 
-    /// The exact recogniser of every accepted point.
+    /// Offer `points` to the exact recogniser (their [`reduced`] points for a large
+    /// batch: the same answer and preimages); flushed when accepted.
+    fn commit(&mut self, points: &[([i64; 3], u8)]) -> CoreResult<bool> {
+        let stand_ins = if points.len() >= REDUCE_MIN {
+            let voxels: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
+            mask_of(points).and_then(|dirs| reduced(&voxels, dirs))
+        } else {
+            None
+        };
+        if !self
+            .rec
+            .extend_many(stand_ins.as_deref().unwrap_or(points))?
+        {
+            return Ok(false);
+        }
+        self.flushed.extend(points.iter().map(|p| p.0));
+        self.flushed_len += points.len();
+        Ok(true)
+    }
+
+    /// An exact recogniser with the preimages of every accepted point.
     fn exact(&mut self) -> CoreResult<&SurfelPlaneRecognizer> {
         self.flush()?;
         Ok(&self.rec)
-    }
-
-    /// The exact recogniser of every accepted point, by value.
-    pub fn into_exact(mut self) -> CoreResult<SurfelPlaneRecognizer> {
-        self.flush()?;
-        Ok(self.rec)
     }
 
     /// The surfel directions of every accepted point (a bit mask over [`DIRECTIONS`]).
@@ -484,10 +510,7 @@ impl DeferredRecognizer {
 
     /// Every accepted voxel, exact then pending.
     fn voxels(&self) -> impl Iterator<Item = &[i64; 3]> {
-        self.rec
-            .voxels()
-            .iter()
-            .chain(self.pending.iter().map(|p| &p.0))
+        self.flushed.iter().chain(self.pending.iter().map(|p| &p.0))
     }
 
     /// [`SurfelPlaneRecognizer::simplest_normal`] of every accepted point: the one normal
@@ -582,7 +605,9 @@ impl DeferredRecognizer {
     /// no held normal otherwise. Needs no pending points.
     fn hold(&mut self) {
         debug_assert!(self.pending.is_empty());
-        self.held_at = self.rec.len();
+        self.held_at = self.flushed_len;
+        // `rec` holds every hull vertex of the flushed points (those of each part of a
+        // union include the union's), so the same extremes as all of them.
         self.held = self
             .rec
             .simplest_normal()
@@ -657,14 +682,15 @@ mod tests {
         }
         // The same voxels and feasible orientations (the polygons may start at another
         // vertex: the batches differ).
-        let done = deferred.into_exact().unwrap();
-        let sorted = |r: &SurfelPlaneRecognizer| {
-            let mut v = r.voxels().to_vec();
-            v.sort_unstable();
-            v
-        };
-        assert_eq!(sorted(&done), sorted(&exact));
-        assert_eq!(done.orientations(), exact.orientations());
+        let mut mine: Vec<[i64; 3]> = deferred.voxels().copied().collect();
+        let mut theirs = exact.voxels().to_vec();
+        mine.sort_unstable();
+        theirs.sort_unstable();
+        assert_eq!(mine, theirs);
+        assert_eq!(
+            deferred.exact().unwrap().orientations(),
+            exact.orientations()
+        );
         accepted
     }
 
@@ -770,6 +796,99 @@ mod tests {
         assert!(compared > 150, "{compared}");
     }
 
+    /// Large pieces of planes (and strays that break them) in batches of hundreds, with
+    /// and without a witness: the exact recogniser then gets reduced stand-ins for the
+    /// batches, and every answer, the simplest normal, the near normal and the digital
+    /// plane stay those of the exact recogniser of all the points.
+    #[test]
+    fn large_batches_answer_as_the_exact_recogniser() {
+        let mut rng = Rng(0x0b16_ba7c);
+        let (mut reduced_flushes, mut refusals) = (0, 0);
+        let mut case = 0;
+        while case < 200 {
+            let (num, den) = [(1, 1), (3, 2), (2, 1)][case % 3];
+            let mut points = plane_piece(&mut rng, 40, num, den);
+            // Outward directions only: with a side direction now and then a piece this
+            // large is seldom one plane.
+            let mut count = [0usize; 6];
+            for p in &points {
+                count[p.1 as usize] += 1;
+            }
+            let outward = (0..6u8).max_by_key(|&d| count[d as usize]).expect("six");
+            points.retain(|p| p.1 == outward);
+            let mut whole = SurfelPlaneRecognizer::new(num, den);
+            if points.len() < 4 * REDUCE_MIN || !whole.extend_many(&points).unwrap() {
+                continue;
+            }
+            case += 1;
+            // A voxel off the plane, late in the order, in half the cases.
+            if case % 2 == 0 {
+                let mut p = points[rng.below(0, points.len() as i64) as usize];
+                p.0[rng.range(0, 2) as usize] += rng.range(2, 4);
+                let at = rng.range(points.len() as i64 / 2, points.len() as i64) as usize;
+                points.insert(at, p);
+            }
+            let mut exact = SurfelPlaneRecognizer::new(num, den);
+            let mut deferred = DeferredRecognizer::new(num, den);
+            let mut at = 0;
+            while at < points.len() {
+                let len = if rng.below(0, 3) == 0 {
+                    1
+                } else {
+                    rng.range(REDUCE_MIN as i64, 3 * REDUCE_MIN as i64) as usize
+                };
+                let batch = &points[at..(at + len).min(points.len())];
+                at += batch.len();
+                let want = exact.extend_many(batch).unwrap();
+                refusals += usize::from(!want);
+                assert_eq!(deferred.extend_many(batch).unwrap(), want, "case {case}");
+                assert_eq!(deferred.len(), exact.len());
+            }
+            reduced_flushes += usize::from(deferred.rec.len() < deferred.flushed_len);
+            // Probes one voxel off the plane on either side: their answers depend on the
+            // exact preimage.
+            for _ in 0..8 {
+                let (mut v, d) = points[rng.below(0, points.len() as i64) as usize];
+                v[rng.range(0, 2) as usize] += [-1, 1][rng.range(0, 1) as usize];
+                assert_eq!(
+                    deferred.is_extendable(v, d).unwrap(),
+                    exact.is_extendable(v, d).unwrap(),
+                    "case {case}"
+                );
+            }
+            let rec = deferred.exact().unwrap();
+            for axis in 0..3 {
+                let sorted = |r: &SurfelPlaneRecognizer| {
+                    r.preimage(axis).map(|mut v| {
+                        v.sort_unstable();
+                        v
+                    })
+                };
+                assert_eq!(sorted(rec), sorted(&exact), "case {case} axis {axis}");
+            }
+            let simplest = exact.simplest_normal();
+            assert_eq!(deferred.simplest_normal().unwrap(), simplest, "case {case}");
+            let target = [rng.range(-9, 9) as f64, rng.range(-9, 9) as f64, 9.5];
+            assert_eq!(
+                deferred.normal_near(target, 0.2).unwrap(),
+                exact.normal_near(target, 0.2)
+            );
+            if let Some(n) = simplest {
+                assert_eq!(
+                    deferred.digital_plane_spanning(n),
+                    exact.digital_plane_spanning(n)
+                );
+            }
+            assert_eq!(
+                deferred.exact().unwrap().orientations(),
+                exact.orientations()
+            );
+        }
+        // The reduced path and refusals both occur.
+        assert!(reduced_flushes > 100, "{reduced_flushes}");
+        assert!(refusals > 20, "{refusals}");
+    }
+
     #[test]
     fn a_face_is_answered_without_the_preimage() {
         // A 20 x 20 face x = 3, outward +x: every offer after the first `REHOLD_MIN` fits
@@ -780,21 +899,23 @@ mod tests {
                 assert!(deferred.extend_many(&[([3, y, z], 0)]).unwrap());
             }
         }
-        assert_eq!(deferred.rec.len(), REHOLD_MIN);
+        assert_eq!(deferred.flushed_len, REHOLD_MIN);
         assert_eq!(deferred.pending.len(), 400 - REHOLD_MIN);
         // Edge surfels of its +y rim tilt the witness towards +y: still a plane.
         assert!(deferred.extend_many(&[([3, 19, 5], 2)]).unwrap());
-        assert_eq!(deferred.rec.len(), REHOLD_MIN);
+        assert_eq!(deferred.flushed_len, REHOLD_MIN);
         // The opposite rim as well cannot tilt both ways: the exact recogniser refuses.
         assert!(!deferred.extend_many(&[([3, 0, 5], 3)]).unwrap());
-        assert_eq!(deferred.rec.len(), 401);
+        // The 393 pending points went to the exact recogniser as their reduced stand-ins.
+        assert_eq!(deferred.flushed_len, 401);
+        assert!(deferred.rec.len() < 100, "{}", deferred.rec.len());
         // The simplest normal comes from the unit normals, and is the exact one.
         let mut fresh = DeferredRecognizer::new(1, 1);
         let face: Vec<([i64; 3], u8)> = (0..100).map(|i| ([3, i / 10, i % 10], 0)).collect();
         assert!(fresh.extend_many(&face).unwrap());
         assert_eq!(fresh.unit_simplest(), Some([1, 0, 0]));
         assert_eq!(
-            fresh.clone().into_exact().unwrap().simplest_normal(),
+            fresh.clone().exact().unwrap().simplest_normal(),
             Some([1, 0, 0])
         );
     }
@@ -806,11 +927,11 @@ mod tests {
         let rec = DeferredRecognizer::of_points(face.clone(), 1, 1, Some([0, 1, 0]))
             .unwrap()
             .unwrap();
-        assert_eq!(rec.rec.len(), 50);
+        assert_eq!(rec.flushed_len, 50);
         let rec = DeferredRecognizer::of_points(face.clone(), 1, 1, Some([0, 0, 1]))
             .unwrap()
             .unwrap();
-        assert_eq!((rec.rec.len(), rec.pending.len()), (0, 50));
+        assert_eq!((rec.flushed_len, rec.pending.len()), (0, 50));
         // Points that are no plane are refused whatever the witness.
         let mut bad = face;
         bad.push(([0, 0, 4], 4));
