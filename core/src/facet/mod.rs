@@ -112,8 +112,8 @@ pub fn build_facets_limited(
 /// the voxel surface, summed over its components), cells or groups of cells whose flip
 /// changes the topology are flipped, least clearly labelled first, while a flip brings
 /// the genus closer without adding shells, non-manifold edges or pinches (see
-/// `repair::repair_topology`; at most 64 trials, each an update of the boundary where its
-/// cells change rather than a whole extraction).
+/// `repair::repair_topology`; 64 trials plus 8 per handle to restore, at most 4096, each
+/// an update of the boundary where its cells change rather than a whole extraction).
 pub fn build_facets_keeping(
     grid: &VoxelGrid,
     planes: &[[i64; 4]],

@@ -23,10 +23,12 @@
 //! orientation that gain or lose a piece or whose T-vertices change, each recomputed as
 //! the extraction computes it, so the faces are the same); what remains is one pass over
 //! the labels and over the faces (genus, defects). The single-cell candidates are kept
-//! from round to round and looked at again only around the cells a flip changed. The
-//! trials stay capped ([`TRIALS`], [`ROUNDS`]): each accepted flip changes the genus by
-//! about one, so a model whose labels miss more handles than that keeps the rest of the
-//! difference (the lobster scan: genus 155 against its voxels' 267).
+//! from round to round and looked at again only around the cells a flip changed, and a
+//! candidate a trial rejected is not tried again until a flip changes a cell of it or next
+//! to it (each round used to try again every candidate before the one it accepted). Each
+//! accepted flip changes the genus by about one, so the trials allowed grow with the
+//! handles to restore ([`TRIALS`] plus [`TRIALS_PER_HANDLE`] per handle, at most
+//! [`MAX_TRIALS`]): a count of trials, not a time, so the result is deterministic.
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -39,9 +41,16 @@ use super::exact::Vertices;
 use super::overlay::{Piece, OUTSIDE};
 use super::{defects, flip_smallest_cell_around, PlaneSet, MANIFOLD_REPAIRS};
 
-/// Most flips tried in all, and most accepted (each changes the genus by one at least).
+/// The trial budget: [`TRIALS`], plus [`TRIALS_PER_HANDLE`] for each handle the labels
+/// miss (or have too many) when the repair starts, at most [`MAX_TRIALS`] in all. An
+/// accepted flip brings the genus closer by one at least, so the rounds are at most the
+/// handles to restore; a scan missing a hundred handles (the lobster) gets about a
+/// thousand trials, a part missing one gets 72. The budget counts trials, not time, so
+/// the result is deterministic; each trial is one update of the boundary and one pass
+/// over the labels and the faces, so the cap keeps the repair linear in the model's size.
 const TRIALS: usize = 64;
-const ROUNDS: usize = 32;
+const TRIALS_PER_HANDLE: usize = 8;
+const MAX_TRIALS: usize = 4096;
 /// Single cells are tried only when at most this many more of their voxel centres vote
 /// for their label than against it, or when the vote is close (the majority holds at most
 /// three quarters of the centres); a group whose label differs from its plain one is tried
@@ -49,17 +58,26 @@ const ROUNDS: usize = 32;
 const SINGLE_MARGIN: u64 = 2;
 
 /// Connected groups of the cells `member` (joined across pieces when of one label).
-fn groups(member: &[bool], inside: &[bool], pieces: &[Piece]) -> Vec<Vec<usize>> {
+fn groups(
+    member: &[bool],
+    inside: &[bool],
+    pieces_of: &[Vec<u32>],
+    pieces: &[Piece],
+) -> Vec<Vec<usize>> {
     let mut parent: Vec<usize> = (0..member.len()).collect();
-    for p in pieces {
-        let [a, b] = p.cells;
-        if a == OUTSIDE || b == OUTSIDE {
-            continue;
-        }
-        let (a, b) = (a as usize, b as usize);
-        if member[a] && member[b] && inside[a] == inside[b] {
-            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
-            parent[ra] = rb;
+    // Only the pieces of member cells can join two of them (a scan has millions of pieces
+    // and a few thousand member cells).
+    for c in (0..member.len()).filter(|&c| member[c]) {
+        for &pi in &pieces_of[c] {
+            let [a, b] = pieces[pi as usize].cells;
+            if a == OUTSIDE || b == OUTSIDE {
+                continue;
+            }
+            let (a, b) = (a as usize, b as usize);
+            if member[a] && member[b] && inside[a] == inside[b] {
+                let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+                parent[ra] = rb;
+            }
         }
     }
     let mut out: HashMap<usize, Vec<usize>> = HashMap::new();
@@ -326,7 +344,7 @@ fn candidates(
 ) -> CoreResult<Vec<Candidate>> {
     let differ: Vec<bool> = (0..cells.len()).map(|c| plain[c] != inside[c]).collect();
     let mut out: Vec<Candidate> = Vec::new();
-    for k in groups(&differ, inside, pieces) {
+    for k in groups(&differ, inside, pieces_of, pieces) {
         if may_change_topology(&k, own, inside, mask, pieces_of, pieces) {
             let (margin, _) = margin_of(&k, inside[k[0]], counts);
             out.push((0, margin, 0.0, k));
@@ -354,8 +372,31 @@ fn candidates(
     Ok(out)
 }
 
+/// Whether a cell of `k`, or a cell across one of their pieces, changed in round `since`
+/// or later (`changed[c]`: the last round that flipped cell `c`).
+fn changed_near(
+    k: &[usize],
+    since: u32,
+    changed: &[u32],
+    pieces_of: &[Vec<u32>],
+    pieces: &[Piece],
+) -> bool {
+    k.iter().any(|&c| {
+        changed[c] >= since
+            || pieces_of[c].iter().any(|&pi| {
+                pieces[pi as usize]
+                    .cells
+                    .iter()
+                    .any(|&o| o != OUTSIDE && changed[o as usize] >= since)
+            })
+    })
+}
+
 /// Flip groups of cells (see the module documentation) while the total genus of the
-/// shells of `faces` differs from `genus` and a flip brings it closer.
+/// shells of `faces` differs from `genus`, a flip brings it closer and the trial budget
+/// ([`TRIALS`], [`TRIALS_PER_HANDLE`], [`MAX_TRIALS`]) lasts. A candidate a trial rejected
+/// is not tried again until a flip changes a cell of it or next to it (or the repair
+/// turns from cutting handles to joining them): its trial would give what it gave.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn repair_topology(
     set: &PlaneSet,
@@ -375,6 +416,11 @@ pub(super) fn repair_topology(
     if found == genus {
         return Ok(());
     }
+    let budget = usize::try_from((found - genus).unsigned_abs())
+        .map_or(MAX_TRIALS, |d| {
+            TRIALS.saturating_add(TRIALS_PER_HANDLE.saturating_mul(d))
+        })
+        .min(MAX_TRIALS);
     let planes = &set.planes;
     let plain = plain_labels(cells, counts, pieces, planes, vt, grid);
     // Each trial changes a few cells: the boundary is updated where they change instead
@@ -387,17 +433,26 @@ pub(super) fn repair_topology(
         margins: BTreeMap::new(),
     };
     let mut volumes = HashMap::new();
+    // The rejected candidates with the round of their trial, and the last round that
+    // flipped each cell (rounds count from 1).
+    let mut rejected: HashMap<Vec<usize>, u32> = HashMap::new();
+    let mut changed = vec![0u32; cells.len()];
+    let mut direction = None;
     let mut trials = 0;
-    for _ in 0..ROUNDS {
-        if found == genus {
+    for round in 1u32.. {
+        if found == genus || trials == budget {
             break;
         }
         // Too many handles: cut a region of one label (contact with its own label in
         // parts); too few: join the other label's region (contact with it in parts).
         let own = found > genus;
+        if direction != Some(own) {
+            rejected.clear();
+            direction = Some(own);
+        }
         let pieces_of = surface.pieces_of();
         singles.update(own, inside, counts, &mut mask, pieces_of, pieces);
-        let candidates = candidates(
+        let mut candidates = candidates(
             own,
             &plain,
             inside,
@@ -411,11 +466,16 @@ pub(super) fn repair_topology(
             &mut mask,
             &mut volumes,
         )?;
+        candidates.retain(|(_, _, _, k)| {
+            rejected
+                .get(k)
+                .is_none_or(|&r| changed_near(k, r, &changed, pieces_of, pieces))
+        });
         let before = defects(faces);
         let mut accepted = false;
         for (_, _, _, k) in candidates {
-            if trials == TRIALS {
-                return Ok(());
+            if trials == budget {
+                break;
             }
             trials += 1;
             let mut trial = inside.clone();
@@ -424,6 +484,7 @@ pub(super) fn repair_topology(
             }
             let Some((got, genera)) = faces_of(set, cells, counts, vt, &mut surface, &mut trial)?
             else {
+                rejected.insert(k, round);
                 continue;
             };
             let sum: i64 = genera.iter().sum();
@@ -434,11 +495,15 @@ pub(super) fn repair_topology(
                 && boundary::pinched_vertices(&got).len() <= before
             {
                 (shells, found) = (genera.len(), sum);
+                for c in (0..trial.len()).filter(|&c| trial[c] != inside[c]) {
+                    changed[c] = round;
+                }
                 *inside = trial;
                 *faces = got;
                 accepted = true;
                 break;
             }
+            rejected.insert(k, round);
         }
         if !accepted {
             break;

@@ -907,6 +907,39 @@ fn a_lid_over_a_groove_is_flipped_to_keep_the_genus() {
     assert_eq!(same, plain);
 }
 
+/// Forty lidded grooves side by side (each block 2 voxels from the next, its planes cutting
+/// only around it): forty tunnels the voxels do not have, in forty shells, so forty flips
+/// each restoring one handle. The old caps (32 accepted flips, 64 trials) left at least 8;
+/// the budget grows with the handles to restore.
+#[test]
+fn a_repair_of_many_handles_is_not_cut_short() {
+    const N: i64 = 40;
+    const STRIDE: i64 = 14; // doubled units: a block is 10 wide, the gap 4
+                            // Block j is the lidded groove's block moved by STRIDE j along x.
+    let grid = voxelise([(7 * N + 2) as usize, 9, 8], |x, y, z| {
+        let j = (x - 4).div_euclid(STRIDE);
+        let x = x - STRIDE * j;
+        let inside = (4..14).contains(&x) && (4..14).contains(&y) && (4..12).contains(&z);
+        let groove = (8..10).contains(&x) && z > 6;
+        (0..N).contains(&j) && inside && !groove
+    });
+    let (_, one_rows, one_regions) = lidded_groove();
+    let (mut rows, mut regions) = (Vec::new(), Vec::new());
+    for j in 0..N {
+        let dx = STRIDE * j;
+        for (r, g) in one_rows.iter().zip(&one_regions) {
+            rows.push([r[0], r[1], r[2], r[3] - r[0] * dx]);
+            regions.push([g[0] + dx, g[1], g[2], g[3] + dx, g[4], g[5]]);
+        }
+    }
+    assert_eq!(voxel_genus(&grid), 0);
+    let plain = build_facets_local(&grid, &rows, &regions).unwrap();
+    assert_eq!(model_genus(&plain), N, "every lid makes a tunnel");
+    let b = build(&grid, &rows, Some(&regions), MAX_CELLS, Some(0)).unwrap();
+    assert_eq!(model_genus(&b.facets), 0);
+    check(&b, &rows);
+}
+
 /// A block with a slot through it (genus 1) whose planes are the block's box, one wall of
 /// the slot, its two ends and a plane across the block beyond the slot: the cell holding the
 /// slot has more set than unset centres and fills it. Keeping the voxels' genus, that cell
