@@ -198,17 +198,19 @@ const MANIFOLD_REPAIRS: usize = 8;
 /// the outside cell around the edge with the fewest voxel centres (then the smallest
 /// volume), joining the two inside cells, as the surfel adjacency joins two set voxels
 /// that share an edge (the set is 18-connected).
+#[allow(clippy::too_many_arguments)]
 fn flip_smallest_cell_around(
     a: u32,
     b: u32,
     cells: &[arrangement::Cell],
+    index: &CellIndex,
     counts: &[(u64, u64)],
     planes: &[[i64; 4]],
     vt: &Vertices,
     inside: &mut [bool],
 ) -> CoreResult<()> {
     let mut best: Option<(u64, f64, usize)> = None;
-    for ci in cells_at(cells, &[a, b], planes, vt)? {
+    for ci in cells_at(cells, index, &[a, b], planes, vt)? {
         let cell = &cells[ci];
         if inside[ci] {
             continue;
@@ -225,18 +227,102 @@ fn flip_smallest_cell_around(
     Ok(())
 }
 
-/// The cells whose closure holds every one of the vertices `points` (exactly).
+/// Side of the blocks of [`CellIndex`] (doubled grid units), the most blocks a cell is
+/// listed in (a wider cell, far from the surface, is looked at for every point), and the
+/// tolerance of the bounding-box test of [`cells_at`].
+const CELL_BLOCK: f64 = 16.0;
+const CELL_BLOCKS: i64 = 512;
+const BOX_TOLERANCE: f64 = 1e-6;
+
+/// The cells by the blocks their bounding boxes (widened by [`BOX_TOLERANCE`]) meet, so
+/// that [`cells_at`] looks at the cells near a point instead of all of them (a scan's
+/// million cells took a tenth of a second a point, for every pinch and non-manifold edge
+/// of every trial).
+struct CellIndex {
+    dims: [i64; 3],
+    blocks: Vec<Vec<u32>>,
+    wide: Vec<u32>,
+}
+
+impl CellIndex {
+    fn new(cells: &[arrangement::Cell]) -> CellIndex {
+        let extent = cells.iter().fold([0.0f64; 3], |e, c| {
+            [e[0].max(c.hi[0]), e[1].max(c.hi[1]), e[2].max(c.hi[2])]
+        });
+        let dims = extent.map(|e| (e / CELL_BLOCK).floor() as i64 + 1);
+        let mut index = CellIndex {
+            dims,
+            blocks: vec![Vec::new(); (dims[0] * dims[1] * dims[2]) as usize],
+            wide: Vec::new(),
+        };
+        for (ci, cell) in cells.iter().enumerate() {
+            let r: [(i64, i64); 3] = std::array::from_fn(|a| {
+                (
+                    index.block(cell.lo[a] - BOX_TOLERANCE, a),
+                    index.block(cell.hi[a] + BOX_TOLERANCE, a),
+                )
+            });
+            let blocks: i64 = r.iter().map(|&(lo, hi)| hi - lo + 1).product();
+            if blocks > CELL_BLOCKS {
+                index.wide.push(ci as u32);
+                continue;
+            }
+            for z in r[2].0..=r[2].1 {
+                for y in r[1].0..=r[1].1 {
+                    for x in r[0].0..=r[0].1 {
+                        let n = index.slot([x, y, z]);
+                        index.blocks[n].push(ci as u32);
+                    }
+                }
+            }
+        }
+        index
+    }
+
+    /// The block of coordinate `x` along `axis` (clamped to the box).
+    fn block(&self, x: f64, axis: usize) -> i64 {
+        ((x / CELL_BLOCK).floor() as i64).clamp(0, self.dims[axis] - 1)
+    }
+
+    fn slot(&self, b: [i64; 3]) -> usize {
+        (b[0] + self.dims[0] * (b[1] + self.dims[1] * b[2])) as usize
+    }
+
+    /// The cells whose widened bounding box may hold point `x`, in index order: every cell
+    /// whose box holds it is listed in its block (the block of a coordinate is monotone in
+    /// it, so it lies between the blocks of the box's ends) or is wide.
+    fn near(&self, x: &[f64; 3]) -> Vec<usize> {
+        let b = self.slot(std::array::from_fn(|a| self.block(x[a], a)));
+        let mut out: Vec<usize> = self.blocks[b]
+            .iter()
+            .chain(&self.wide)
+            .map(|&c| c as usize)
+            .collect();
+        out.sort_unstable();
+        out
+    }
+}
+
+/// The cells whose closure holds every one of the vertices `points` (exactly), in index
+/// order.
 fn cells_at(
     cells: &[arrangement::Cell],
+    index: &CellIndex,
     points: &[u32],
     planes: &[[i64; 4]],
     vt: &Vertices,
 ) -> CoreResult<Vec<usize>> {
     let mut out = Vec::new();
-    'cells: for (ci, cell) in cells.iter().enumerate() {
+    let Some(&first) = points.first() else {
+        return Ok((0..cells.len()).collect());
+    };
+    'cells: for ci in index.near(&vt.approx[first as usize]) {
+        let cell = &cells[ci];
         for &v in points {
             let x = vt.approx[v as usize];
-            if (0..3).any(|a| x[a] < cell.lo[a] - 1e-6 || x[a] > cell.hi[a] + 1e-6) {
+            if (0..3)
+                .any(|a| x[a] < cell.lo[a] - BOX_TOLERANCE || x[a] > cell.hi[a] + BOX_TOLERANCE)
+            {
                 continue 'cells;
             }
         }
@@ -251,8 +337,8 @@ fn cells_at(
 }
 
 /// Rounds of pinch repair, the most voxel centres a cell may hold to be flipped, and the
-/// most flips tried in all (each is a whole extraction; a pinch left over is split into
-/// simple loops by the Python side, so this only tidies the common cases).
+/// most flips tried in all (a pinch left over is split into simple loops by the Python
+/// side, so this only tidies the common cases).
 const PINCH_REPAIRS: usize = 8;
 const PINCH_CELL_CENTRES: u64 = 4;
 const PINCH_TRIALS: usize = 8;
@@ -266,13 +352,32 @@ fn defects(faces: &[boundary::Face]) -> usize {
 /// there, or two parts of it meeting), try flipping each small cell at that vertex
 /// (fewest voxel centres first, then smallest volume; at most [`PINCH_CELL_CENTRES`]
 /// centres) and keep the first flip that lowers the number of defects without reaching
-/// the grid box. Pinches no small flip removes are left to the caller.
+/// the grid box. Pinches no small flip removes are left to the caller. Each trial updates
+/// `surface` where its cell changes (a whole extraction took a second on a scan); on
+/// return `surface` holds the labels `inside` and `faces` its faces.
+#[allow(clippy::too_many_arguments)]
 fn repair_pinches(
     set: &PlaneSet,
     cells: &[arrangement::Cell],
-    pieces: &[overlay::Piece],
+    index: &CellIndex,
     counts: &[(u64, u64)],
     vt: &Vertices,
+    surface: &mut boundary::Boundary,
+    inside: &mut [bool],
+    faces: &mut Vec<boundary::Face>,
+) -> CoreResult<()> {
+    try_pinch_flips(set, cells, index, counts, vt, surface, inside, faces)?;
+    surface.update(inside)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn try_pinch_flips(
+    set: &PlaneSet,
+    cells: &[arrangement::Cell],
+    index: &CellIndex,
+    counts: &[(u64, u64)],
+    vt: &Vertices,
+    surface: &mut boundary::Boundary,
     inside: &mut [bool],
     faces: &mut Vec<boundary::Face>,
 ) -> CoreResult<()> {
@@ -287,7 +392,7 @@ fn repair_pinches(
         let mut repaired = false;
         'vertices: for v in pinched {
             let mut candidates = Vec::new();
-            for ci in cells_at(cells, &[v], planes, vt)? {
+            for ci in cells_at(cells, index, &[v], planes, vt)? {
                 let centres = counts[ci].0 + counts[ci].1;
                 if centres <= PINCH_CELL_CENTRES {
                     let volume = arrangement::cell_volume(&cells[ci], planes, vt)?;
@@ -301,7 +406,8 @@ fn repair_pinches(
                 }
                 trials += 1;
                 inside[ci] = !inside[ci];
-                let trial = boundary::extract(pieces, inside, planes, vt)?;
+                surface.update(inside)?;
+                let trial = surface.faces();
                 let enclosed = trial
                     .iter()
                     .all(|f| set.input_row(f.plane, f.orient).is_some());
@@ -407,27 +513,43 @@ fn build(
     let counts = arrangement::count_centres(&cells, planes, grid)?;
     let pieces = overlay::pieces(&cells, planes, &mut vt)?;
     let mut inside = arrangement::labels(&cells, &counts, &pieces, planes, &vt, grid);
-    let mut faces = boundary::extract(&pieces, &inside, planes, &vt)?;
+    // The repairs below change a few cells at a time: the boundary is updated where they
+    // change instead of extracted anew (seconds on a scan, for each round and trial).
+    let mut surface = boundary::Boundary::new(&pieces, cells.len(), &inside, planes, &vt)?;
+    let index = CellIndex::new(&cells);
+    let mut faces = surface.faces();
     for _ in 0..MANIFOLD_REPAIRS {
         let edges = boundary::non_manifold_edges(&faces);
         if edges.is_empty() {
             break;
         }
         for (a, b) in edges {
-            flip_smallest_cell_around(a, b, &cells, &counts, planes, &vt, &mut inside)?;
+            flip_smallest_cell_around(a, b, &cells, &index, &counts, planes, &vt, &mut inside)?;
         }
-        faces = boundary::extract(&pieces, &inside, planes, &vt)?;
+        surface.update(&inside)?;
+        faces = surface.faces();
     }
-    repair_pinches(&set, &cells, &pieces, &counts, &vt, &mut inside, &mut faces)?;
+    repair_pinches(
+        &set,
+        &cells,
+        &index,
+        &counts,
+        &vt,
+        &mut surface,
+        &mut inside,
+        &mut faces,
+    )?;
     if let Some(genus) = genus {
         repair::repair_topology(
             &set,
             &cells,
+            &index,
             &pieces,
             &counts,
             &vt,
             grid,
             genus,
+            &mut surface,
             &mut inside,
             &mut faces,
         )?;

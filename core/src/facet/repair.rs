@@ -39,7 +39,7 @@ use super::arrangement::{self, Cell};
 use super::boundary::{self, Boundary, Face};
 use super::exact::Vertices;
 use super::overlay::{Piece, OUTSIDE};
-use super::{defects, flip_smallest_cell_around, PlaneSet, MANIFOLD_REPAIRS};
+use super::{defects, flip_smallest_cell_around, CellIndex, PlaneSet, MANIFOLD_REPAIRS};
 
 /// The trial budget: [`TRIALS`], plus [`TRIALS_PER_HANDLE`] for each handle the labels
 /// miss (or have too many) when the repair starts, at most [`MAX_TRIALS`] in all. An
@@ -178,6 +178,7 @@ fn plain_labels(
 fn faces_of(
     set: &PlaneSet,
     cells: &[Cell],
+    index: &CellIndex,
     counts: &[(u64, u64)],
     vt: &Vertices,
     surface: &mut Boundary,
@@ -202,7 +203,7 @@ fn faces_of(
         }
         repairs += 1;
         for (a, b) in edges {
-            flip_smallest_cell_around(a, b, cells, counts, planes, vt, inside)?;
+            flip_smallest_cell_around(a, b, cells, index, counts, planes, vt, inside)?;
         }
         surface.update(inside)?;
         faces = surface.faces();
@@ -397,15 +398,19 @@ fn changed_near(
 /// ([`TRIALS`], [`TRIALS_PER_HANDLE`], [`MAX_TRIALS`]) lasts. A candidate a trial rejected
 /// is not tried again until a flip changes a cell of it or next to it (or the repair
 /// turns from cutting handles to joining them): its trial would give what it gave.
+/// `surface` holds the labels `inside` on entry (its faces are `faces`); each trial
+/// updates it.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn repair_topology(
     set: &PlaneSet,
     cells: &[Cell],
+    index: &CellIndex,
     pieces: &[Piece],
     counts: &[(u64, u64)],
     vt: &Vertices,
     grid: &VoxelGrid,
     genus: i64,
+    surface: &mut Boundary,
     inside: &mut Vec<bool>,
     faces: &mut Vec<Face>,
 ) -> CoreResult<()> {
@@ -423,9 +428,6 @@ pub(super) fn repair_topology(
         .min(MAX_TRIALS);
     let planes = &set.planes;
     let plain = plain_labels(cells, counts, pieces, planes, vt, grid);
-    // Each trial changes a few cells: the boundary is updated where they change instead
-    // of extracted anew (the lobster scan's extraction takes seconds).
-    let mut surface = Boundary::new(pieces, cells.len(), inside, planes, vt)?;
     let mut mask = vec![false; cells.len()];
     let mut singles = Singles {
         own: None,
@@ -439,6 +441,9 @@ pub(super) fn repair_topology(
     let mut changed = vec![0u32; cells.len()];
     let mut direction = None;
     let mut trials = 0;
+    // The model's defects; with shell genera, no directed edge is used twice, so they are
+    // its pinches alone, as after each accepted flip.
+    let mut before = defects(faces);
     for round in 1u32.. {
         if found == genus || trials == budget {
             break;
@@ -471,7 +476,6 @@ pub(super) fn repair_topology(
                 .get(k)
                 .is_none_or(|&r| changed_near(k, r, &changed, pieces_of, pieces))
         });
-        let before = defects(faces);
         let mut accepted = false;
         for (_, _, _, k) in candidates {
             if trials == budget {
@@ -482,7 +486,7 @@ pub(super) fn repair_topology(
             for &c in &k {
                 trial[c] = !trial[c];
             }
-            let Some((got, genera)) = faces_of(set, cells, counts, vt, &mut surface, &mut trial)?
+            let Some((got, genera)) = faces_of(set, cells, index, counts, vt, surface, &mut trial)?
             else {
                 rejected.insert(k, round);
                 continue;
@@ -490,11 +494,13 @@ pub(super) fn repair_topology(
             let sum: i64 = genera.iter().sum();
             // With shell genera, no directed edge is used twice: no non-manifold edge,
             // so the defects are the pinches alone.
-            if genera.len() <= shells
-                && (sum - genus).abs() < (found - genus).abs()
-                && boundary::pinched_vertices(&got).len() <= before
-            {
-                (shells, found) = (genera.len(), sum);
+            if genera.len() > shells || (sum - genus).abs() >= (found - genus).abs() {
+                rejected.insert(k, round);
+                continue;
+            }
+            let pinches = boundary::pinched_vertices(&got).len();
+            if pinches <= before {
+                (shells, found, before) = (genera.len(), sum, pinches);
                 for c in (0..trial.len()).filter(|&c| trial[c] != inside[c]) {
                     changed[c] = round;
                 }

@@ -1035,3 +1035,68 @@ fn updated_boundary_is_the_extracted_one() {
     println!("{compared} compared, {failed} failed");
     assert!(compared > 300, "{compared} compared, {failed} failed");
 }
+
+/// The cells at a vertex or an edge found through the cell index are those a scan of every
+/// cell finds, in the same order, on local complexes with an oblique plane (small cells
+/// near the boxes, wide ones far from them).
+#[test]
+fn indexed_cells_at_are_all_the_cells_at() {
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    // Wide enough for cells listed in no block (more than CELL_BLOCKS blocks).
+    let shape = [120, 120, 120];
+    let mut checked = 0;
+    for _ in 0..6 {
+        let mut rows = Vec::new();
+        let mut regions = Vec::new();
+        for _ in 0..rng.below(2, 5) {
+            let lo = [rng.below(1, 20), rng.below(1, 16), rng.below(1, 12)];
+            let hi = [
+                rng.below(lo[0] + 1, 29),
+                rng.below(lo[1] + 1, 25),
+                rng.below(lo[2] + 1, 21),
+            ];
+            let planes = box_planes(lo, hi);
+            let region = [
+                2 * lo[0] - 4,
+                2 * lo[1] - 4,
+                2 * lo[2] - 4,
+                2 * hi[0] + 4,
+                2 * hi[1] + 4,
+                2 * hi[2] + 4,
+            ];
+            regions.extend(std::iter::repeat_n(region, planes.len()));
+            rows.extend(planes);
+        }
+        rows.push([1, 2, 3, -rng.below(40, 160)]);
+        regions.push([0, 0, 0, 240, 240, 240]);
+        let set = PlaneSet::new(shape, &rows).unwrap();
+        let planes = &set.planes;
+        let (cut, order) = regions_and_order(&set, Some(&regions)).unwrap();
+        let mut vt = Vertices::default();
+        let cells = build_cells(planes, &cut, &order, MAX_CELLS, &mut vt).unwrap();
+        let pieces = overlay::pieces(&cells, planes, &mut vt).unwrap();
+        let index = CellIndex::new(&cells);
+        let all = |points: &[u32]| -> Vec<usize> {
+            (0..cells.len())
+                .filter(|&c| {
+                    points
+                        .iter()
+                        .all(|&v| cells[c].contains(&vt.coords[v as usize], planes).unwrap())
+                })
+                .collect()
+        };
+        for _ in 0..60 {
+            let p = &pieces[rng.below(0, pieces.len() as i64) as usize];
+            let n = rng.below(0, p.lp.len() as i64) as usize;
+            let (a, b) = (p.lp[n].0, p.lp[(n + 1) % p.lp.len()].0);
+            for points in [vec![a], vec![a, b]] {
+                let found = cells_at(&cells, &index, &points, planes, &vt).unwrap();
+                assert!(!found.is_empty());
+                assert_eq!(found, all(&points));
+                checked += 1;
+            }
+        }
+        assert!(!index.wide.is_empty());
+    }
+    assert_eq!(checked, 720);
+}
