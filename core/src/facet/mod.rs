@@ -366,27 +366,12 @@ fn repair_pinches(
     inside: &mut [bool],
     faces: &mut Vec<boundary::Face>,
 ) -> CoreResult<()> {
-    try_pinch_flips(set, cells, index, counts, vt, surface, inside, faces)?;
-    surface.update(inside)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn try_pinch_flips(
-    set: &PlaneSet,
-    cells: &[arrangement::Cell],
-    index: &CellIndex,
-    counts: &[(u64, u64)],
-    vt: &Vertices,
-    surface: &mut boundary::Boundary,
-    inside: &mut [bool],
-    faces: &mut Vec<boundary::Face>,
-) -> CoreResult<()> {
     let planes = &set.planes;
     let mut trials = 0;
-    for _ in 0..PINCH_REPAIRS {
+    'rounds: for _ in 0..PINCH_REPAIRS {
         let pinched = boundary::pinched_vertices(faces);
         if pinched.is_empty() {
-            return Ok(());
+            break;
         }
         let before = defects(faces);
         let mut repaired = false;
@@ -402,7 +387,7 @@ fn try_pinch_flips(
             candidates.sort_by(|a, b| (a.0, a.1).partial_cmp(&(b.0, b.1)).unwrap_or(a.2.cmp(&b.2)));
             for (_, _, ci) in candidates {
                 if trials == PINCH_TRIALS {
-                    return Ok(());
+                    break 'rounds;
                 }
                 trials += 1;
                 inside[ci] = !inside[ci];
@@ -420,10 +405,11 @@ fn try_pinch_flips(
             }
         }
         if !repaired {
-            return Ok(());
+            break;
         }
     }
-    Ok(())
+    // The last trial may have been undone: the surface back to the labels kept.
+    surface.update(inside)
 }
 
 /// The region of each distinct plane (the bounding box of its rows' regions, widened by

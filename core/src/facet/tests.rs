@@ -962,6 +962,34 @@ fn a_filled_slot_is_opened_to_keep_the_genus() {
     check(&b, &rows);
 }
 
+/// Between 2 and `count - 1` random boxes for a local complex, corners `lo` in
+/// `1..lo_max` and `hi` in `lo + 1..hi_max` per axis: their planes, and each plane's region
+/// (its box widened by 2 voxels, in doubled coordinates).
+fn random_boxes(
+    rng: &mut Rng,
+    count: i64,
+    lo_max: [i64; 3],
+    hi_max: [i64; 3],
+) -> (Vec<[i64; 4]>, Vec<[i64; 6]>) {
+    let (mut rows, mut regions) = (Vec::new(), Vec::new());
+    for _ in 0..rng.below(2, count) {
+        let lo = lo_max.map(|m| rng.below(1, m));
+        let hi = [0, 1, 2].map(|a| rng.below(lo[a] + 1, hi_max[a]));
+        let planes = box_planes(lo, hi);
+        let region = [
+            2 * lo[0] - 4,
+            2 * lo[1] - 4,
+            2 * lo[2] - 4,
+            2 * hi[0] + 4,
+            2 * hi[1] + 4,
+            2 * hi[2] + 4,
+        ];
+        regions.extend(std::iter::repeat_n(region, planes.len()));
+        rows.extend(planes);
+    }
+    (rows, regions)
+}
+
 /// The boundary kept up to date under label changes (the topology repair's trials) is the
 /// boundary extracted anew, face for face, on local complexes (whose pieces meet in
 /// T-junctions) with an oblique plane, under random flips of a few cells at a time.
@@ -971,27 +999,7 @@ fn updated_boundary_is_the_extracted_one() {
     let shape = [12, 11, 10];
     let (mut compared, mut failed) = (0, 0);
     for _ in 0..12 {
-        let mut rows = Vec::new();
-        let mut regions = Vec::new();
-        for _ in 0..rng.below(2, 4) {
-            let lo = [rng.below(1, 8), rng.below(1, 7), rng.below(1, 6)];
-            let hi = [
-                rng.below(lo[0] + 1, 11),
-                rng.below(lo[1] + 1, 10),
-                rng.below(lo[2] + 1, 9),
-            ];
-            let planes = box_planes(lo, hi);
-            let region = [
-                2 * lo[0] - 4,
-                2 * lo[1] - 4,
-                2 * lo[2] - 4,
-                2 * hi[0] + 4,
-                2 * hi[1] + 4,
-                2 * hi[2] + 4,
-            ];
-            regions.extend(std::iter::repeat_n(region, planes.len()));
-            rows.extend(planes);
-        }
+        let (mut rows, mut regions) = random_boxes(&mut rng, 4, [8, 7, 6], [11, 10, 9]);
         rows.push([1, 1, 2, -rng.below(10, 40)]);
         regions.push([0, 0, 0, 24, 22, 20]);
         let grid = voxelise_planes(shape, &rows[..rows.len() - 1]);
@@ -1046,27 +1054,7 @@ fn indexed_cells_at_are_all_the_cells_at() {
     let shape = [120, 120, 120];
     let mut checked = 0;
     for _ in 0..6 {
-        let mut rows = Vec::new();
-        let mut regions = Vec::new();
-        for _ in 0..rng.below(2, 5) {
-            let lo = [rng.below(1, 20), rng.below(1, 16), rng.below(1, 12)];
-            let hi = [
-                rng.below(lo[0] + 1, 29),
-                rng.below(lo[1] + 1, 25),
-                rng.below(lo[2] + 1, 21),
-            ];
-            let planes = box_planes(lo, hi);
-            let region = [
-                2 * lo[0] - 4,
-                2 * lo[1] - 4,
-                2 * lo[2] - 4,
-                2 * hi[0] + 4,
-                2 * hi[1] + 4,
-                2 * hi[2] + 4,
-            ];
-            regions.extend(std::iter::repeat_n(region, planes.len()));
-            rows.extend(planes);
-        }
+        let (mut rows, mut regions) = random_boxes(&mut rng, 5, [20, 16, 12], [29, 25, 21]);
         rows.push([1, 2, 3, -rng.below(40, 160)]);
         regions.push([0, 0, 0, 240, 240, 240]);
         let set = PlaneSet::new(shape, &rows).unwrap();

@@ -1668,89 +1668,64 @@ fn nearest_inside(pre: &Preimage, point: [f64; 2]) -> [f64; 2] {
 }
 
 fn lattice_points(pre: &Preimage, q: i64, swap: bool) -> CoreResult<Vec<(i64, i64)>> {
-    if let Some(out) = lattice_points_i64(pre, q, swap) {
-        return Ok(out);
-    }
-    lattice_points_i128(pre, q, swap)
+    lattice_points_i64(pre, q, swap)
+        .or_else(|| lattice_points_i128(pre, q, swap))
+        .ok_or(CoreError::Overflow(OV))
 }
 
-/// [`lattice_points`] in checked `i64` (`None` on an overflow): the same steps, without
-/// the `i128` divisions, which cost most of the simplest-normal search on small segments.
-fn lattice_points_i64(pre: &Preimage, q: i64, swap: bool) -> Option<Vec<(i64, i64)>> {
-    let (mut lo, mut hi) = (i64::MAX, i64::MIN);
-    for v in &pre.verts {
-        let c = i64::try_from(if swap { v.b } else { v.a }).ok()?;
-        let d = i64::try_from(v.d).ok()?;
-        let x = c.checked_mul(q)?;
-        lo = lo.min(-(x.checked_neg()?).div_euclid(d));
-        hi = hi.max(x.div_euclid(d));
-    }
-    let mut out = Vec::new();
-    for m in lo..=hi {
-        let (mut nlo, mut nhi) = (-q, q);
-        for l in &pre.lines {
-            let (co, ci) = if swap { (l.v, l.u) } else { (l.u, l.v) };
-            let mut r = l.w.checked_mul(q)?.checked_sub(co.checked_mul(m)?)?;
-            if l.strict {
-                r = r.checked_sub(1)?;
+/// [`lattice_points`] in one integer type with checked operations (`None` on an
+/// overflow): `i64` first, without the `i128` divisions, which cost most of the
+/// simplest-normal search on small segments; `i128` when that overflows.
+macro_rules! lattice_points_in {
+    ($name:ident, $int:ty) => {
+        fn $name(pre: &Preimage, q: i64, swap: bool) -> Option<Vec<(i64, i64)>> {
+            let q = <$int>::from(q);
+            let (mut lo, mut hi) = (<$int>::MAX, <$int>::MIN);
+            for v in &pre.verts {
+                let c = <$int>::try_from(if swap { v.b } else { v.a }).ok()?;
+                let d = <$int>::try_from(v.d).ok()?;
+                let x = c.checked_mul(q)?;
+                lo = lo.min(-(x.checked_neg()?).div_euclid(d));
+                hi = hi.max(x.div_euclid(d));
             }
-            match ci.cmp(&0) {
-                std::cmp::Ordering::Greater => nhi = nhi.min(r.div_euclid(ci)),
-                std::cmp::Ordering::Less => nlo = nlo.max(-(r.div_euclid(ci.checked_neg()?))),
-                std::cmp::Ordering::Equal => {
-                    if r < 0 {
-                        nhi = nlo - 1;
+            let mut out = Vec::new();
+            for m in lo..=hi {
+                let (mut nlo, mut nhi) = (-q, q);
+                for l in &pre.lines {
+                    let (co, ci) = if swap { (l.v, l.u) } else { (l.u, l.v) };
+                    let (co, ci) = (<$int>::from(co), <$int>::from(ci));
+                    let mut r = <$int>::from(l.w)
+                        .checked_mul(q)?
+                        .checked_sub(co.checked_mul(m)?)?;
+                    if l.strict {
+                        r = r.checked_sub(1)?;
+                    }
+                    match ci.cmp(&0) {
+                        std::cmp::Ordering::Greater => nhi = nhi.min(r.div_euclid(ci)),
+                        std::cmp::Ordering::Less => {
+                            nlo = nlo.max(-(r.div_euclid(ci.checked_neg()?)))
+                        }
+                        std::cmp::Ordering::Equal => {
+                            if r < 0 {
+                                nhi = nlo - 1;
+                            }
+                        }
+                    }
+                    if nlo > nhi {
+                        break;
                     }
                 }
-            }
-            if nlo > nhi {
-                break;
-            }
-        }
-        for n in nlo..=nhi {
-            out.push(if swap { (n, m) } else { (m, n) });
-        }
-    }
-    Some(out)
-}
-
-fn lattice_points_i128(pre: &Preimage, q: i64, swap: bool) -> CoreResult<Vec<(i64, i64)>> {
-    let q = q as i128;
-    let (mut lo, mut hi) = (i128::MAX, i128::MIN);
-    for v in &pre.verts {
-        let x = mul(if swap { v.b } else { v.a }, q)?;
-        lo = lo.min(-(-x).div_euclid(v.d));
-        hi = hi.max(x.div_euclid(v.d));
-    }
-    let mut out = Vec::new();
-    for m in lo..=hi {
-        let (mut nlo, mut nhi) = (-q, q);
-        for l in &pre.lines {
-            let (co, ci) = if swap { (l.v, l.u) } else { (l.u, l.v) };
-            let mut r = sub(mul(l.w as i128, q)?, mul(co as i128, m)?)?;
-            if l.strict {
-                r -= 1;
-            }
-            match ci.cmp(&0) {
-                std::cmp::Ordering::Greater => nhi = nhi.min(r.div_euclid(ci as i128)),
-                std::cmp::Ordering::Less => nlo = nlo.max(-r.div_euclid(-(ci as i128))),
-                std::cmp::Ordering::Equal => {
-                    if r < 0 {
-                        nhi = nlo - 1;
-                    }
+                for n in nlo..=nhi {
+                    let (m, n) = (i64::try_from(m).ok()?, i64::try_from(n).ok()?);
+                    out.push(if swap { (n, m) } else { (m, n) });
                 }
             }
-            if nlo > nhi {
-                break;
-            }
+            Some(out)
         }
-        for n in nlo..=nhi {
-            let (m, n) = (m as i64, n as i64);
-            out.push(if swap { (n, m) } else { (m, n) });
-        }
-    }
-    Ok(out)
+    };
 }
+lattice_points_in!(lattice_points_i64, i64);
+lattice_points_in!(lattice_points_i128, i128);
 
 #[cfg(test)]
 mod tests {
