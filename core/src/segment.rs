@@ -139,13 +139,16 @@ fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
+/// Agreement buckets per unit of `1 - cos`.
+const BUCKETS_PER_UNIT: u32 = 4096;
+
 /// Priority bucket of an agreement cosine (smaller is better).
 fn bucket(cos: f64) -> u32 {
-    ((1.0 - cos).clamp(0.0, 2.0) * 4096.0) as u32
+    ((1.0 - cos).clamp(0.0, 2.0) * BUCKETS_PER_UNIT as f64) as u32
 }
 
 /// Number of agreement buckets (`bucket(-1) + 1`).
-const AGREEMENT_KEYS: usize = 2 * 4096 + 1;
+const AGREEMENT_KEYS: usize = 2 * BUCKETS_PER_UNIT as usize + 1;
 
 /// Smoothed normals: starting from the surfel directions, `SMOOTH_ITERS` times replace
 /// each normal by the normalised sum of itself and its four neighbours.
@@ -590,12 +593,12 @@ impl State<'_> {
         let class = |key: u32| key / AGREEMENT_KEYS as u32;
         // Segments `t` was offered to: only by its (at most four) neighbours' segments.
         let mut offered: Vec<[u32; 4]> = vec![[NONE; 4]; n];
-        let mut heap: BucketQueue<Entry> = BucketQueue::new(2 * AGREEMENT_KEYS);
+        let mut queue: BucketQueue<Entry> = BucketQueue::new(2 * AGREEMENT_KEYS);
         let mut seq = 0u64;
         // Offer `t` to `g` unless it was already; returns the slot written.
         let offer = |t: u32,
                      g: u32,
-                     heap: &mut BucketQueue<Entry>,
+                     queue: &mut BucketQueue<Entry>,
                      offered: &mut Vec<[u32; 4]>,
                      seq: &mut u64|
          -> Option<usize> {
@@ -608,7 +611,7 @@ impl State<'_> {
                 .position(|&x| x == NONE)
                 .expect("four neighbours");
             slots[free] = g;
-            heap.push(key(t, g), (*seq, t, g));
+            queue.push(key(t, g), (*seq, t, g));
             *seq += 1;
             Some(free)
         };
@@ -619,12 +622,12 @@ impl State<'_> {
             }
             for &t in &nb[s as usize] {
                 if new_labels[t as usize] == NONE {
-                    offer(t, g, &mut heap, &mut offered, &mut seq);
+                    offer(t, g, &mut queue, &mut offered, &mut seq);
                 }
             }
         }
         // Best first, one surfel at a time. Sped up by speculation: a run of consecutive
-        // offers (in heap order, after the first all of class "exits") to one segment is
+        // offers (in queue order, after the first all of class "exits") to one segment is
         // taken as if each were accepted, then offered to its recogniser at once; the
         // union being a plane, every prefix is, so one by one each would have been
         // accepted, with exactly these pops and pushes. Otherwise the run is undone and
@@ -640,7 +643,7 @@ impl State<'_> {
         let is_dead = |dead: &[bool], q: u64| dead.get(q as usize).copied().unwrap_or(false);
         loop {
             if run == 1 {
-                let Some((_, (q, t, g))) = heap.pop() else {
+                let Some((_, (q, t, g))) = queue.pop() else {
                     break;
                 };
                 if new_labels[t as usize] != NONE || is_dead(&dead, q) {
@@ -651,7 +654,7 @@ impl State<'_> {
                     new_labels[t as usize] = g;
                     for &u in &nb[t as usize] {
                         if new_labels[u as usize] == NONE {
-                            offer(u, g, &mut heap, &mut offered, &mut seq);
+                            offer(u, g, &mut queue, &mut offered, &mut seq);
                         }
                     }
                     run = 2;
@@ -664,12 +667,12 @@ impl State<'_> {
             slots.clear();
             let mut seg = NONE;
             while taken.len() < run {
-                let Some((k, &e)) = heap.peek() else {
+                let Some((k, &e)) = queue.peek() else {
                     break;
                 };
                 let (q, t, g) = e;
                 if is_dead(&dead, q) {
-                    heap.pop();
+                    queue.pop();
                     continue;
                 }
                 if new_labels[t as usize] == NONE {
@@ -679,7 +682,7 @@ impl State<'_> {
                         break;
                     }
                 }
-                heap.pop();
+                queue.pop();
                 popped.push((k, e));
                 if new_labels[t as usize] != NONE {
                     continue;
@@ -688,7 +691,7 @@ impl State<'_> {
                 taken.push(t);
                 for &u in &nb[t as usize] {
                     if new_labels[u as usize] == NONE {
-                        if let Some(k) = offer(u, g, &mut heap, &mut offered, &mut seq) {
+                        if let Some(k) = offer(u, g, &mut queue, &mut offered, &mut seq) {
                             slots.push((u, k));
                         }
                     }
@@ -717,7 +720,7 @@ impl State<'_> {
             dead.resize(seq as usize, false);
             dead[seq0 as usize..].fill(true);
             for &(k, e) in popped.iter().rev().filter(|(_, e)| e.0 < seq0) {
-                heap.push_front(k, e);
+                queue.push_front(k, e);
             }
             run = 1;
         }

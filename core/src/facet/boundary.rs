@@ -247,8 +247,9 @@ fn signed_area(lp: &[u32], vt: &Vertices, m: &Vec3) -> f64 {
 /// The faces between inside and outside cells, merged into maximal polygons per plane:
 /// every facet piece with an inside cell on one side and an outside cell (or the box's
 /// outside) on the other, split where another piece's vertex lies on its edge, then merged.
-/// The facet stage keeps its boundary with [`Boundary`] (equal to this, tested).
-#[cfg_attr(not(test), allow(dead_code))]
+/// Only the tests call it: the reference for the incremental [`Boundary`] the facet stage
+/// keeps.
+#[cfg(test)]
 pub(super) fn extract(
     pieces: &[Piece],
     inside: &[bool],
@@ -341,7 +342,7 @@ fn sort_along(vs: &mut [u32], t: &Vec3, vt: &Vertices) -> CoreResult<()> {
 /// edge, so that every edge is then shared whole. The edges are grouped by their exact
 /// line; on a closed surface, the vertices inside an edge are the ends of the edges across
 /// it, on the same line.
-#[cfg_attr(not(test), allow(dead_code))]
+#[cfg(test)]
 fn insert_t_vertices(
     groups: &mut BTreeMap<(usize, i8), Vec<Loop>>,
     planes: &[[i64; 4]],

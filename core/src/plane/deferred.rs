@@ -185,6 +185,13 @@ fn slice_hull(pts: &[[i64; 3]]) -> Vec<[i64; 3]> {
     hull
 }
 
+/// The [`reduced`] points of a batch of points with their own directions (`None` where
+/// [`reduced`] or the directions give none).
+fn stand_ins(points: &[([i64; 3], u8)]) -> Option<Vec<([i64; 3], u8)>> {
+    let voxels: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
+    mask_of(points).and_then(|dirs| reduced(&voxels, dirs))
+}
+
 /// An integer normal that holds the points (exact and pending) of a [`DeferredRecognizer`]
 /// in the sense of the module documentation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -411,8 +418,7 @@ impl DeferredRecognizer {
             let theirs = match theirs {
                 Some(t) => Some(t),
                 None if points.len() >= REDUCE_MIN => {
-                    let voxels: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
-                    reduced_here = mask_of(points).and_then(|dirs| reduced(&voxels, dirs));
+                    reduced_here = stand_ins(points);
                     reduced_here.as_deref()
                 }
                 None => Some(points),
@@ -480,16 +486,12 @@ impl DeferredRecognizer {
     /// Offer `points` to the exact recogniser (their [`reduced`] points for a large
     /// batch: the same answer and preimages); flushed when accepted.
     fn commit(&mut self, points: &[([i64; 3], u8)]) -> CoreResult<bool> {
-        let stand_ins = if points.len() >= REDUCE_MIN {
-            let voxels: Vec<[i64; 3]> = points.iter().map(|p| p.0).collect();
-            mask_of(points).and_then(|dirs| reduced(&voxels, dirs))
+        let few = if points.len() >= REDUCE_MIN {
+            stand_ins(points)
         } else {
             None
         };
-        if !self
-            .rec
-            .extend_many(stand_ins.as_deref().unwrap_or(points))?
-        {
+        if !self.rec.extend_many(few.as_deref().unwrap_or(points))? {
             return Ok(false);
         }
         self.flushed.extend(points.iter().map(|p| p.0));
@@ -508,7 +510,7 @@ impl DeferredRecognizer {
         self.rec.directions() | self.pending_dirs
     }
 
-    /// Every accepted voxel, exact then pending.
+    /// Every accepted voxel, flushed then pending.
     fn voxels(&self) -> impl Iterator<Item = &[i64; 3]> {
         self.flushed.iter().chain(self.pending.iter().map(|p| &p.0))
     }

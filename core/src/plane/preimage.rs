@@ -1254,7 +1254,8 @@ impl SurfelPlaneRecognizer {
         for q in 1..=SIMPLEST_NORMAL_MAX_DENOMINATOR {
             let mut best: Option<(f64, usize, i64, i64)> = None;
             for l in &live {
-                // Cheap float pre-filter: no multiple of 1/q in the outer range.
+                // Cheap float pre-filter: no multiple of 1/q in one of the ranges of the
+                // vertices' box.
                 let qf = q as f64;
                 let none_in = |r: &[f64; 2]| (qf * r[1] + 1e-6).floor() < (qf * r[0] - 1e-6).ceil();
                 if none_in(&l.range) || none_in(&l.other) {
