@@ -400,6 +400,7 @@ impl State<'_> {
         let mut frontier: BucketQueue<u32> = BucketQueue::new(AGREEMENT_KEYS);
         let mut batch: Vec<u32> = Vec::new();
         let mut pts: Vec<([i64; 3], u8)> = Vec::new();
+        let (mut near, mut near_nrm): (Vec<u32>, Vec<[f64; 3]>) = (Vec::new(), Vec::new());
         for &seed in &order {
             if labels[seed as usize] != NONE {
                 continue;
@@ -413,23 +414,35 @@ impl State<'_> {
             frontier.clear();
             let mut sum = [0.0f64; 3];
             let mut size = 0usize;
-            // Label `t`, and queue its unlabelled neighbours by agreement with the region.
-            let mut accept = |t: u32, labels: &mut Vec<u32>, frontier: &mut BucketQueue<u32>| {
-                labels[t as usize] = r;
-                size += 1;
-                for a in 0..3 {
-                    sum[a] += nrm[t as usize][a];
-                }
-                let len = dot3(&sum, &sum).sqrt().max(1e-300);
-                for &u in &nb[t as usize] {
-                    if labels[u as usize] == NONE && queued[u as usize] != r {
-                        queued[u as usize] = r;
-                        frontier.push(bucket(dot3(&nrm[u as usize], &sum) / len), u);
+            // Label the surfels `ts` in order, each queueing its unlabelled neighbours by
+            // agreement with the region's normal sum as it stands after that surfel: the
+            // neighbour lists and normals of the whole run are read first (independent
+            // loads, so they overlap instead of one cache miss after another), then used
+            // in the same order as one surfel at a time.
+            let mut accept =
+                |ts: &[u32], labels: &mut Vec<u32>, frontier: &mut BucketQueue<u32>| {
+                    near.clear();
+                    near.extend(ts.iter().flat_map(|&t| nb[t as usize]));
+                    near_nrm.clear();
+                    near_nrm.extend(near.iter().map(|&u| nrm[u as usize]));
+                    for (i, &t) in ts.iter().enumerate() {
+                        labels[t as usize] = r;
+                        size += 1;
+                        for a in 0..3 {
+                            sum[a] += nrm[t as usize][a];
+                        }
+                        let len = dot3(&sum, &sum).sqrt().max(1e-300);
+                        for k in 4 * i..4 * i + 4 {
+                            let u = near[k];
+                            if labels[u as usize] == NONE && queued[u as usize] != r {
+                                queued[u as usize] = r;
+                                frontier.push(bucket(dot3(&near_nrm[k], &sum) / len), u);
+                            }
+                        }
                     }
-                }
-                size
-            };
-            let mut size_now = accept(seed, labels, &mut frontier);
+                    size
+                };
+            let mut size_now = accept(&[seed], labels, &mut frontier);
             let mut want = 1usize;
             loop {
                 batch.clear();
@@ -449,9 +462,7 @@ impl State<'_> {
                     pts.clear();
                     pts.extend(batch.iter().map(|&t| points[t as usize]));
                     if rec.extend_many(&pts)? {
-                        for &t in &batch {
-                            size_now = accept(t, labels, &mut frontier);
-                        }
+                        size_now = accept(&batch, labels, &mut frontier);
                         want = (2 * want).min(cap);
                         continue;
                     }
@@ -460,7 +471,7 @@ impl State<'_> {
                 // Singles, in priority order (a failed batch, or a batch of one).
                 for &t in &batch {
                     if rec.extend_many(&[points[t as usize]])? {
-                        size_now = accept(t, labels, &mut frontier);
+                        size_now = accept(&[t], labels, &mut frontier);
                         if batch.len() == 1 {
                             want = (2 * want).min(cap);
                         }
