@@ -767,11 +767,12 @@ impl State<'_> {
         }
         self.labels = new_labels;
         self.grow(false, false)?;
-        let mut seen = vec![false; n];
+        let root = self.component_roots();
+        let mut slot = vec![NONE; n];
         let mut todo = Vec::new();
         for g in 0..self.recs.len() as u32 {
             if self.recs[g as usize].is_some() {
-                self.split(g, &mut seen, &mut todo);
+                self.split(g, &root, &mut slot, &mut todo);
             }
         }
         // The rebuilds are independent: run them in parallel.
@@ -785,47 +786,82 @@ impl State<'_> {
         Ok(())
     }
 
+    /// The connected components of the segments: for every surfel the smallest surfel
+    /// joined to it through neighbours of its label (a union-find in one pass over the
+    /// adjacency in index order, which reads it sequentially where a search from each
+    /// component would jump across the surface).
+    fn component_roots(&self) -> Vec<u32> {
+        let nb = &self.surfels.neighbours;
+        let labels = &self.labels;
+        let mut parent: Vec<u32> = (0..labels.len() as u32).collect();
+        fn find(parent: &mut [u32], mut x: u32) -> u32 {
+            while parent[x as usize] != x {
+                let up = parent[parent[x as usize] as usize];
+                parent[x as usize] = up;
+                x = up;
+            }
+            x
+        }
+        for s in 0..labels.len() as u32 {
+            let l = labels[s as usize];
+            for &t in &nb[s as usize] {
+                if t < s && l != NONE && labels[t as usize] == l {
+                    let (a, b) = (find(&mut parent, s), find(&mut parent, t));
+                    // The smaller index becomes the root, so `parent[x] <= x` throughout.
+                    let (lo, hi) = (a.min(b), a.max(b));
+                    parent[hi as usize] = lo;
+                }
+            }
+        }
+        // In index order every parent is already a root once its own parent is.
+        for s in 0..parent.len() {
+            parent[s] = parent[parent[s] as usize];
+        }
+        parent
+    }
+
     /// Give each connected component of `seg` but the first (the one of the smallest
     /// surfel) a new label; push every label to rebuild onto `todo` (a segment without
     /// members is deleted; a connected one whose recogniser holds as many voxels as it has
     /// surfels keeps that recogniser: in `reassign` a recogniser holds exactly the surfels
-    /// it accepted, all labelled with its segment). `seen` is all `false` on entry and on
-    /// exit.
-    fn split(&mut self, seg: u32, seen: &mut [bool], todo: &mut Vec<(u32, Option<[i64; 3]>)>) {
+    /// it accepted, all labelled with its segment). `root` is [`Self::component_roots`];
+    /// `slot` is all `NONE` on entry and on exit.
+    fn split(
+        &mut self,
+        seg: u32,
+        root: &[u32],
+        slot: &mut [u32],
+        todo: &mut Vec<(u32, Option<[i64; 3]>)>,
+    ) {
         let members = std::mem::take(&mut self.members[seg as usize]);
         if members.is_empty() {
             self.recs[seg as usize] = None;
             return;
         }
-        let nb = &self.surfels.neighbours;
-        let mut comps: Vec<Vec<u32>> = Vec::new();
+        // Components in the order of their first member (the smallest surfel: members are
+        // in increasing index, as `rebuild_members` makes them), each in member order.
+        let mut count = 0u32;
         for &s in &members {
-            if seen[s as usize] {
-                continue;
+            let r = root[s as usize] as usize;
+            if slot[r] == NONE {
+                slot[r] = count;
+                count += 1;
             }
-            let mut comp = vec![s];
-            seen[s as usize] = true;
-            let mut head = 0;
-            while head < comp.len() {
-                let x = comp[head];
-                head += 1;
-                for &t in &nb[x as usize] {
-                    if self.labels[t as usize] == seg && !seen[t as usize] {
-                        seen[t as usize] = true;
-                        comp.push(t);
-                    }
-                }
-            }
-            comps.push(comp);
         }
-        for &s in &members {
-            seen[s as usize] = false;
-        }
-        // Members in increasing index, as `rebuild_members` makes them; a connected
-        // segment's sorted member list is that order already (no sort of the whole face).
-        if comps.len() == 1 && members.is_sorted() {
-            comps[0] = members;
+        let mut comps: Vec<Vec<u32>> = if count == 1 {
+            slot[root[members[0] as usize] as usize] = NONE;
+            vec![members]
         } else {
+            let mut comps = vec![Vec::new(); count as usize];
+            for &s in &members {
+                comps[slot[root[s as usize] as usize] as usize].push(s);
+            }
+            for &s in &members {
+                slot[root[s as usize] as usize] = NONE;
+            }
+            comps
+        };
+        if !comps.iter().all(|c| c.is_sorted()) {
             for comp in &mut comps {
                 comp.sort_unstable();
             }
