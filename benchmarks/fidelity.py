@@ -3,9 +3,10 @@ measures it.
 
 For each part (mostly planar, at a generic orientation) and resolution it prints: planar
 faces in, faces out and their ratio; the share of the original's planar area matched by
-an output face of the same plane (normal within 2 degrees, offset within 1.5 pitch), over
-all planar faces and for the worst large face; the two-sided Hausdorff distance in
-pitches (surface samples, exact point-to-shape distances by OpenCascade); the volume
+an output face of the same plane (normal within 2 degrees, plane within 1.5 pitch of the
+sample; each sample tested against the face's polygon), over all planar faces and for
+the worst large face; the two-sided Hausdorff distance in pitches (`--samples` points on
+each surface, exact point-to-shape distances by OpenCascade); see `facetize.metrics`; the volume
 error; validity and closure; seconds. A part whose facet stage refuses it is listed with
 the reason.
 
@@ -29,15 +30,8 @@ import time
 import cadquery as cq
 import numpy as np
 
-from facetize import FacetizeError, Mesh, mesh_of, simplify
-from facetize.backends import ocp
+from facetize import FacetizeError, Mesh, mesh_of, metrics, simplify
 from facetize.demo import demo_part
-
-#: A matched face: normal within this angle, offset within this many pitches.
-MAX_ANGLE_DEG = 2.0
-MAX_OFFSET_PITCH = 1.5
-#: Faces of at least this share of the planar area count as large.
-LARGE_FACE_SHARE = 0.05
 
 
 def tilt(part: cq.Workplane, ax: float = 23.0, ay: float = 31.0, az: float = 11.0):
@@ -87,89 +81,6 @@ PARTS = {
 }
 
 
-def planar_faces(shape) -> list[tuple[np.ndarray, float, np.ndarray, float]]:
-    """(unit outward normal, offset, sample points, area) of each planar face."""
-    from OCP.BRepGProp import BRepGProp
-    from OCP.GProp import GProp_GProps
-    from OCP.TopAbs import TopAbs_FACE
-    from OCP.TopoDS import TopoDS
-
-    topods = ocp.as_topods(shape)
-    mesh_of(topods)  # triangulates the faces in place
-    faces = []
-    for face in ocp._explore(topods, TopAbs_FACE):
-        face = TopoDS.Face_s(face)
-        normal = ocp._outward_normal(face)
-        if normal is None:
-            continue
-        props = GProp_GProps()
-        BRepGProp.SurfaceProperties_s(face, props)
-        tris = ocp._face_triangles(face)
-        if tris is None:
-            continue
-        vertices, triangles = tris
-        offset = -float(vertices[0] @ normal)
-        faces.append((normal, offset, (vertices, triangles), float(props.Mass())))
-    return faces
-
-
-def sample_triangles(vertices: np.ndarray, triangles: np.ndarray, n: int, rng) -> np.ndarray:
-    """`n` area-uniform random points on a triangle set."""
-    a, b, c = (vertices[triangles[:, k]] for k in range(3))
-    areas = np.linalg.norm(np.cross(b - a, c - a), axis=1) / 2
-    pick = rng.choice(len(areas), size=n, p=areas / areas.sum())
-    u, v = rng.random(n), rng.random(n)
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    return a[pick] + u[:, None] * (b - a)[pick] + v[:, None] * (c - a)[pick]
-
-
-def matched_share(part, result, pitch: float, samples: int, rng) -> tuple[float, float]:
-    """Area share of the planar faces matched by an output face of the same plane."""
-    from scipy.spatial import cKDTree
-
-    facets = result.facets
-    planes = facets.planes / np.linalg.norm(facets.planes[:, :3], axis=1)[:, None]
-    # Dense samples of the output faces, labelled by face.
-    points, labels = [], []
-    for index, face in enumerate(facets.faces):
-        outline = facets.vertices[face[0]]
-        fan = np.array([[0, k, k + 1] for k in range(1, len(outline) - 1)])
-        count = max(8, int(samples * 4 / len(facets)))
-        points.append(sample_triangles(outline, fan, count, rng))
-        labels.append(np.full(count, index))
-    tree = cKDTree(np.concatenate(points))
-    labels = np.concatenate(labels)
-    faces = planar_faces(part)
-    total = sum(area for *_, area in faces)
-    matched_area, worst_large = 0.0, 1.0
-    for normal, offset, (vertices, triangles), area in faces:
-        count = max(20, int(samples * area / total))
-        probe = sample_triangles(vertices, triangles, count, rng)
-        _, nearest = tree.query(probe)
-        out = planes[labels[nearest]]
-        angle = np.degrees(np.arccos(np.clip(out[:, :3] @ normal, -1, 1)))
-        gap = np.abs(out[:, 3] - offset)
-        share = float(np.mean((angle <= MAX_ANGLE_DEG) & (gap <= MAX_OFFSET_PITCH * pitch)))
-        matched_area += share * area
-        if area >= LARGE_FACE_SHARE * total:
-            worst_large = min(worst_large, share)
-    return matched_area / total, worst_large
-
-
-def hausdorff(part, result, samples: int, rng) -> float:
-    """Two-sided Hausdorff distance estimated from surface samples (exact distances)."""
-    source = mesh_of(part)
-    there = ocp.distances_to_shape(
-        sample_triangles(source.vertices, source.triangles, samples, rng), result.shape
-    )
-    output = mesh_of(result.shape)
-    back = ocp.distances_to_shape(
-        sample_triangles(output.vertices, output.triangles, samples, rng), part
-    )
-    return float(max(there.max(), back.max()))
-
-
 def domed_cylinder() -> cq.Workplane:
     """A cylinder with a hemispherical top, tilted: the issue's curved part."""
     body = cq.Workplane().cylinder(40, 15).union(cq.Workplane().sphere(15).translate((0, 0, 20)))
@@ -210,7 +121,7 @@ def measure(
 ) -> dict:
     part = PARTS[name]()
     rng = np.random.default_rng(1)
-    planar = len(planar_faces(part))
+    planar = len(metrics.planar_faces(part))
     box = part.val().BoundingBox()
     pitch = max(box.xlen, box.ylen, box.zlen) / resolution
     source = source_of(part, kind, pitch, noise, rng)
@@ -222,7 +133,7 @@ def measure(
     seconds = time.perf_counter() - start
     report = result.report
     pitch = report["pitch"]
-    share, worst = matched_share(part, result, pitch, samples, rng)
+    share, worst = metrics.matched_area(part, result.facets, pitch, samples)
     return {
         "part": name,
         "planar faces": planar,
@@ -230,7 +141,7 @@ def measure(
         "ratio": report["faces"] / planar,
         "area matched": share,
         "worst large face": worst,
-        "Hausdorff / pitch": hausdorff(part, result, samples // 4, rng) / pitch,
+        "Hausdorff / pitch": metrics.hausdorff(part, result.shape, samples) / pitch,
         "volume error %": 100 * report["volume_error"],
         "valid": report["valid"] and report["closed"],
         "seconds": seconds,

@@ -10,14 +10,14 @@ import pytest
 import trimesh
 from conftest import DGTAL
 from OCP.IGESControl import IGESControl_Writer
-from OCP.TopAbs import TopAbs_EDGE, TopAbs_VERTEX
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_VERTEX
 from OCP.TopExp import TopExp
 from OCP.TopoDS import TopoDS_Shape
 from OCP.TopTools import TopTools_IndexedMapOfShape
 
 from facetize.backends import ocp
 from facetize.errors import InputError
-from facetize.types import FacetModel
+from facetize.types import FacetModel, area_vector
 
 SAMPLES = DGTAL
 
@@ -372,3 +372,25 @@ def test_distances_from_a_mesh_to_a_cylinder():
 def test_facets_of_rejects_curved_shapes():
     with pytest.raises(InputError, match="non-planar"):
         ocp.facets_of(cq.Workplane().cylinder(1, 1))
+
+
+def test_plane_normals_point_out_of_chamfers_too():
+    # OpenCascade makes chamfer faces on left-handed plane frames, where the surface's
+    # normal is the opposite of the frame's axis. A convex part: every outward normal
+    # points away from the centre.
+    part = cq.Workplane().box(60, 30, 20).edges("|Z").chamfer(4).edges(">Z").chamfer(2)
+    normals, curved = ocp.plane_normals(part)
+    assert curved == 0 and len(normals) == 4 + 4 + 6 + 4
+    faces = ocp._explore(ocp.as_topods(part), TopAbs_FACE)
+    for face, normal in zip(faces, normals):
+        centre = np.asarray(cq.Face(face).Center().toTuple())
+        assert centre @ normal > 0
+
+
+def test_facets_of_a_chamfered_box_is_outward():
+    part = cq.Workplane().box(60, 30, 20).edges("|Z").chamfer(4)
+    model = ocp.facets_of(part)
+    assert model.volume() == pytest.approx(part.val().Volume(), rel=1e-9)
+    for loops, plane in zip(model.faces, model.planes):
+        assert area_vector(model.vertices[loops[0]]) @ plane[:3] > 0
+        assert (model.vertices[loops[0]].mean(axis=0) @ plane[:3]) > 0

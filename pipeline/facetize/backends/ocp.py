@@ -534,8 +534,13 @@ def _outward_normal(face: TopoDS_Face) -> np.ndarray | None:
     surface = BRepAdaptor_Surface(face)
     if surface.GetType() != GeomAbs_Plane:
         return None
-    direction = surface.Plane().Axis().Direction()
+    plane = surface.Plane()
+    direction = plane.Axis().Direction()
     normal = np.array([direction.X(), direction.Y(), direction.Z()], dtype=np.float64)
+    # The surface's normal (dU x dV) is the axis only for a right-handed frame: chamfers,
+    # for one, come on left-handed ones.
+    if not plane.Position().Direct():
+        normal = -normal
     return -normal if face.Orientation() == TopAbs_REVERSED else normal
 
 

@@ -1,0 +1,205 @@
+"""Fidelity of a simplified solid against its original B-rep.
+
+The segmentation issue's figures: the share of the original's planar area that an output
+face of the same plane covers, over all planar faces and for the worst large face, and
+the two-sided Hausdorff distance. Both sample the surfaces at random (seeded) and decide
+each sample exactly: a sample of an original face is matched when it lies inside the
+polygon (outer loop less its holes) of an output face whose normal is within
+`max_angle` degrees of the face's and whose plane passes within `max_offset` of the
+sample; distances are OpenCascade's (``BRepExtrema_DistShapeShape``).
+
+Needs OpenCascade (OCP); importing this module loads it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .backends import ocp
+from .types import FacetModel
+
+#: Matching tolerances of the segmentation issue: normal within 2 degrees, plane within
+#: 1.5 pitch of the sample.
+MAX_ANGLE_DEG = 2.0
+MAX_OFFSET_PITCH = 1.5
+#: Faces of at least this share of the planar area count as large.
+LARGE_FACE_SHARE = 0.05
+
+
+@dataclass(frozen=True)
+class PlanarFace:
+    """A planar face of a B-rep: unit outward normal, area and its triangulation."""
+
+    normal: np.ndarray
+    area: float
+    vertices: np.ndarray
+    triangles: np.ndarray
+
+
+def planar_faces(shape: object) -> list[PlanarFace]:
+    """Return the planar faces of a shape, triangulated.
+
+    Parameters
+    ----------
+    shape : cadquery.Workplane, cadquery.Shape, build123d.Shape or TopoDS_Shape
+        The original part.
+
+    Returns
+    -------
+    list of PlanarFace
+        In OpenCascade's exploration order; curved faces are left out.
+    """
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+    from OCP.TopAbs import TopAbs_FACE
+    from OCP.TopoDS import TopoDS
+
+    topods = ocp.as_topods(shape)
+    ocp.mesh_of(topods)  # triangulates the faces in place
+    faces = []
+    for explored in ocp._explore(topods, TopAbs_FACE):
+        face = TopoDS.Face_s(explored)
+        normal = ocp._outward_normal(face)
+        triangulated = ocp._face_triangles(face)
+        if normal is None or triangulated is None:
+            continue
+        props = GProp_GProps()
+        BRepGProp.SurfaceProperties_s(face, props)
+        faces.append(PlanarFace(normal, float(props.Mass()), *triangulated))
+    return faces
+
+
+def sample_triangles(
+    vertices: np.ndarray, triangles: np.ndarray, count: int, rng: np.random.Generator
+) -> np.ndarray:
+    """Return `count` area-uniform random points (count, 3) on a triangle set."""
+    a, b, c = (vertices[triangles[:, k]] for k in range(3))
+    areas = np.linalg.norm(np.cross(b - a, c - a), axis=1) / 2
+    pick = rng.choice(len(areas), size=count, p=areas / areas.sum())
+    u, v = rng.random(count), rng.random(count)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    return a[pick] + u[:, None] * (b - a)[pick] + v[:, None] * (c - a)[pick]
+
+
+def plane_frame(normal: np.ndarray) -> np.ndarray:
+    """Return two unit vectors (2, 3) spanning the plane orthogonal to unit `normal`."""
+    helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u)
+    return np.array([u, np.cross(normal, u)])
+
+
+def inside_loops(points: np.ndarray, loops: list[np.ndarray]) -> np.ndarray:
+    """Return whether each 2D point is inside a polygon with holes (even-odd rule).
+
+    Parameters
+    ----------
+    points : (n, 2) float64
+        The points, in the polygon's plane coordinates.
+    loops : list of (k, 2) float64
+        The outer loop and the holes, in any orientation.
+
+    Returns
+    -------
+    (n,) bool
+        Inside the outer loop and outside every hole (points on an edge go either way).
+    """
+    inside = np.zeros(len(points), dtype=bool)
+    x, y = points[:, 0:1], points[:, 1:2]
+    for loop in loops:
+        a, b = loop, np.roll(loop, -1, axis=0)
+        crosses = (a[:, 1] > y) != (b[:, 1] > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+        inside ^= (crosses & (x < at)).sum(axis=1) % 2 == 1
+    return inside
+
+
+def _covered(
+    samples: np.ndarray, normal: np.ndarray, facets: FacetModel, tol: float
+) -> np.ndarray:
+    """Whether each sample lies in an output face of the same plane (see the module)."""
+    covered = np.zeros(len(samples), dtype=bool)
+    cos_max = np.cos(np.radians(MAX_ANGLE_DEG))
+    for loops, plane in zip(facets.faces, facets.planes):
+        out_normal = plane[:3] / np.linalg.norm(plane[:3])
+        if out_normal @ normal < cos_max:
+            continue
+        near = np.abs(samples @ plane[:3] + plane[3]) / np.linalg.norm(plane[:3]) <= tol
+        if not near.any():
+            continue
+        frame = plane_frame(out_normal)
+        polygon = [facets.vertices[loop] @ frame.T for loop in loops]
+        todo = near & ~covered
+        covered[todo] = inside_loops(samples[todo] @ frame.T, polygon)
+    return covered
+
+
+def matched_area(
+    original: object, facets: FacetModel, pitch: float, samples: int = 4000, seed: int = 1
+) -> tuple[float, float]:
+    """Share of the original's planar area matched by output faces of the same plane.
+
+    Parameters
+    ----------
+    original : cadquery.Workplane, cadquery.Shape, build123d.Shape or TopoDS_Shape
+        The part before simplification.
+    facets : FacetModel
+        The simplified model (``Result.facets``).
+    pitch : float
+        Voxel pitch of the simplification (the offset tolerance is 1.5 pitch).
+    samples : int
+        Samples over the planar area (each face gets its share, at least 20).
+    seed : int
+        Seed of the sampling.
+
+    Returns
+    -------
+    share : float
+        Matched share of all the planar area, in [0, 1].
+    worst_large : float
+        The smallest matched share among faces of at least 5 % of the planar area.
+    """
+    rng = np.random.default_rng(seed)
+    faces = planar_faces(original)
+    total = sum(face.area for face in faces)
+    matched, worst_large = 0.0, 1.0
+    for face in faces:
+        count = max(20, int(samples * face.area / total))
+        probe = sample_triangles(face.vertices, face.triangles, count, rng)
+        share = float(_covered(probe, face.normal, facets, MAX_OFFSET_PITCH * pitch).mean())
+        matched += share * face.area
+        if face.area >= LARGE_FACE_SHARE * total:
+            worst_large = min(worst_large, share)
+    return matched / total, worst_large
+
+
+def hausdorff(original: object, result: object, samples: int = 1000, seed: int = 1) -> float:
+    """Two-sided Hausdorff distance between two shapes' surfaces, from samples.
+
+    Parameters
+    ----------
+    original, result : cadquery.Workplane, cadquery.Shape, build123d.Shape or TopoDS_Shape
+        The two shapes (for example the part and ``Result.shape``).
+    samples : int
+        Random points on each surface; each distance is exact (OpenCascade).
+    seed : int
+        Seed of the sampling.
+
+    Returns
+    -------
+    float
+        The largest distance from a sample of either surface to the other, in model units.
+    """
+    rng = np.random.default_rng(seed)
+    there, back = ocp.mesh_of(original), ocp.mesh_of(result)
+    to_result = ocp.distances_to_shape(
+        sample_triangles(there.vertices, there.triangles, samples, rng), result
+    )
+    to_original = ocp.distances_to_shape(
+        sample_triangles(back.vertices, back.triangles, samples, rng), original
+    )
+    return float(max(to_result.max(), to_original.max()))

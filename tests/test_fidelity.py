@@ -1,0 +1,118 @@
+"""The segmentation issue's fidelity targets at resolution 192, on planar parts at generic
+orientations built here (not the benchmark's), measured against the original B-rep with
+OpenCascade: face count, matched planar area, Hausdorff distance, volume, validity."""
+
+from __future__ import annotations
+
+import cadquery as cq
+import numpy as np
+import pytest
+
+import facetize
+from facetize import metrics
+from facetize.backends import ocp
+from facetize.types import FacetModel
+
+
+def tilted(part: cq.Workplane, angles: tuple[float, float, float]) -> cq.Workplane:
+    for axis, angle in zip(((1, 0, 0), (0, 1, 0), (0, 0, 1)), angles):
+        part = part.rotate((0, 0, 0), axis, angle)
+    return part
+
+
+def slotted_block() -> cq.Workplane:
+    """A chamfered block with a through slot (genus 1)."""
+    block = cq.Workplane("XY").box(60, 30, 20).edges("|Z").chamfer(4)
+    return tilted(block.cut(cq.Workplane("XY").box(40, 8, 30)), (33, 8, 21))
+
+
+def wedge_and_post() -> cq.Workplane:
+    """A wedge (two slanted faces) joined to a box."""
+    wedge = cq.Workplane("XY").wedge(40, 30, 30, 10, 10, 30, 20)
+    post = cq.Workplane("XY").box(20, 20, 40).translate((20, 0, 10))
+    return tilted(wedge.union(post), (5, 47, 29))
+
+
+def cross() -> cq.Workplane:
+    """Three orthogonal bars: concave edges and corners everywhere."""
+    bars = [cq.Workplane("XY").box(*size) for size in ((60, 12, 12), (12, 60, 12), (12, 12, 60))]
+    return tilted(bars[0].union(bars[1]).union(bars[2]), (17, 23, 37))
+
+
+def hex_frame() -> cq.Workplane:
+    """A hexagonal prism with a square hole through it."""
+    prism = cq.Workplane("XY").polygon(6, 50).extrude(15)
+    return tilted(prism.faces(">Z").workplane().rect(14, 14).cutThruAll(), (41, 13, 7))
+
+
+PARTS = {
+    "slotted block": slotted_block,
+    "wedge and post": wedge_and_post,
+    "cross": cross,
+    "hex frame": hex_frame,
+}
+
+
+@pytest.mark.parametrize("name", list(PARTS))
+def test_planar_part_meets_the_fidelity_targets(name: str) -> None:
+    part = PARTS[name]()
+    assert part.solids().size() == 1
+    planar = len(metrics.planar_faces(part))
+    assert planar == len(ocp.plane_normals(part)[0])  # every face of these parts is planar
+    result = facetize.simplify(part, resolution=192, progress=False)
+    pitch = result.report["pitch"]
+    checked = ocp.shape_report(result.shape)
+    assert checked["valid"] and checked["closed"]
+    assert len(result.facets.solids()) == 1
+    assert checked["faces"] <= 1.25 * planar
+    share, worst_large = metrics.matched_area(part, result.facets, pitch)
+    assert share >= 0.9 and worst_large >= 0.8
+    assert metrics.hausdorff(part, result.shape, samples=2000) <= 1.5 * pitch
+    volume = part.val().Volume()
+    assert abs(checked["volume"] - volume) <= 0.015 * volume
+
+
+def box_facets(size: float, shift: np.ndarray) -> FacetModel:
+    """The facets of an axis-aligned cube `[0, size]^3` moved by `shift`."""
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
+    vertices = corners * size + shift
+    # Loops counter-clockwise seen from outside; planes n . x + d = 0.
+    faces = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+    normals = np.repeat(np.eye(3), 2, axis=0) * np.array([-1.0, 1.0] * 3)[:, None]
+    offsets = [-(vertices[f[0]] @ n) for f, n in zip(faces, normals)]
+    planes = np.hstack([normals, np.array(offsets)[:, None]])
+    return FacetModel(vertices, [[np.array(f)] for f in faces], planes, np.arange(6))
+
+
+@pytest.mark.parametrize("shift", [0.0, 0.5, 3.0])
+def test_matched_area_of_a_shifted_cube_is_the_overlap(shift: float) -> None:
+    # The output cube moved along x by `shift` (pitch 1, so a plane tolerance of 1.5): its
+    # two x faces keep the original's planes up to 1.5 and then match nothing; the four
+    # others keep their planes and cover (10 - shift) / 10 of the original's faces.
+    original = cq.Workplane("XY").box(10, 10, 10, centered=False)
+    facets = box_facets(10.0, np.array([shift, 0.0, 0.0]))
+    share, worst = metrics.matched_area(original, facets, pitch=1.0, samples=6000)
+    sides = (10 - shift) / 10
+    x_faces = 1.0 if shift <= 1.5 else 0.0
+    assert share == pytest.approx((4 * sides + 2 * x_faces) / 6, abs=0.02)
+    assert worst == pytest.approx(min(sides, x_faces), abs=0.04)
+
+
+def test_inside_loops_counts_holes_out() -> None:
+    rng = np.random.default_rng(0)
+    points = rng.uniform(-1, 11, (4000, 2))
+    outer = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    hole = np.array([[3, 3], [3, 7], [7, 7], [7, 3]], float)  # the other orientation
+    inside = metrics.inside_loops(points, [outer, hole])
+    in_outer = (points >= 0).all(axis=1) & (points <= 10).all(axis=1)
+    in_hole = (points >= 3).all(axis=1) & (points <= 7).all(axis=1)
+    assert (inside == (in_outer & ~in_hole)).all()
+
+
+def test_hausdorff_of_a_moved_box_is_the_move() -> None:
+    box = cq.Workplane("XY").box(10, 10, 10)
+    moved = box.translate((0.3, 0.0, 0.4))
+    # The farthest points are on the faces normal to the move: 0.4 on z, 0.3 on x, and
+    # no point of either surface is farther than |(0.3, 0, 0.4)| = 0.5 from the other.
+    distance = metrics.hausdorff(box, moved, samples=3000)
+    assert 0.38 <= distance <= 0.5 + 1e-9
