@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .backends import ocp
-from .types import FacetModel
+from .types import FacetModel, plane_basis
 
 #: Matching tolerances of the segmentation issue: normal within 2 degrees, plane within
 #: 1.5 pitch of the sample.
@@ -84,14 +84,6 @@ def sample_triangles(
     return a[pick] + u[:, None] * (b - a)[pick] + v[:, None] * (c - a)[pick]
 
 
-def plane_frame(normal: np.ndarray) -> np.ndarray:
-    """Return two unit vectors (2, 3) spanning the plane orthogonal to unit `normal`."""
-    helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
-    u = np.cross(normal, helper)
-    u /= np.linalg.norm(u)
-    return np.array([u, np.cross(normal, u)])
-
-
 def inside_loops(points: np.ndarray, loops: list[np.ndarray]) -> np.ndarray:
     """Return whether each 2D point is inside a polygon with holes (even-odd rule).
 
@@ -131,7 +123,7 @@ def _covered(
         near = np.abs(samples @ plane[:3] + plane[3]) / np.linalg.norm(plane[:3]) <= tol
         if not near.any():
             continue
-        frame = plane_frame(out_normal)
+        frame = plane_basis(out_normal)
         polygon = [facets.vertices[loop] @ frame.T for loop in loops]
         todo = near & ~covered
         covered[todo] = inside_loops(samples[todo] @ frame.T, polygon)

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError, OutputError
-from .types import FacetModel, Mesh
+from .types import FacetModel, Mesh, plane_basis
 
 log = logging.getLogger(__name__)
 
@@ -38,14 +38,6 @@ def face_colours(count: int) -> np.ndarray:
     values = 0.95 - 0.1 * (np.arange(count) % 3)
     colours = [colorsys.hsv_to_rgb(*hsv) for hsv in zip(hues, saturations, values)]
     return (np.array(colours, dtype=np.float64).reshape(-1, 3) * 255).round().astype(np.uint8)
-
-
-def _plane_basis(normal: np.ndarray) -> np.ndarray:
-    """Return a (2, 3) float64 orthonormal basis of the plane with unit `normal`."""
-    helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
-    u = np.cross(normal, helper)
-    u /= np.linalg.norm(u)
-    return np.array([u, np.cross(normal, u)])
 
 
 def _triangulate_with_holes(points: np.ndarray, loops: list[np.ndarray]) -> np.ndarray:
@@ -81,7 +73,7 @@ def _triangulate_with_holes(points: np.ndarray, loops: list[np.ndarray]) -> np.n
 def _local_loops(facets: FacetModel, index: int) -> tuple[np.ndarray, list[np.ndarray]]:
     """Return face `index` projected on its plane: (n, 2) points and per-loop indices."""
     loops = facets.faces[index]
-    basis = _plane_basis(facets.planes[index, :3] / np.linalg.norm(facets.planes[index, :3]))
+    basis = plane_basis(facets.planes[index, :3] / np.linalg.norm(facets.planes[index, :3]))
     local = facets.vertices[np.concatenate(loops)] @ basis.T
     starts = np.cumsum([0] + [len(loop) for loop in loops[:-1]])
     return local, [np.arange(len(loop)) + start for loop, start in zip(loops, starts)]

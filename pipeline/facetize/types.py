@@ -360,6 +360,17 @@ def area_vector(points: np.ndarray) -> np.ndarray:
     return np.cross(points, np.roll(points, -1, axis=0)).sum(axis=0) / 2.0
 
 
+def plane_basis(normal: np.ndarray) -> np.ndarray:
+    """Return a (2, 3) float64 orthonormal basis of the plane with unit `normal`.
+
+    The rows and `normal` are a right-handed frame (for projecting a face to 2D).
+    """
+    helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u)
+    return np.array([u, np.cross(normal, u)])
+
+
 @dataclass(frozen=True)
 class FacetModel:
     """A watertight polyhedral model: one planar polygon (with holes) per face.
