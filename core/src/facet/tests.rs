@@ -1088,3 +1088,51 @@ fn indexed_cells_at_are_all_the_cells_at() {
     }
     assert_eq!(checked, 720);
 }
+
+/// The number of shells of a model (pinched vertices split).
+fn shells(f: &Facets) -> usize {
+    let faces: Vec<boundary::Face> = f
+        .faces
+        .iter()
+        .map(|loops| boundary::Face {
+            loops: loops.clone(),
+            plane: 0,
+            orient: 1,
+        })
+        .collect();
+    boundary::shell_genera(&faces).expect("a watertight model").len()
+}
+
+/// Two blocks joined by a staircase rod one voxel thick (one voxel body, genus 0), cut only
+/// by the blocks' planes: the cells between the blocks hold one and six of the rod's
+/// centres against sixty-odd unset ones, so the labels cut the rod and the blocks come
+/// out as two solids (two shells: nothing here has a cavity) of the right genus. The
+/// reconnection flips the cells along the rod and gives one solid.
+#[test]
+fn a_limb_cut_off_by_the_labels_is_joined_back() {
+    let rod = [
+        (5, 2, 4),
+        (5, 2, 5),
+        (6, 2, 5),
+        (6, 2, 6),
+        (7, 2, 6),
+        (7, 2, 7),
+        (8, 2, 7),
+    ];
+    let grid = voxelise([14, 6, 10], |x, y, z| {
+        let (i, j, k) = ((x - 1) / 2, (y - 1) / 2, (z - 1) / 2);
+        let block = |x0: i64, z0: i64| {
+            (x0..x0 + 4).contains(&i) && (1..5).contains(&j) && (z0..z0 + 4).contains(&k)
+        };
+        block(1, 1) || block(9, 5) || rod.contains(&(i, j, k))
+    });
+    assert_eq!(voxel_genus(&grid), 0);
+    let mut rows = box_planes([1, 1, 1], [5, 5, 5]);
+    rows.extend(box_planes([9, 1, 5], [13, 5, 9]));
+    let plain = build(&grid, &rows, None, MAX_CELLS, None).unwrap();
+    assert_eq!(shells(&plain.facets), 2, "the labels cut the rod");
+    let b = build(&grid, &rows, None, MAX_CELLS, Some(0)).unwrap();
+    check(&b, &rows);
+    assert_eq!(shells(&b.facets), 1);
+    assert_eq!(model_genus(&b.facets), 0);
+}
