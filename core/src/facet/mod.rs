@@ -539,6 +539,19 @@ fn build(
             &mut inside,
             &mut faces,
         )?;
+        repair::reconnect(
+            &set,
+            &cells,
+            &index,
+            &pieces,
+            &counts,
+            &vt,
+            grid,
+            genus,
+            &mut surface,
+            &mut inside,
+            &mut faces,
+        )?;
     }
     if faces
         .iter()

@@ -30,7 +30,8 @@
 //! handles to restore ([`TRIALS`] plus [`TRIALS_PER_HANDLE`] per handle, at most
 //! [`MAX_TRIALS`]): a count of trials, not a time, so the result is deterministic.
 
-use std::collections::{BTreeMap, HashMap};
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap, HashMap};
 
 use crate::error::CoreResult;
 use crate::grid::VoxelGrid;
@@ -514,6 +515,209 @@ pub(super) fn repair_topology(
         if !accepted {
             break;
         }
+    }
+    Ok(())
+}
+
+/// Shells enclosing fewer voxels than this are specks, as the Python side's
+/// `surface.SPECK_VOXELS`: they are not counted as bodies of the voxels.
+const SPECK_VOXELS: i64 = 8;
+/// The most cells a search for a joining path takes from its queue: a piece that finds no
+/// other region within them is left detached (a count, so the result is deterministic).
+const PATH_SEARCH: usize = 100_000;
+
+/// The bodies of the voxels: the outer components of their surface that enclose at least
+/// [`SPECK_VOXELS`] voxels.
+fn voxel_bodies(grid: &VoxelGrid) -> usize {
+    let (_, components) = crate::topology::components(&crate::surface::surfels(grid));
+    components
+        .iter()
+        .filter(|c| !c.inner && c.volume >= SPECK_VOXELS)
+        .count()
+}
+
+/// The cheapest path of outside cells from region `from` (an index into `region`, the
+/// region of each inside cell) to a cell of another inside region, through cells
+/// across pieces that hold an inside voxel centre or no centre at all (a sliver between
+/// two cells of a thin limb); each cell costs one plus its outside centres, so the path
+/// turns fewest centres against their vote. Its cells in index order, or `None` when no
+/// other region is reached within [`PATH_SEARCH`] cells.
+fn joining_path(
+    from: &[usize],
+    region: &[u32],
+    inside: &[bool],
+    counts: &[(u64, u64)],
+    pieces_of: &[Vec<u32>],
+    pieces: &[Piece],
+) -> Option<Vec<usize>> {
+    let own = region[from[0]];
+    let mut best: HashMap<usize, (u64, usize)> = HashMap::new();
+    let mut queue: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::new();
+    for &c in from {
+        best.insert(c, (0, c));
+        queue.push(Reverse((0, c)));
+    }
+    let mut taken = 0;
+    while let Some(Reverse((cost, c))) = queue.pop() {
+        if best[&c].0 < cost {
+            continue;
+        }
+        if inside[c] && region[c] != own {
+            let mut path = Vec::new();
+            let mut at = best[&c].1;
+            while !inside[at] {
+                path.push(at);
+                at = best[&at].1;
+            }
+            path.sort_unstable();
+            return Some(path);
+        }
+        taken += 1;
+        if taken == PATH_SEARCH {
+            return None;
+        }
+        for &pi in &pieces_of[c] {
+            let [a, b] = pieces[pi as usize].cells;
+            let o = if a == c as u32 { b } else { a };
+            if o == OUTSIDE {
+                continue;
+            }
+            let o = o as usize;
+            let (set, unset) = counts[o];
+            let step = match inside[o] {
+                true if region[o] == own => continue,
+                true => 0,
+                false if set == 0 && unset > 0 => continue,
+                false => 1 + unset,
+            };
+            let next = cost + step;
+            if best.get(&o).is_none_or(|&(d, _)| next < d) {
+                best.insert(o, (next, c));
+                queue.push(Reverse((next, o)));
+            }
+        }
+    }
+    None
+}
+
+/// The joins of a round, given the inside `regions` (connected across pieces): for each
+/// region but the one with the most inside voxel centres (the main body), its
+/// [`joining_path`], fewest centres against the flip first, then fewest cells.
+fn joins(
+    regions: &[Vec<usize>],
+    inside: &[bool],
+    counts: &[(u64, u64)],
+    pieces_of: &[Vec<u32>],
+    pieces: &[Piece],
+) -> Vec<Vec<usize>> {
+    let mut region = vec![u32::MAX; inside.len()];
+    for (r, k) in regions.iter().enumerate() {
+        for &c in k {
+            region[c] = r as u32;
+        }
+    }
+    let centres = |k: &[usize]| k.iter().map(|&c| counts[c].0).sum::<u64>();
+    let body = (0..regions.len()).max_by_key(|&r| (centres(&regions[r]), Reverse(r)));
+    let mut out: Vec<(u64, Vec<usize>)> = (0..regions.len())
+        .filter(|&r| Some(r) != body)
+        .filter_map(|r| joining_path(&regions[r], &region, inside, counts, pieces_of, pieces))
+        .map(|path| (margin_of(&path, false, counts).0, path))
+        .collect();
+    out.sort_by(|a, b| (a.0, a.1.len(), &a.1).cmp(&(b.0, b.1.len(), &b.1)));
+    // Two regions may find the same path between them.
+    out.dedup();
+    out.into_iter().map(|(_, path)| path).collect()
+}
+
+/// Join the solids the labels detached from their body (a thin limb whose cells hold its
+/// voxel centres as a minority, cut where they are outside) while the inside cells form
+/// more regions than the voxels have bodies: flip to inside, as one group, the cells of a
+/// region's [`joining_path`] and keep the flip when, after the non-manifold repair, the
+/// shells are fewer, the total genus is no farther from `genus`, no pinch is added and
+/// the solid stays inside the box. A rejected path is not tried again until a flip
+/// changes a cell of it or next to it. The trials are at most [`TRIALS`] plus
+/// [`TRIALS_PER_HANDLE`] per region too many, at most [`MAX_TRIALS`]; a region no path
+/// joins is left as it is. `surface` holds the labels `inside` on entry (its faces are
+/// `faces`); each trial updates it.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn reconnect(
+    set: &PlaneSet,
+    cells: &[Cell],
+    index: &CellIndex,
+    pieces: &[Piece],
+    counts: &[(u64, u64)],
+    vt: &Vertices,
+    grid: &VoxelGrid,
+    genus: i64,
+    surface: &mut Boundary,
+    inside: &mut Vec<bool>,
+    faces: &mut Vec<Face>,
+) -> CoreResult<()> {
+    let Some(genera) = boundary::shell_genera(faces) else {
+        return Ok(());
+    };
+    let (mut shells, mut found) = (genera.len(), genera.iter().sum::<i64>());
+    let mut regions = groups(inside, inside, surface.pieces_of(), pieces);
+    // Most results are one region: the voxels' surface is not computed for them.
+    if regions.len() <= 1 {
+        return Ok(());
+    }
+    let bodies = voxel_bodies(grid);
+    let budget = TRIALS
+        .saturating_add(TRIALS_PER_HANDLE.saturating_mul(regions.len().saturating_sub(bodies)))
+        .min(MAX_TRIALS);
+    let mut rejected: HashMap<Vec<usize>, u32> = HashMap::new();
+    let mut changed = vec![0u32; cells.len()];
+    let mut trials = 0;
+    let mut before = boundary::pinched_vertices(faces).len();
+    for round in 1u32.. {
+        if regions.len() <= bodies || trials == budget {
+            break;
+        }
+        let pieces_of = surface.pieces_of();
+        let mut paths = joins(&regions, inside, counts, pieces_of, pieces);
+        paths.retain(|k| {
+            rejected
+                .get(k)
+                .is_none_or(|&r| changed_near(k, r, &changed, pieces_of, pieces))
+        });
+        let mut accepted = false;
+        for k in paths {
+            if trials == budget {
+                break;
+            }
+            trials += 1;
+            let mut trial = inside.clone();
+            for &c in &k {
+                trial[c] = true;
+            }
+            let Some((got, genera)) = faces_of(set, cells, index, counts, vt, surface, &mut trial)?
+            else {
+                rejected.insert(k, round);
+                continue;
+            };
+            let sum: i64 = genera.iter().sum();
+            let pinches = boundary::pinched_vertices(&got).len();
+            if genera.len() >= shells
+                || (sum - genus).abs() > (found - genus).abs()
+                || pinches > before
+            {
+                rejected.insert(k, round);
+                continue;
+            }
+            (shells, found, before) = (genera.len(), sum, pinches);
+            for c in (0..trial.len()).filter(|&c| trial[c] != inside[c]) {
+                changed[c] = round;
+            }
+            *inside = trial;
+            *faces = got;
+            accepted = true;
+            break;
+        }
+        if !accepted {
+            break;
+        }
+        regions = groups(inside, inside, surface.pieces_of(), pieces);
     }
     Ok(())
 }

@@ -1100,7 +1100,9 @@ fn shells(f: &Facets) -> usize {
             orient: 1,
         })
         .collect();
-    boundary::shell_genera(&faces).expect("a watertight model").len()
+    boundary::shell_genera(&faces)
+        .expect("a watertight model")
+        .len()
 }
 
 /// Two blocks joined by a staircase rod one voxel thick (one voxel body, genus 0), cut only
