@@ -263,7 +263,8 @@ type FacetArrays<'py> = (
 /// `face_loop_starts[f]:face_loop_starts[f + 1]`. With `regions`, plane `n` only cuts the
 /// cells meeting box `regions[n]` (doubled grid coordinates): the local complex. With
 /// `genus` (the voxel surface's, summed over its components), cells are flipped while that
-/// brings the result's genus closer to it (`facet::build_facets_keeping`).
+/// brings the result's genus closer to it, and solids cut off from their body are joined
+/// back (`facet::build_facets_keeping`).
 #[pyfunction]
 #[pyo3(signature = (words, shape, planes, regions=None, max_cells=None, genus=None))]
 fn build_facets<'py>(

@@ -199,7 +199,10 @@ def build_facets(
         Where the labels give the solid another genus than the voxel surface's (a sliver
         bridging a slot thinner than the planes can follow, a hole through a thin wall),
         flip the cells that change it, least clearly labelled first, while that brings
-        the genus closer without adding shells, non-manifold edges or pinches.
+        the genus closer without adding shells, non-manifold edges or pinches. Then join
+        back the solids the labels cut off (a limb a voxel or two thick whose cells hold
+        its voxels as a minority) by paths of cells holding set voxel centres, while the
+        solids outnumber the voxels' bodies.
     spike_repair : bool
         Where a vertex lies far from every surfel centre, give the segments around it their
         own planes back and build again (kept when it has fewer such vertices).

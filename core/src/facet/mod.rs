@@ -7,7 +7,8 @@
 //!
 //! Submodules: `exact` (integer kernel and vertex table), `arrangement` (cells, labels),
 //! `overlay` (facet pieces), `boundary` (faces, merging, watertightness, genus), `repair`
-//! (label flips that keep the voxels' genus, [`build_facets_keeping`]).
+//! (label flips that keep the voxels' genus and join limbs the labels cut off,
+//! [`build_facets_keeping`]).
 
 mod arrangement;
 mod boundary;
@@ -114,6 +115,11 @@ pub fn build_facets_limited(
 /// the genus closer without adding shells, non-manifold edges or pinches (see
 /// `repair::repair_topology`; 64 trials plus 8 per handle to restore, at most 4096, each
 /// an update of the boundary where its cells change rather than a whole extraction).
+/// Then, while the result has more solids than the voxels have bodies, a solid cut off
+/// from its body (a thin limb whose cells the labels put outside) is joined back by a
+/// path of outside cells that hold inside voxel centres, when that lowers the shells
+/// without adding a non-manifold edge or pinch and leaves the genus no farther
+/// (`repair::reconnect`).
 pub fn build_facets_keeping(
     grid: &VoxelGrid,
     planes: &[[i64; 4]],

@@ -1,4 +1,5 @@
-//! Topology repair: label changes that bring the genus of the result to the voxels'.
+//! Topology repair: label changes that bring the genus of the result to the voxels', and
+//! that join the solids the labels cut off from their body.
 //!
 //! Where a feature is about as thin as a cell, the labels can open a tunnel the voxels do
 //! not have (a sliver lid over a slot, labelled by its neighbours' area, or a hole through a
@@ -29,6 +30,21 @@
 //! accepted flip changes the genus by about one, so the trials allowed grow with the
 //! handles to restore ([`TRIALS`] plus [`TRIALS_PER_HANDLE`] per handle, at most
 //! [`MAX_TRIALS`]): a count of trials, not a time, so the result is deterministic.
+//!
+//! Reconnection ([`reconnect`]), after the genus: a limb one or two voxels thick (a
+//! lobster's leg or feeler) holds its voxel centres as a minority of the cells along it,
+//! so the labels may cut it and leave its end as a solid of its own, of the right genus,
+//! which the flips above never join (they only accept a closer genus). While the inside
+//! cells form more regions (connected across pieces: solids) than the voxels have bodies
+//! (outer components of their surface enclosing at least [`SPECK_VOXELS`] voxels), each
+//! region but the main body (the most inside voxel centres) looks for the cheapest path
+//! of outside cells that hold an inside voxel centre, or no centre at all (a sliver),
+//! to another inside region ([`joining_path`]); the paths are tried fewest outside
+//! centres first, each flipped as a group, and one is kept when, after the non-manifold
+//! repair, the shells are fewer, the genus is no farther from the voxels', no pinch is
+//! added and the solid stays inside the box. Its trials are budgeted as above, per
+//! region too many instead of per handle. A region no path joins is left as it is (a
+//! speck of fewer than 8 voxels is dropped on the Python side).
 
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap, HashMap};
