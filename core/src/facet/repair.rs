@@ -35,16 +35,18 @@
 //! lobster's leg or feeler) holds its voxel centres as a minority of the cells along it,
 //! so the labels may cut it and leave its end as a solid of its own, of the right genus,
 //! which the flips above never join (they only accept a closer genus). While the inside
-//! cells form more regions (connected across pieces: solids) than the voxels have bodies
-//! (outer components of their surface enclosing at least [`SPECK_VOXELS`] voxels), each
-//! region but the main body (the most inside voxel centres) looks for the cheapest path
-//! of outside cells that hold an inside voxel centre, or no centre at all (a sliver),
-//! to another inside region ([`joining_path`]); the paths are tried fewest outside
-//! centres first, each flipped as a group, and one is kept when, after the non-manifold
-//! repair, the shells are fewer, the genus is no farther from the voxels', no pinch is
-//! added and the solid stays inside the box. Its trials are budgeted as above, per
-//! region too many instead of per handle. A region no path joins is left as it is (a
-//! speck of fewer than 8 voxels is dropped on the Python side).
+//! cells form more solids (regions connected across pieces holding at least
+//! [`SPECK_VOXELS`] inside voxel centres) than the voxels have bodies (outer components
+//! of their surface enclosing at least [`SPECK_VOXELS`] voxels: 18-connected, so limbs
+//! that touch the body only at a voxel corner are bodies of their own), each region but
+//! the main body (the most inside voxel centres), specks included, looks for the cheapest
+//! path of outside cells that hold an inside voxel centre, or no centre at all (a
+//! sliver), to another inside region ([`joining_path`]); the paths are tried fewest
+//! outside centres first, each flipped as a group, and one is kept when, after the
+//! non-manifold repair, the shells are fewer, the genus is no farther from the voxels',
+//! no pinch is added and the solid stays inside the box. Its trials are budgeted as
+//! above, per region too many instead of per handle. A region no path joins is left as
+//! it is (a speck of fewer than 8 voxels is dropped on the Python side).
 
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap, HashMap};
@@ -552,6 +554,16 @@ fn voxel_bodies(grid: &VoxelGrid) -> usize {
         .count()
 }
 
+/// The solids among the inside `regions`: those holding at least [`SPECK_VOXELS`] inside
+/// voxel centres (about the voxels they enclose; the Python side drops the others' shells
+/// as specks, as the voxels' bodies leave out the specks).
+fn solids(regions: &[Vec<usize>], counts: &[(u64, u64)]) -> usize {
+    regions
+        .iter()
+        .filter(|k| k.iter().map(|&c| counts[c].0).sum::<u64>() >= SPECK_VOXELS as u64)
+        .count()
+}
+
 /// The cheapest path of outside cells from region `from` (an index into `region`, the
 /// region of each inside cell) to a cell of another inside region, through cells
 /// across pieces that hold an inside voxel centre or no centre at all (a sliver between
@@ -647,7 +659,7 @@ fn joins(
 
 /// Join the solids the labels detached from their body (a thin limb whose cells hold its
 /// voxel centres as a minority, cut where they are outside) while the inside cells form
-/// more regions than the voxels have bodies: flip to inside, as one group, the cells of a
+/// more [`solids`] than the voxels have bodies: flip to inside, as one group, the cells of a
 /// region's [`joining_path`] and keep the flip when, after the non-manifold repair, the
 /// shells are fewer, the total genus is no farther from `genus`, no pinch is added and
 /// the solid stays inside the box. A rejected path is not tried again until a flip
@@ -687,7 +699,7 @@ pub(super) fn reconnect(
     let mut trials = 0;
     let mut before = boundary::pinched_vertices(faces).len();
     for round in 1u32.. {
-        if regions.len() <= bodies || trials == budget {
+        if solids(&regions, counts) <= bodies || trials == budget {
             break;
         }
         let pieces_of = surface.pieces_of();
