@@ -35,17 +35,17 @@
 //! lobster's leg or feeler) holds its voxel centres as a minority of the cells along it,
 //! so the labels may cut it and leave its end as a solid of its own, of the right genus,
 //! which the flips above never join (they only accept a closer genus). While the inside
-//! cells form more solids (regions connected across pieces holding at least
-//! [`SPECK_VOXELS`] inside voxel centres) than the voxels have bodies (outer components
-//! of their surface enclosing at least [`SPECK_VOXELS`] voxels: 18-connected, so limbs
-//! that touch the body only at a voxel corner are bodies of their own), each region but
-//! the main body (the most inside voxel centres), specks included, looks for the cheapest
-//! path of outside cells that hold an inside voxel centre, or no centre at all (a
-//! sliver), to another inside region ([`joining_path`]); the paths are tried fewest
-//! outside centres first, each flipped as a group, and one is kept when, after the
-//! non-manifold repair, the shells are fewer, the genus is no farther from the voxels',
-//! no pinch is added and the solid stays inside the box. Its trials are budgeted as
-//! above, per region too many instead of per handle. A region no path joins is left as
+//! cells form more regions (connected across pieces: solids, specks included) than the
+//! voxels have bodies (outer components of their surface enclosing at least
+//! [`SPECK_VOXELS`] voxels: 18-connected, so limbs that touch the body only at a voxel
+//! corner are bodies of their own), each region but the main body (the most inside voxel
+//! centres) looks for the cheapest path of outside cells that hold an inside voxel
+//! centre, or no centre at all (a sliver), to another inside region ([`joining_path`]);
+//! the paths are tried fewest outside centres first, each flipped as a group, and one is
+//! kept when, after the non-manifold repair, the shells are fewer, the genus is no
+//! farther from the voxels', no pinch is added and the solid stays inside the box (the
+//! trials of both steps share that judgement, [`keep_first`]). Its trials are budgeted
+//! as above, per region too many instead of per handle. A region no path joins is left as
 //! it is (a speck of fewer than 8 voxels is dropped on the Python side).
 
 use std::cmp::Reverse;
@@ -412,6 +412,110 @@ fn changed_near(
     })
 }
 
+/// What the repairs' trials are judged against: the shells of the labels kept so far,
+/// their total genus and their pinches.
+struct Kept {
+    shells: usize,
+    genus: i64,
+    pinches: usize,
+}
+
+/// The bookkeeping of a repair's trials: how many it may make and has made, the flips a
+/// trial rejected with the round of that trial, and the last round that flipped each
+/// cell (rounds count from 1).
+struct Trials {
+    budget: usize,
+    used: usize,
+    rejected: HashMap<Vec<usize>, u32>,
+    changed: Vec<u32>,
+}
+
+impl Trials {
+    fn new(budget: usize, cells: usize) -> Trials {
+        Trials {
+            budget,
+            used: 0,
+            rejected: HashMap::new(),
+            changed: vec![0; cells],
+        }
+    }
+
+    fn spent(&self) -> bool {
+        self.used == self.budget
+    }
+
+    /// Whether flip `k` is worth a trial: no trial rejected it, or a flip changed a cell
+    /// of it or next to it since (its trial would give what it gave).
+    fn worth(&self, k: &[usize], pieces_of: &[Vec<u32>], pieces: &[Piece]) -> bool {
+        self.rejected
+            .get(k)
+            .is_none_or(|&r| changed_near(k, r, &self.changed, pieces_of, pieces))
+    }
+}
+
+/// Try the flips `flips` (each a group of cells whose labels are reversed) in order while
+/// the budget lasts, and keep the first one whose result, after the non-manifold repair,
+/// has no non-manifold edge, stays inside the box, `accept`s (given its shells, its total
+/// genus and `kept`) and has no more pinches than `kept`: `inside`, `faces` and `kept`
+/// then hold its labels, faces and figures. Whether one was kept; `surface` holds the
+/// labels of the last trial.
+#[allow(clippy::too_many_arguments)]
+fn keep_first(
+    set: &PlaneSet,
+    cells: &[Cell],
+    index: &CellIndex,
+    counts: &[(u64, u64)],
+    vt: &Vertices,
+    surface: &mut Boundary,
+    flips: impl IntoIterator<Item = Vec<usize>>,
+    accept: impl Fn(usize, i64, &Kept) -> bool,
+    round: u32,
+    trials: &mut Trials,
+    kept: &mut Kept,
+    inside: &mut Vec<bool>,
+    faces: &mut Vec<Face>,
+) -> CoreResult<bool> {
+    for k in flips {
+        if trials.spent() {
+            break;
+        }
+        trials.used += 1;
+        let mut trial = inside.clone();
+        for &c in &k {
+            trial[c] = !trial[c];
+        }
+        let Some((got, genera)) = faces_of(set, cells, index, counts, vt, surface, &mut trial)?
+        else {
+            trials.rejected.insert(k, round);
+            continue;
+        };
+        let sum: i64 = genera.iter().sum();
+        if !accept(genera.len(), sum, kept) {
+            trials.rejected.insert(k, round);
+            continue;
+        }
+        // With shell genera, no directed edge is used twice: no non-manifold edge, so the
+        // defects are the pinches alone.
+        let pinches = boundary::pinched_vertices(&got).len();
+        if pinches > kept.pinches {
+            trials.rejected.insert(k, round);
+            continue;
+        }
+        *kept = Kept {
+            shells: genera.len(),
+            genus: sum,
+            pinches,
+        };
+        for c in (0..trial.len()).filter(|&c| trial[c] != inside[c]) {
+            trials.changed[c] = round;
+        }
+        *inside = trial;
+        *faces = got;
+        return Ok(true);
+    }
+    Ok(false)
+}
+
 /// Flip groups of cells (see the module documentation) while the total genus of the
 /// shells of `faces` differs from `genus`, a flip brings it closer and the trial budget
 /// ([`TRIALS`], [`TRIALS_PER_HANDLE`], [`MAX_TRIALS`]) lasts. A candidate a trial rejected
@@ -436,7 +540,7 @@ pub(super) fn repair_topology(
     let Some(genera) = boundary::shell_genera(faces) else {
         return Ok(());
     };
-    let (mut shells, mut found) = (genera.len(), genera.iter().sum::<i64>());
+    let found = genera.iter().sum::<i64>();
     if found == genus {
         return Ok(());
     }
@@ -454,24 +558,24 @@ pub(super) fn repair_topology(
         margins: BTreeMap::new(),
     };
     let mut volumes = HashMap::new();
-    // The rejected candidates with the round of their trial, and the last round that
-    // flipped each cell (rounds count from 1).
-    let mut rejected: HashMap<Vec<usize>, u32> = HashMap::new();
-    let mut changed = vec![0u32; cells.len()];
+    let mut trials = Trials::new(budget, cells.len());
     let mut direction = None;
-    let mut trials = 0;
     // The model's defects; with shell genera, no directed edge is used twice, so they are
     // its pinches alone, as after each accepted flip.
-    let mut before = defects(faces);
+    let mut kept = Kept {
+        shells: genera.len(),
+        genus: found,
+        pinches: defects(faces),
+    };
     for round in 1u32.. {
-        if found == genus || trials == budget {
+        if kept.genus == genus || trials.spent() {
             break;
         }
         // Too many handles: cut a region of one label (contact with its own label in
         // parts); too few: join the other label's region (contact with it in parts).
-        let own = found > genus;
+        let own = kept.genus > genus;
         if direction != Some(own) {
-            rejected.clear();
+            trials.rejected.clear();
             direction = Some(own);
         }
         let pieces_of = surface.pieces_of();
@@ -490,47 +594,26 @@ pub(super) fn repair_topology(
             &mut mask,
             &mut volumes,
         )?;
-        candidates.retain(|(_, _, _, k)| {
-            rejected
-                .get(k)
-                .is_none_or(|&r| changed_near(k, r, &changed, pieces_of, pieces))
-        });
-        let mut accepted = false;
-        for (_, _, _, k) in candidates {
-            if trials == budget {
-                break;
-            }
-            trials += 1;
-            let mut trial = inside.clone();
-            for &c in &k {
-                trial[c] = !trial[c];
-            }
-            let Some((got, genera)) = faces_of(set, cells, index, counts, vt, surface, &mut trial)?
-            else {
-                rejected.insert(k, round);
-                continue;
-            };
-            let sum: i64 = genera.iter().sum();
-            // With shell genera, no directed edge is used twice: no non-manifold edge,
-            // so the defects are the pinches alone.
-            if genera.len() > shells || (sum - genus).abs() >= (found - genus).abs() {
-                rejected.insert(k, round);
-                continue;
-            }
-            let pinches = boundary::pinched_vertices(&got).len();
-            if pinches <= before {
-                (shells, found, before) = (genera.len(), sum, pinches);
-                for c in (0..trial.len()).filter(|&c| trial[c] != inside[c]) {
-                    changed[c] = round;
-                }
-                *inside = trial;
-                *faces = got;
-                accepted = true;
-                break;
-            }
-            rejected.insert(k, round);
-        }
-        if !accepted {
+        candidates.retain(|(_, _, _, k)| trials.worth(k, pieces_of, pieces));
+        let closer = |shells: usize, sum: i64, kept: &Kept| {
+            shells <= kept.shells && (sum - genus).abs() < (kept.genus - genus).abs()
+        };
+        let flips = candidates.into_iter().map(|(_, _, _, k)| k);
+        if !keep_first(
+            set,
+            cells,
+            index,
+            counts,
+            vt,
+            surface,
+            flips,
+            closer,
+            round,
+            &mut trials,
+            &mut kept,
+            inside,
+            faces,
+        )? {
             break;
         }
     }
@@ -551,16 +634,6 @@ fn voxel_bodies(grid: &VoxelGrid) -> usize {
     components
         .iter()
         .filter(|c| !c.inner && c.volume >= SPECK_VOXELS)
-        .count()
-}
-
-/// The solids among the inside `regions`: those holding at least [`SPECK_VOXELS`] inside
-/// voxel centres (about the voxels they enclose; the Python side drops the others' shells
-/// as specks, as the voxels' bodies leave out the specks).
-fn solids(regions: &[Vec<usize>], counts: &[(u64, u64)]) -> usize {
-    regions
-        .iter()
-        .filter(|k| k.iter().map(|&c| counts[c].0).sum::<u64>() >= SPECK_VOXELS as u64)
         .count()
 }
 
@@ -659,7 +732,7 @@ fn joins(
 
 /// Join the solids the labels detached from their body (a thin limb whose cells hold its
 /// voxel centres as a minority, cut where they are outside) while the inside cells form
-/// more [`solids`] than the voxels have bodies: flip to inside, as one group, the cells of a
+/// more regions than the voxels have bodies: flip to inside, as one group, the cells of a
 /// region's [`joining_path`] and keep the flip when, after the non-manifold repair, the
 /// shells are fewer, the total genus is no farther from `genus`, no pinch is added and
 /// the solid stays inside the box. A rejected path is not tried again until a flip
@@ -684,7 +757,6 @@ pub(super) fn reconnect(
     let Some(genera) = boundary::shell_genera(faces) else {
         return Ok(());
     };
-    let (mut shells, mut found) = (genera.len(), genera.iter().sum::<i64>());
     let mut regions = groups(inside, inside, surface.pieces_of(), pieces);
     // Most results are one region: the voxels' surface is not computed for them.
     if regions.len() <= 1 {
@@ -694,55 +766,38 @@ pub(super) fn reconnect(
     let budget = TRIALS
         .saturating_add(TRIALS_PER_HANDLE.saturating_mul(regions.len().saturating_sub(bodies)))
         .min(MAX_TRIALS);
-    let mut rejected: HashMap<Vec<usize>, u32> = HashMap::new();
-    let mut changed = vec![0u32; cells.len()];
-    let mut trials = 0;
-    let mut before = boundary::pinched_vertices(faces).len();
+    let mut trials = Trials::new(budget, cells.len());
+    let mut kept = Kept {
+        shells: genera.len(),
+        genus: genera.iter().sum(),
+        pinches: boundary::pinched_vertices(faces).len(),
+    };
     for round in 1u32.. {
-        if solids(&regions, counts) <= bodies || trials == budget {
+        if regions.len() <= bodies || trials.spent() {
             break;
         }
         let pieces_of = surface.pieces_of();
         let mut paths = joins(&regions, inside, counts, pieces_of, pieces);
-        paths.retain(|k| {
-            rejected
-                .get(k)
-                .is_none_or(|&r| changed_near(k, r, &changed, pieces_of, pieces))
-        });
-        let mut accepted = false;
-        for k in paths {
-            if trials == budget {
-                break;
-            }
-            trials += 1;
-            let mut trial = inside.clone();
-            for &c in &k {
-                trial[c] = true;
-            }
-            let Some((got, genera)) = faces_of(set, cells, index, counts, vt, surface, &mut trial)?
-            else {
-                rejected.insert(k, round);
-                continue;
-            };
-            let sum: i64 = genera.iter().sum();
-            let pinches = boundary::pinched_vertices(&got).len();
-            if genera.len() >= shells
-                || (sum - genus).abs() > (found - genus).abs()
-                || pinches > before
-            {
-                rejected.insert(k, round);
-                continue;
-            }
-            (shells, found, before) = (genera.len(), sum, pinches);
-            for c in (0..trial.len()).filter(|&c| trial[c] != inside[c]) {
-                changed[c] = round;
-            }
-            *inside = trial;
-            *faces = got;
-            accepted = true;
-            break;
-        }
-        if !accepted {
+        paths.retain(|k| trials.worth(k, pieces_of, pieces));
+        // The path's cells are all outside: the flip turns them inside.
+        let joined = |shells: usize, sum: i64, kept: &Kept| {
+            shells < kept.shells && (sum - genus).abs() <= (kept.genus - genus).abs()
+        };
+        if !keep_first(
+            set,
+            cells,
+            index,
+            counts,
+            vt,
+            surface,
+            paths,
+            joined,
+            round,
+            &mut trials,
+            &mut kept,
+            inside,
+            faces,
+        )? {
             break;
         }
         regions = groups(inside, inside, surface.pieces_of(), pieces);
