@@ -1,4 +1,5 @@
-//! Topology repair: label changes that bring the genus of the result to the voxels'.
+//! Topology repair: label changes that bring the genus of the result to the voxels', and
+//! that join the solids the labels cut off from their body.
 //!
 //! Where a feature is about as thin as a cell, the labels can open a tunnel the voxels do
 //! not have (a sliver lid over a slot, labelled by its neighbours' area, or a hole through a
@@ -29,8 +30,26 @@
 //! accepted flip changes the genus by about one, so the trials allowed grow with the
 //! handles to restore ([`TRIALS`] plus [`TRIALS_PER_HANDLE`] per handle, at most
 //! [`MAX_TRIALS`]): a count of trials, not a time, so the result is deterministic.
+//!
+//! Reconnection ([`reconnect`]), after the genus: a limb one or two voxels thick (a
+//! lobster's leg or feeler) holds its voxel centres as a minority of the cells along it,
+//! so the labels may cut it and leave its end as a solid of its own, of the right genus,
+//! which the flips above never join (they only accept a closer genus). While the inside
+//! cells form more regions (connected across pieces: solids, specks included) than the
+//! voxels have bodies (outer components of their surface enclosing at least
+//! [`SPECK_VOXELS`] voxels: 18-connected, so limbs that touch the body only at a voxel
+//! corner are bodies of their own), each region but the main body (the most inside voxel
+//! centres) looks for the cheapest path of outside cells that hold an inside voxel
+//! centre, or no centre at all (a sliver), to another inside region ([`joining_path`]);
+//! the paths are tried fewest outside centres first, each flipped as a group, and one is
+//! kept when, after the non-manifold repair, the shells are fewer, the genus is no
+//! farther from the voxels', no pinch is added and the solid stays inside the box (the
+//! trials of both steps share that judgement, [`keep_first`]). Its trials are budgeted
+//! as above, per region too many instead of per handle. A region no path joins is left as
+//! it is (a speck of fewer than 8 voxels is dropped on the Python side).
 
-use std::collections::{BTreeMap, HashMap};
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap, HashMap};
 
 use crate::error::CoreResult;
 use crate::grid::VoxelGrid;
@@ -393,6 +412,110 @@ fn changed_near(
     })
 }
 
+/// What the repairs' trials are judged against: the shells of the labels kept so far,
+/// their total genus and their pinches.
+struct Kept {
+    shells: usize,
+    genus: i64,
+    pinches: usize,
+}
+
+/// The bookkeeping of a repair's trials: how many it may make and has made, the flips a
+/// trial rejected with the round of that trial, and the last round that flipped each
+/// cell (rounds count from 1).
+struct Trials {
+    budget: usize,
+    used: usize,
+    rejected: HashMap<Vec<usize>, u32>,
+    changed: Vec<u32>,
+}
+
+impl Trials {
+    fn new(budget: usize, cells: usize) -> Trials {
+        Trials {
+            budget,
+            used: 0,
+            rejected: HashMap::new(),
+            changed: vec![0; cells],
+        }
+    }
+
+    fn spent(&self) -> bool {
+        self.used == self.budget
+    }
+
+    /// Whether flip `k` is worth a trial: no trial rejected it, or a flip changed a cell
+    /// of it or next to it since (its trial would give what it gave).
+    fn worth(&self, k: &[usize], pieces_of: &[Vec<u32>], pieces: &[Piece]) -> bool {
+        self.rejected
+            .get(k)
+            .is_none_or(|&r| changed_near(k, r, &self.changed, pieces_of, pieces))
+    }
+}
+
+/// Try the flips `flips` (each a group of cells whose labels are reversed) in order while
+/// the budget lasts, and keep the first one whose result, after the non-manifold repair,
+/// has no non-manifold edge, stays inside the box, `accept`s (given its shells, its total
+/// genus and `kept`) and has no more pinches than `kept`: `inside`, `faces` and `kept`
+/// then hold its labels, faces and figures. Whether one was kept; `surface` holds the
+/// labels of the last trial.
+#[allow(clippy::too_many_arguments)]
+fn keep_first(
+    set: &PlaneSet,
+    cells: &[Cell],
+    index: &CellIndex,
+    counts: &[(u64, u64)],
+    vt: &Vertices,
+    surface: &mut Boundary,
+    flips: impl IntoIterator<Item = Vec<usize>>,
+    accept: impl Fn(usize, i64, &Kept) -> bool,
+    round: u32,
+    trials: &mut Trials,
+    kept: &mut Kept,
+    inside: &mut Vec<bool>,
+    faces: &mut Vec<Face>,
+) -> CoreResult<bool> {
+    for k in flips {
+        if trials.spent() {
+            break;
+        }
+        trials.used += 1;
+        let mut trial = inside.clone();
+        for &c in &k {
+            trial[c] = !trial[c];
+        }
+        let Some((got, genera)) = faces_of(set, cells, index, counts, vt, surface, &mut trial)?
+        else {
+            trials.rejected.insert(k, round);
+            continue;
+        };
+        let sum: i64 = genera.iter().sum();
+        if !accept(genera.len(), sum, kept) {
+            trials.rejected.insert(k, round);
+            continue;
+        }
+        // With shell genera, no directed edge is used twice: no non-manifold edge, so the
+        // defects are the pinches alone.
+        let pinches = boundary::pinched_vertices(&got).len();
+        if pinches > kept.pinches {
+            trials.rejected.insert(k, round);
+            continue;
+        }
+        *kept = Kept {
+            shells: genera.len(),
+            genus: sum,
+            pinches,
+        };
+        for c in (0..trial.len()).filter(|&c| trial[c] != inside[c]) {
+            trials.changed[c] = round;
+        }
+        *inside = trial;
+        *faces = got;
+        return Ok(true);
+    }
+    Ok(false)
+}
+
 /// Flip groups of cells (see the module documentation) while the total genus of the
 /// shells of `faces` differs from `genus`, a flip brings it closer and the trial budget
 /// ([`TRIALS`], [`TRIALS_PER_HANDLE`], [`MAX_TRIALS`]) lasts. A candidate a trial rejected
@@ -417,7 +540,7 @@ pub(super) fn repair_topology(
     let Some(genera) = boundary::shell_genera(faces) else {
         return Ok(());
     };
-    let (mut shells, mut found) = (genera.len(), genera.iter().sum::<i64>());
+    let found = genera.iter().sum::<i64>();
     if found == genus {
         return Ok(());
     }
@@ -435,24 +558,24 @@ pub(super) fn repair_topology(
         margins: BTreeMap::new(),
     };
     let mut volumes = HashMap::new();
-    // The rejected candidates with the round of their trial, and the last round that
-    // flipped each cell (rounds count from 1).
-    let mut rejected: HashMap<Vec<usize>, u32> = HashMap::new();
-    let mut changed = vec![0u32; cells.len()];
+    let mut trials = Trials::new(budget, cells.len());
     let mut direction = None;
-    let mut trials = 0;
     // The model's defects; with shell genera, no directed edge is used twice, so they are
     // its pinches alone, as after each accepted flip.
-    let mut before = defects(faces);
+    let mut kept = Kept {
+        shells: genera.len(),
+        genus: found,
+        pinches: defects(faces),
+    };
     for round in 1u32.. {
-        if found == genus || trials == budget {
+        if kept.genus == genus || trials.spent() {
             break;
         }
         // Too many handles: cut a region of one label (contact with its own label in
         // parts); too few: join the other label's region (contact with it in parts).
-        let own = found > genus;
+        let own = kept.genus > genus;
         if direction != Some(own) {
-            rejected.clear();
+            trials.rejected.clear();
             direction = Some(own);
         }
         let pieces_of = surface.pieces_of();
@@ -471,49 +594,213 @@ pub(super) fn repair_topology(
             &mut mask,
             &mut volumes,
         )?;
-        candidates.retain(|(_, _, _, k)| {
-            rejected
-                .get(k)
-                .is_none_or(|&r| changed_near(k, r, &changed, pieces_of, pieces))
-        });
-        let mut accepted = false;
-        for (_, _, _, k) in candidates {
-            if trials == budget {
-                break;
-            }
-            trials += 1;
-            let mut trial = inside.clone();
-            for &c in &k {
-                trial[c] = !trial[c];
-            }
-            let Some((got, genera)) = faces_of(set, cells, index, counts, vt, surface, &mut trial)?
-            else {
-                rejected.insert(k, round);
-                continue;
-            };
-            let sum: i64 = genera.iter().sum();
-            // With shell genera, no directed edge is used twice: no non-manifold edge,
-            // so the defects are the pinches alone.
-            if genera.len() > shells || (sum - genus).abs() >= (found - genus).abs() {
-                rejected.insert(k, round);
-                continue;
-            }
-            let pinches = boundary::pinched_vertices(&got).len();
-            if pinches <= before {
-                (shells, found, before) = (genera.len(), sum, pinches);
-                for c in (0..trial.len()).filter(|&c| trial[c] != inside[c]) {
-                    changed[c] = round;
-                }
-                *inside = trial;
-                *faces = got;
-                accepted = true;
-                break;
-            }
-            rejected.insert(k, round);
-        }
-        if !accepted {
+        candidates.retain(|(_, _, _, k)| trials.worth(k, pieces_of, pieces));
+        let closer = |shells: usize, sum: i64, kept: &Kept| {
+            shells <= kept.shells && (sum - genus).abs() < (kept.genus - genus).abs()
+        };
+        let flips = candidates.into_iter().map(|(_, _, _, k)| k);
+        if !keep_first(
+            set,
+            cells,
+            index,
+            counts,
+            vt,
+            surface,
+            flips,
+            closer,
+            round,
+            &mut trials,
+            &mut kept,
+            inside,
+            faces,
+        )? {
             break;
         }
+    }
+    Ok(())
+}
+
+/// Shells enclosing fewer voxels than this are specks, as the Python side's
+/// `surface.SPECK_VOXELS`: they are not counted as bodies of the voxels.
+const SPECK_VOXELS: i64 = 8;
+/// The most cells a search for a joining path takes from its queue: a piece that finds no
+/// other region within them is left detached (a count, so the result is deterministic).
+const PATH_SEARCH: usize = 100_000;
+
+/// The bodies of the voxels: the outer components of their surface that enclose at least
+/// [`SPECK_VOXELS`] voxels.
+fn voxel_bodies(grid: &VoxelGrid) -> usize {
+    let (_, components) = crate::topology::components(&crate::surface::surfels(grid));
+    components
+        .iter()
+        .filter(|c| !c.inner && c.volume >= SPECK_VOXELS)
+        .count()
+}
+
+/// The cheapest path of outside cells from region `from` (an index into `region`, the
+/// region of each inside cell) to a cell of another inside region, through cells
+/// across pieces that hold an inside voxel centre or no centre at all (a sliver between
+/// two cells of a thin limb); each cell costs one plus its outside centres, so the path
+/// turns fewest centres against their vote. Its cells in index order, or `None` when no
+/// other region is reached within [`PATH_SEARCH`] cells.
+fn joining_path(
+    from: &[usize],
+    region: &[u32],
+    inside: &[bool],
+    counts: &[(u64, u64)],
+    pieces_of: &[Vec<u32>],
+    pieces: &[Piece],
+) -> Option<Vec<usize>> {
+    let own = region[from[0]];
+    let mut best: HashMap<usize, (u64, usize)> = HashMap::new();
+    let mut queue: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::new();
+    for &c in from {
+        best.insert(c, (0, c));
+        queue.push(Reverse((0, c)));
+    }
+    let mut taken = 0;
+    while let Some(Reverse((cost, c))) = queue.pop() {
+        if best[&c].0 < cost {
+            continue;
+        }
+        if inside[c] && region[c] != own {
+            let mut path = Vec::new();
+            let mut at = best[&c].1;
+            while !inside[at] {
+                path.push(at);
+                at = best[&at].1;
+            }
+            path.sort_unstable();
+            return Some(path);
+        }
+        taken += 1;
+        if taken == PATH_SEARCH {
+            return None;
+        }
+        for &pi in &pieces_of[c] {
+            let [a, b] = pieces[pi as usize].cells;
+            let o = if a == c as u32 { b } else { a };
+            if o == OUTSIDE {
+                continue;
+            }
+            let o = o as usize;
+            let (set, unset) = counts[o];
+            let step = match inside[o] {
+                true if region[o] == own => continue,
+                true => 0,
+                false if set == 0 && unset > 0 => continue,
+                false => 1 + unset,
+            };
+            let next = cost + step;
+            if best.get(&o).is_none_or(|&(d, _)| next < d) {
+                best.insert(o, (next, c));
+                queue.push(Reverse((next, o)));
+            }
+        }
+    }
+    None
+}
+
+/// The joins of a round, given the inside `regions` (connected across pieces): for each
+/// region but the one with the most inside voxel centres (the main body), its
+/// [`joining_path`], fewest centres against the flip first, then fewest cells.
+fn joins(
+    regions: &[Vec<usize>],
+    inside: &[bool],
+    counts: &[(u64, u64)],
+    pieces_of: &[Vec<u32>],
+    pieces: &[Piece],
+) -> Vec<Vec<usize>> {
+    let mut region = vec![u32::MAX; inside.len()];
+    for (r, k) in regions.iter().enumerate() {
+        for &c in k {
+            region[c] = r as u32;
+        }
+    }
+    let centres = |k: &[usize]| k.iter().map(|&c| counts[c].0).sum::<u64>();
+    let body = (0..regions.len()).max_by_key(|&r| (centres(&regions[r]), Reverse(r)));
+    let mut out: Vec<(u64, Vec<usize>)> = (0..regions.len())
+        .filter(|&r| Some(r) != body)
+        .filter_map(|r| joining_path(&regions[r], &region, inside, counts, pieces_of, pieces))
+        .map(|path| (margin_of(&path, false, counts).0, path))
+        .collect();
+    out.sort_by(|a, b| (a.0, a.1.len(), &a.1).cmp(&(b.0, b.1.len(), &b.1)));
+    // Two regions may find the same path between them.
+    out.dedup();
+    out.into_iter().map(|(_, path)| path).collect()
+}
+
+/// Join the solids the labels detached from their body (a thin limb whose cells hold its
+/// voxel centres as a minority, cut where they are outside) while the inside cells form
+/// more regions than the voxels have bodies: flip to inside, as one group, the cells of a
+/// region's [`joining_path`] and keep the flip when, after the non-manifold repair, the
+/// shells are fewer, the total genus is no farther from `genus`, no pinch is added and
+/// the solid stays inside the box. A rejected path is not tried again until a flip
+/// changes a cell of it or next to it. The trials are at most [`TRIALS`] plus
+/// [`TRIALS_PER_HANDLE`] per region too many, at most [`MAX_TRIALS`]; a region no path
+/// joins is left as it is. `surface` holds the labels `inside` on entry (its faces are
+/// `faces`); each trial updates it.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn reconnect(
+    set: &PlaneSet,
+    cells: &[Cell],
+    index: &CellIndex,
+    pieces: &[Piece],
+    counts: &[(u64, u64)],
+    vt: &Vertices,
+    grid: &VoxelGrid,
+    genus: i64,
+    surface: &mut Boundary,
+    inside: &mut Vec<bool>,
+    faces: &mut Vec<Face>,
+) -> CoreResult<()> {
+    let Some(genera) = boundary::shell_genera(faces) else {
+        return Ok(());
+    };
+    let mut regions = groups(inside, inside, surface.pieces_of(), pieces);
+    // Most results are one region: the voxels' surface is not computed for them.
+    if regions.len() <= 1 {
+        return Ok(());
+    }
+    let bodies = voxel_bodies(grid);
+    let budget = TRIALS
+        .saturating_add(TRIALS_PER_HANDLE.saturating_mul(regions.len().saturating_sub(bodies)))
+        .min(MAX_TRIALS);
+    let mut trials = Trials::new(budget, cells.len());
+    let mut kept = Kept {
+        shells: genera.len(),
+        genus: genera.iter().sum(),
+        pinches: boundary::pinched_vertices(faces).len(),
+    };
+    for round in 1u32.. {
+        if regions.len() <= bodies || trials.spent() {
+            break;
+        }
+        let pieces_of = surface.pieces_of();
+        let mut paths = joins(&regions, inside, counts, pieces_of, pieces);
+        paths.retain(|k| trials.worth(k, pieces_of, pieces));
+        // The path's cells are all outside: the flip turns them inside.
+        let joined = |shells: usize, sum: i64, kept: &Kept| {
+            shells < kept.shells && (sum - genus).abs() <= (kept.genus - genus).abs()
+        };
+        if !keep_first(
+            set,
+            cells,
+            index,
+            counts,
+            vt,
+            surface,
+            paths,
+            joined,
+            round,
+            &mut trials,
+            &mut kept,
+            inside,
+            faces,
+        )? {
+            break;
+        }
+        regions = groups(inside, inside, surface.pieces_of(), pieces);
     }
     Ok(())
 }
