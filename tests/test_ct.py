@@ -17,6 +17,7 @@ import facetize
 from facetize import ct, io
 from facetize.backends import ocp
 from facetize.errors import InputError, ResourceError
+from facetize.surface import SPECK_VOXELS
 from facetize.types import VoxelGrid
 
 
@@ -347,14 +348,21 @@ def test_bunny_scan_gives_one_valid_closed_solid() -> None:
 
 def test_lobster_scan_comes_out_valid_and_closed(tmp_path: Path) -> None:
     # The lobster (8 765 segments after --largest) exceeded the 4 M cells of the facet
-    # stage before coplanar segments shared their planes; now it fits. Its thin legs still
-    # come apart into several solids (a limit the README states).
+    # stage before coplanar segments shared their planes; now it fits. Its thin legs came
+    # apart into 13 solids until the facet stage joined back what its labels cut off: one
+    # solid per body of the voxels as the surface sees them, 18-connected (--largest keeps
+    # a 26-connected component: limb pieces touching at a corner only are bodies too).
     out = tmp_path / "lobster.step"
     result = facetize.simplify(
         DGTAL / "lobster.vol", threshold=40, largest=True, min_volume=8, progress=False
     )
     report = result.report
     assert report["valid"] and report["closed"] and report["box_faces"] == 0
+    bodies, count = label(
+        result.segmentation.surfels.grid.occupancy, connectivity=2, return_num=True
+    )
+    sizes = np.bincount(bodies.ravel(), minlength=count + 1)[1:]
+    assert len(result.facets.solids()) == int((sizes >= SPECK_VOXELS).sum()) > 1
     assert abs(report["volume_error"]) < 0.02 and report["l1_fraction"] < 0.1
     result.export(out)
     assert ocp.shape_report(ocp.read_shape(out))["valid"]
