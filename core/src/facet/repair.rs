@@ -70,6 +70,14 @@ use super::{defects, flip_smallest_cell_around, CellIndex, PlaneSet, MANIFOLD_RE
 const TRIALS: usize = 64;
 const TRIALS_PER_HANDLE: usize = 8;
 const MAX_TRIALS: usize = 4096;
+/// The trials a repair may make to fix `excess` handles or solids too many (see
+/// [`TRIALS`]).
+fn trial_budget(excess: usize) -> usize {
+    TRIALS
+        .saturating_add(TRIALS_PER_HANDLE.saturating_mul(excess))
+        .min(MAX_TRIALS)
+}
+
 /// Single cells are tried only when at most this many more of their voxel centres vote
 /// for their label than against it, or when the vote is close (the majority holds at most
 /// three quarters of the centres); a group whose label differs from its plain one is tried
@@ -544,11 +552,8 @@ pub(super) fn repair_topology(
     if found == genus {
         return Ok(());
     }
-    let budget = usize::try_from((found - genus).unsigned_abs())
-        .map_or(MAX_TRIALS, |d| {
-            TRIALS.saturating_add(TRIALS_PER_HANDLE.saturating_mul(d))
-        })
-        .min(MAX_TRIALS);
+    let budget =
+        trial_budget(usize::try_from((found - genus).unsigned_abs()).unwrap_or(usize::MAX));
     let planes = &set.planes;
     let plain = plain_labels(cells, counts, pieces, planes, vt, grid);
     let mut mask = vec![false; cells.len()];
@@ -763,9 +768,7 @@ pub(super) fn reconnect(
         return Ok(());
     }
     let bodies = voxel_bodies(grid);
-    let budget = TRIALS
-        .saturating_add(TRIALS_PER_HANDLE.saturating_mul(regions.len().saturating_sub(bodies)))
-        .min(MAX_TRIALS);
+    let budget = trial_budget(regions.len().saturating_sub(bodies));
     let mut trials = Trials::new(budget, cells.len());
     let mut kept = Kept {
         shells: genera.len(),

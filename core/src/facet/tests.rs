@@ -848,8 +848,8 @@ fn regions_must_match_the_planes() {
     );
 }
 
-/// The total genus of the model's shells (pinched vertices split), as the report counts it.
-fn model_genus(f: &Facets) -> i64 {
+/// The genera of the model's shells (pinched vertices split), as the report counts them.
+fn shell_genera_of(f: &Facets) -> Vec<i64> {
     let faces: Vec<boundary::Face> = f
         .faces
         .iter()
@@ -859,10 +859,12 @@ fn model_genus(f: &Facets) -> i64 {
             orient: 1,
         })
         .collect();
-    boundary::shell_genera(&faces)
-        .expect("a watertight model")
-        .iter()
-        .sum()
+    boundary::shell_genera(&faces).expect("a watertight model")
+}
+
+/// The total genus of the model's shells, as the report counts it.
+fn model_genus(f: &Facets) -> i64 {
+    shell_genera_of(f).iter().sum()
 }
 
 fn voxel_genus(grid: &VoxelGrid) -> i64 {
@@ -1091,18 +1093,7 @@ fn indexed_cells_at_are_all_the_cells_at() {
 
 /// The number of shells of a model (pinched vertices split).
 fn shells(f: &Facets) -> usize {
-    let faces: Vec<boundary::Face> = f
-        .faces
-        .iter()
-        .map(|loops| boundary::Face {
-            loops: loops.clone(),
-            plane: 0,
-            orient: 1,
-        })
-        .collect();
-    boundary::shell_genera(&faces)
-        .expect("a watertight model")
-        .len()
+    shell_genera_of(f).len()
 }
 
 /// Two blocks joined by a staircase rod one voxel thick (one voxel body, genus 0), cut only
