@@ -134,6 +134,29 @@ def test_mesh_of_is_outward_even_for_mirrored_and_curved_shapes():
         assert mesh.volume() > 0
 
 
+def test_mesh_of_does_not_depend_on_an_earlier_tessellation():
+    # OpenCascade keeps a face's triangulation when it is finer than asked: meshing the
+    # shape in place made a coarse call after a fine one return the fine mesh (and a
+    # second `simplify` of one part at another resolution another segmentation).
+    def sphere():
+        return cq.Workplane().sphere(5)
+
+    fresh = ocp.mesh_of(sphere(), deflection=0.5)
+    used = sphere()
+    fine = ocp.mesh_of(used, deflection=0.01)
+    again = ocp.mesh_of(used, deflection=0.5)
+    assert len(fine.triangles) > 2 * len(fresh.triangles)
+    np.testing.assert_array_equal(again.triangles, fresh.triangles)
+    np.testing.assert_array_equal(again.vertices, fresh.vertices)
+    # The source's faces keep no triangulation of ours.
+    from OCP.BRep import BRep_Tool
+    from OCP.TopLoc import TopLoc_Location
+    from OCP.TopoDS import TopoDS
+
+    face = TopoDS.Face_s(ocp._explore(ocp.as_topods(used), TopAbs_FACE)[0])
+    assert BRep_Tool.Triangulation_s(face, TopLoc_Location()) is None
+
+
 def test_mesh_of_default_deflection_is_fine():
     sphere = cq.Workplane().sphere(5)
     mesh = ocp.mesh_of(sphere)

@@ -18,7 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .backends import ocp
-from .types import FacetModel, plane_basis
+from .types import FacetModel, inside_loops, plane_basis
+
+__all__ = ["hausdorff", "inside_loops", "matched_area", "planar_faces", "sample_triangles"]
 
 #: Matching tolerances of the segmentation issue: normal within 2 degrees, plane within
 #: 1.5 pitch of the sample.
@@ -56,8 +58,7 @@ def planar_faces(shape: object) -> list[PlanarFace]:
     from OCP.TopAbs import TopAbs_FACE
     from OCP.TopoDS import TopoDS
 
-    topods = ocp.as_topods(shape)
-    ocp.mesh_of(topods)  # triangulates the faces in place
+    topods = ocp.triangulated(shape)
     faces = []
     for explored in ocp._explore(topods, TopAbs_FACE):
         face = TopoDS.Face_s(explored)
@@ -82,32 +83,6 @@ def sample_triangles(
     flip = u + v > 1
     u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
     return a[pick] + u[:, None] * (b - a)[pick] + v[:, None] * (c - a)[pick]
-
-
-def inside_loops(points: np.ndarray, loops: list[np.ndarray]) -> np.ndarray:
-    """Return whether each 2D point is inside a polygon with holes (even-odd rule).
-
-    Parameters
-    ----------
-    points : (n, 2) float64
-        The points, in the polygon's plane coordinates.
-    loops : list of (k, 2) float64
-        The outer loop and the holes, in any orientation.
-
-    Returns
-    -------
-    (n,) bool
-        Inside the outer loop and outside every hole (points on an edge go either way).
-    """
-    inside = np.zeros(len(points), dtype=bool)
-    x, y = points[:, 0:1], points[:, 1:2]
-    for loop in loops:
-        a, b = loop, np.roll(loop, -1, axis=0)
-        crosses = (a[:, 1] > y) != (b[:, 1] > y)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
-        inside ^= (crosses & (x < at)).sum(axis=1) % 2 == 1
-    return inside
 
 
 def _covered(

@@ -217,6 +217,20 @@ class VoxelGrid:
             self._occupancy = _unpack_bits(self._words, self.shape)
         return self._occupancy
 
+    def is_set(self, index: np.ndarray) -> np.ndarray:
+        """Return whether each voxel ``index`` (an (n, 3) integer array) is set.
+
+        Read from the packed words (the occupancy is not unpacked); indices outside the
+        grid are unset.
+        """
+        index = np.asarray(index, dtype=np.int64).reshape(-1, 3)
+        shape = np.asarray(self.shape, dtype=np.int64)
+        within = np.all((index >= 0) & (index < shape), axis=1)
+        i, j, k = np.where(within[:, None], index, 0).T
+        bit = (i + shape[0] * (j + shape[1] * k)).astype(np.uint64)
+        words = self._words[(bit >> np.uint64(6)).astype(np.int64)]
+        return within & ((words >> (bit & np.uint64(63))) & np.uint64(1)).astype(bool)
+
     def count(self) -> int:
         """Return the number of set voxels."""
         return int(_core.count_set(self._words))
@@ -520,6 +534,40 @@ class FacetModel:
             cavities[min(holders, key=lambda m: volumes[m])].append(shells[n])
         return [(shells[n], cavities[n]) for n in outer]
 
+    def lattice_points(self, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return points spread over the faces: a square lattice in each face's plane.
+
+        Parameters
+        ----------
+        spacing : float
+            Distance between neighbouring points of a face's lattice, in model units.
+
+        Returns
+        -------
+        points : (p, 3) float64
+            The lattice points inside each face (outer loop less its holes); a face
+            narrower than `spacing` may hold none.
+        face : (p,) int64
+            The face each point lies on.
+        """
+        points, owners = [np.zeros((0, 3))], [np.zeros(0, dtype=np.int64)]
+        for index, (loops, plane) in enumerate(zip(self.faces, self.planes)):
+            normal = plane[:3] / np.linalg.norm(plane[:3])
+            frame = plane_basis(normal)
+            polygon = [self.vertices[loop] @ frame.T for loop in loops]
+            low, high = polygon[0].min(axis=0), polygon[0].max(axis=0)
+            # Lattice offset by half a step from the box corner (off the box's own edges).
+            axes = [np.arange(low[a] + spacing / 2, high[a], spacing) for a in range(2)]
+            grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
+            # In chunks: the even-odd test takes points x loop vertices of memory.
+            chunks = np.array_split(grid, 1 + len(grid) // 4096)
+            inside = np.concatenate([inside_loops(chunk, polygon) for chunk in chunks])
+            grid = grid[inside]
+            on_plane = -plane[3] * normal / np.linalg.norm(plane[:3])
+            points.append(on_plane + grid @ frame)
+            owners.append(np.full(len(grid), index, dtype=np.int64))
+        return np.concatenate(points), np.concatenate(owners)
+
     def max_plane_distance(self) -> float:
         """Return the largest distance of a face vertex from its face's plane."""
         worst = 0.0
@@ -528,3 +576,29 @@ class FacetModel:
                 gaps = np.abs(self.vertices[loop] @ plane[:3] + plane[3])
                 worst = max(worst, float(gaps.max()))
         return worst
+
+
+def inside_loops(points: np.ndarray, loops: list[np.ndarray]) -> np.ndarray:
+    """Return whether each 2D point is inside a polygon with holes (even-odd rule).
+
+    Parameters
+    ----------
+    points : (n, 2) float64
+        The points, in the polygon's plane coordinates.
+    loops : list of (k, 2) float64
+        The outer loop and the holes, in any orientation.
+
+    Returns
+    -------
+    (n,) bool
+        Inside the outer loop and outside every hole (points on an edge go either way).
+    """
+    inside = np.zeros(len(points), dtype=bool)
+    x, y = points[:, 0:1], points[:, 1:2]
+    for loop in loops:
+        a, b = loop, np.roll(loop, -1, axis=0)
+        crosses = (a[:, 1] > y) != (b[:, 1] > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+        inside ^= (crosses & (x < at)).sum(axis=1) % 2 == 1
+    return inside

@@ -16,7 +16,11 @@ from OCP.Bnd import Bnd_Box
 from OCP.BRep import BRep_Builder, BRep_Tool
 from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Surface
 from OCP.BRepBndLib import BRepBndLib
-from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeVertex
+from OCP.BRepBuilderAPI import (
+    BRepBuilderAPI_Copy,
+    BRepBuilderAPI_MakeEdge,
+    BRepBuilderAPI_MakeVertex,
+)
 from OCP.BRepCheck import BRepCheck_Analyzer, BRepCheck_NoError, BRepCheck_Shell
 from OCP.BRepExtrema import BRepExtrema_DistShapeShape
 from OCP.BRepGProp import BRepGProp
@@ -195,6 +199,10 @@ def _face_triangles(face: TopoDS_Face) -> tuple[np.ndarray, np.ndarray] | None:
 def mesh_of(shape: object, deflection: float | None = None, angular: float = 0.2) -> Mesh:
     """Tessellate a B-rep shape into an outward-oriented triangle mesh.
 
+    The shape is tessellated afresh on a copy: a triangulation it already holds (from a
+    viewer, or an earlier call at another deflection, which OpenCascade would keep when
+    finer) neither changes the result nor is changed.
+
     Parameters
     ----------
     shape : cadquery.Workplane, cadquery.Shape, build123d.Shape or TopoDS_Shape
@@ -214,17 +222,29 @@ def mesh_of(shape: object, deflection: float | None = None, angular: float = 0.2
     InputError
         For an unsupported type, a shape without faces or one that does not mesh.
     """
+    copy = triangulated(shape, deflection, angular)
+    return _collect([TopoDS.Face_s(face) for face in _explore(copy, TopAbs_FACE)], shape)
+
+
+def triangulated(
+    shape: object, deflection: float | None = None, angular: float = 0.2
+) -> TopoDS_Shape:
+    """Return a copy of a shape whose faces are triangulated at `deflection`.
+
+    The copy carries the geometry and not the source's triangulation, so the result
+    depends on `deflection` only (see `mesh_of` for the parameters and errors).
+    """
     topods = as_topods(shape)
-    faces = [TopoDS.Face_s(face) for face in _explore(topods, TopAbs_FACE)]
-    if not faces:
+    if not _explore(topods, TopAbs_FACE):
         raise InputError(f"the {_kind(shape)} has no faces to tessellate")
     if deflection is None:
         bounds = _bounding_box(topods)
         deflection = float(np.linalg.norm(bounds[1] - bounds[0])) * DEFLECTION_FRACTION
     if not np.isfinite(deflection) or deflection <= 0:
         raise InputError(f"deflection must be a positive number, got {deflection}")
-    BRepMesh_IncrementalMesh(topods, deflection, False, angular, True)
-    return _collect(faces, shape)
+    copy = BRepBuilderAPI_Copy(topods, True, False).Shape()
+    BRepMesh_IncrementalMesh(copy, deflection, False, angular, True)
+    return copy
 
 
 def _collect(faces: list[TopoDS_Face], source: object) -> Mesh:
