@@ -72,16 +72,21 @@ def test_planar_part_meets_the_fidelity_targets(name: str) -> None:
     assert abs(checked["volume"] - volume) <= 0.015 * volume
 
 
-def box_facets(size: float, shift: np.ndarray) -> FacetModel:
-    """The facets of an axis-aligned cube `[0, size]^3` moved by `shift`."""
+def cuboid_facets(low: np.ndarray, high: np.ndarray) -> FacetModel:
+    """The facets of the axis-aligned box from corner `low` to corner `high`."""
     corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
-    vertices = corners * size + shift
+    vertices = np.asarray(low, float) + corners * (np.asarray(high, float) - low)
     # Loops counter-clockwise seen from outside; planes n . x + d = 0.
     faces = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
     normals = np.repeat(np.eye(3), 2, axis=0) * np.array([-1.0, 1.0] * 3)[:, None]
     offsets = [-(vertices[f[0]] @ n) for f, n in zip(faces, normals)]
     planes = np.hstack([normals, np.array(offsets)[:, None]])
     return FacetModel(vertices, [[np.array(f)] for f in faces], planes, np.arange(6))
+
+
+def box_facets(size: float, shift: np.ndarray) -> FacetModel:
+    """The facets of an axis-aligned cube `[0, size]^3` moved by `shift`."""
+    return cuboid_facets(shift, shift + size)
 
 
 @pytest.mark.parametrize("shift", [0.0, 0.5, 3.0])
@@ -116,3 +121,58 @@ def test_hausdorff_of_a_moved_box_is_the_move() -> None:
     # no point of either surface is farther than |(0.3, 0, 0.4)| = 0.5 from the other.
     distance = metrics.hausdorff(box, moved, samples=3000)
     assert 0.38 <= distance <= 0.5 + 1e-9
+
+
+def domed_cylinder() -> cq.Workplane:
+    body = cq.Workplane().cylinder(40, 15).union(cq.Workplane().sphere(15).translate((0, 0, 20)))
+    return tilted(body, (23, 31, 11))
+
+
+def test_curved_part_is_within_one_and_a_half_pitch() -> None:
+    # The issue's curved target at the pitch where the plane of a 15-surfel segment
+    # reached over the dome's top, cutting 2 voxels into the part (its box's longest side
+    # over 192: 1.55 pitch before the sag repair dropped that plane, 0.94 after).
+    resolution = 192
+    part = domed_cylinder()
+    box = part.val().BoundingBox()
+    pitch = max(box.xlen, box.ylen, box.zlen) / resolution
+    result = facetize.simplify(part, pitch=pitch, progress=False)
+    checked = ocp.shape_report(result.shape)
+    assert checked["valid"] and checked["closed"]
+    assert len(result.facets.solids()) == 1
+    assert checked["faces"] < 0.01 * result.report["surfels"]
+    assert metrics.hausdorff(part, result.shape, samples=4000) <= 1.5 * pitch
+    volume = part.val().Volume()
+    assert abs(checked["volume"] - volume) <= 0.015 * volume
+
+
+def test_a_face_inside_the_voxels_sags_and_one_beyond_them_does_not() -> None:
+    from facetize.facet import _sagging_faces
+
+    cube = cq.Workplane("XY").box(10, 10, 10, centered=False)
+    segmentation = facetize.simplify(cube, pitch=0.5, progress=False).segmentation
+    assert len(_sagging_faces(cuboid_facets([0, 0, 0], [10, 10, 10]), segmentation)) == 0
+    # The top 3 units (6 voxels) below the voxels' top: every lattice point of the top
+    # face more than a voxel from the side walls' surfel centres cuts through set voxels.
+    lowered = cuboid_facets([0, 0, 0], [10, 10, 7])
+    sagging = _sagging_faces(lowered, segmentation)
+    points, face = lowered.lattice_points(0.5)
+    top = points[face == 5]
+    away = (np.minimum(top[:, :2], 10 - top[:, :2]) > 0.5 + 1e-9).all(axis=1)
+    assert set(sagging.tolist()) == {5}
+    assert len(sagging) == away.sum() > 200
+    # Above the voxels instead: unset voxels around it, a face reaching past the voxels
+    # (a sharp edge the voxels round off), which is not a sag.
+    assert len(_sagging_faces(cuboid_facets([0, 0, 0], [10, 10, 13]), segmentation)) == 0
+
+
+def test_lattice_points_cover_each_face_at_the_spacing() -> None:
+    model = cuboid_facets([0, 0, 0], [4, 6, 10])
+    points, face = model.lattice_points(0.5)
+    areas = [4 * 6, 4 * 6, 4 * 10, 4 * 10, 6 * 10, 6 * 10]  # z faces, y faces, x faces
+    for index in range(6):
+        on = points[face == index]
+        assert len(on) == areas[[4, 5, 2, 3, 0, 1][index]] / 0.25
+        plane = model.planes[index]
+        assert np.abs(on @ plane[:3] + plane[3]).max() < 1e-9
+        assert (on >= -1e-9).all() and (on <= [4 + 1e-9, 6 + 1e-9, 10 + 1e-9]).all()

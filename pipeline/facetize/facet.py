@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 
 import numpy as np
 
@@ -226,15 +227,24 @@ def build_facets(
     roots = supported_groups(segmentation, group)
     genus = voxel_genus(segmentation.surfels) if keep_topology else None
     model = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells, genus)
+    if not spike_repair:
+        return model
     # Where shared planes or left-out specks meet at a spike far from the surface, give
     # the segments around it their own planes back and build again.
     far = _far_vertices(model, segmentation)
-    if len(far) == 0 or not spike_repair:
-        return model
-    group, keep = _ungrouped_near(segmentation, group, model, far)
-    roots = supported_groups(segmentation, group, keep)
-    again = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells, genus)
-    return again if len(_far_vertices(again, segmentation)) < len(far) else model
+    if len(far):
+        group_again, keep = _ungrouped_near(segmentation, group, model, far)
+        roots_again = supported_groups(segmentation, group_again, keep)
+        again = _facets_of(
+            segmentation, group_again, roots_again, grid, shift, boxes, max_cells, genus
+        )
+        if len(_far_vertices(again, segmentation)) < len(far):
+            model, group, roots = again, group_again, roots_again
+
+    def build(kept: np.ndarray) -> FacetModel:
+        return _facets_of(segmentation, group, kept, grid, shift, boxes, max_cells, genus)
+
+    return _without_sags(segmentation, roots, model, build)
 
 
 def voxel_genus(surface: Surfels) -> int:
@@ -272,6 +282,63 @@ def _far_vertices(model: FacetModel, segmentation: Segmentation) -> np.ndarray:
     limit = (FAR_VERTEX + p / q / 2.0) * segmentation.surfels.grid.pitch
     gaps, _ = nearest_surfels(segmentation.surfels, model.vertices)
     return np.flatnonzero(gaps > limit)
+
+
+#: Spacing, in voxels, of the lattice of points on every face that the sag check tests.
+SAG_SPACING = 1.0
+
+#: Most rounds of the sag repair (each drops planes and builds again).
+SAG_ROUNDS = 3
+
+
+def _sagging_faces(model: FacetModel, segmentation: Segmentation) -> np.ndarray:
+    """Return the face of each lattice point of `model` that sags into the voxels.
+
+    A point of a face farther than `FAR_VERTEX` + t / 2 voxels from every surfel centre
+    has no voxel boundary near it: the voxels around it are all set or all unset. All
+    set, the face cuts through the part's voxels, which none of the part's surfaces
+    explains: a plane from far away reaching over a curved region, through a cell its
+    other side's voxel centres outvoted. All unset is not a sag: a face reaching past
+    the voxels to a sharp edge thinner than a voxel, as the part has it.
+    """
+    if len(model) == 0:
+        return np.zeros(0, dtype=np.int64)
+    p, q = segmentation.thickness
+    grid = segmentation.surfels.grid
+    points, face = model.lattice_points(SAG_SPACING * grid.pitch)
+    gaps, _ = nearest_surfels(segmentation.surfels, points)
+    far = gaps > (FAR_VERTEX + p / q / 2.0) * grid.pitch
+    voxel = np.floor((points[far] - grid.origin) / grid.pitch).astype(np.int64)
+    return face[far][grid.is_set(voxel)]
+
+
+def _without_sags(
+    segmentation: Segmentation,
+    roots: np.ndarray,
+    model: FacetModel,
+    build: Callable[[np.ndarray], FacetModel],
+) -> FacetModel:
+    """Drop the planes of the faces that sag into the voxels, and build again.
+
+    A sagging face (see `_sagging_faces`) lies on the plane of a group that is the
+    boundary somewhere else; without that plane the cells there are labelled by the
+    planes of the surfels under it. A round is kept when it leaves fewer sagging points
+    and no more far vertices; at most `SAG_ROUNDS` rounds.
+    """
+    sagging = _sagging_faces(model, segmentation)
+    far = len(_far_vertices(model, segmentation))
+    for _ in range(SAG_ROUNDS):
+        dropped = np.unique(model.segments[sagging])
+        kept = roots[~np.isin(roots, dropped)]
+        if len(sagging) == 0 or len(kept) in (0, len(roots)):
+            break
+        again = build(kept)
+        sagging_again = _sagging_faces(again, segmentation)
+        far_again = len(_far_vertices(again, segmentation))
+        if len(sagging_again) >= len(sagging) or far_again > far:
+            break
+        model, roots, sagging, far = again, kept, sagging_again, far_again
+    return model
 
 
 def _ungrouped_near(
