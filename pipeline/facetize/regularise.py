@@ -108,7 +108,7 @@ def share_planes(segmentation: Segmentation, tolerance: float | None = None) -> 
         # its box meets, and two planes a few hundredths of a voxel apart would split a
         # face between them there.
         near = np.flatnonzero(units[:g] @ units[g] > PARALLEL_COSINE)
-        roots.update(int(group[a]) for a in near)
+        roots.update(np.unique(group[near]).tolist())
         for root in sorted(roots):
             if facing[g] @ normals[root] <= 0.0 and segmentation.sizes[g] >= MIN_SEGMENT_SIZE:
                 continue  # the other side of a thin wall (a speck facing away is noise)
