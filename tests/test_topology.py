@@ -123,6 +123,59 @@ def test_a_one_voxel_cavity_is_a_speck_on_both_sides() -> None:
     assert big.report["shells"] == 2 and big.report["topology_kept"]
 
 
+def _shell_scaled(
+    model, shell: list[int], factor: float, offset: tuple, copy: bool
+) -> tuple[np.ndarray, list, np.ndarray, np.ndarray]:
+    """`model`'s arrays with `shell` scaled about its centre and moved (or a copy added)."""
+    corners = np.unique(np.concatenate([loop for f in shell for loop in model.faces[f]]))
+    centre = model.vertices[corners].mean(axis=0)
+    placed = centre + factor * (model.vertices[corners] - centre) + np.asarray(offset)
+    vertices, faces = model.vertices.copy(), list(model.faces)
+    planes, segments = model.planes.copy(), model.segments.copy()
+    if copy:
+        remap = np.full(len(vertices), -1)
+        remap[corners] = len(vertices) + np.arange(len(corners))
+        vertices = np.vstack([vertices, placed])
+        faces += [[remap[loop] for loop in model.faces[f]] for f in shell]
+        planes = np.vstack([planes, model.planes[shell]])
+        segments = np.concatenate([segments, model.segments[shell]])
+        moved = range(len(model.faces), len(faces))
+    else:
+        vertices[corners] = placed
+        moved = shell
+    for f in moved:  # each moved face's plane through its new vertices
+        planes[f, 3] = -vertices[faces[f][0][0]] @ planes[f, :3]
+    return vertices, faces, planes, segments
+
+
+def test_a_cavity_the_planes_made_smaller_is_still_counted() -> None:
+    """The lobster's result kept 6 cavities whose planes enclose under 8 voxels' volume
+    where the voxels' cavities hold 8 or more: the same cavities, once counted as lost."""
+    import facetize
+    from facetize.simplify import SPECK_VOXELS, topology
+    from facetize.types import FacetModel
+
+    occupancy = np.zeros((14, 12, 12), bool)
+    occupancy[2:12, 2:10, 2:10] = True
+    occupancy[5:9, 4:8, 4:8] = False  # a cavity of 4 x 4 x 4 voxels
+    result = facetize.simplify(VoxelGrid(np.zeros(3), 1.0, occupancy), progress=False)
+    model = result.facets
+    shells = model.shells()
+    assert len(shells) == 2 and topology(result.segmentation, model)["topology_kept"]
+    cavity = shells[int(np.argmin(np.abs(model.shell_volumes(shells))))]
+    # Shrunk to 0.45 across, it encloses under 8 voxels' volume: still the cavity.
+    small = FacetModel(*_shell_scaled(model, cavity, 0.45, (0, 0, 0), copy=False))
+    assert min(abs(v) for v in small.shell_volumes(small.shells())) < SPECK_VOXELS
+    found = topology(result.segmentation, small)
+    assert (found["shells"], found["voxel_shells"], found["topology_kept"]) == (2, 2, True)
+    # A second small shell beside it (a bubble the voxels do not have) is not counted
+    # for the same cavity: only the largest shell along a component is.
+    both = FacetModel(*_shell_scaled(small, cavity, 0.4, (0, 0, 1.2), copy=True))
+    assert len(both.shells()) == 3
+    found = topology(result.segmentation, both)
+    assert (found["shells"], found["topology_kept"]) == (2, True)
+
+
 def test_summary_tells_the_topology() -> None:
     from facetize.cli import summary_table
 
