@@ -196,6 +196,38 @@ struct Built {
     inside_cells: usize,
 }
 
+/// The cell complex the repairs work on, as `build` made it: read-only while the labels
+/// change.
+struct Complex<'a> {
+    /// The distinct planes that cut the cells (the grid box's six first).
+    set: &'a PlaneSet,
+    /// The convex cells of the arrangement.
+    cells: &'a [arrangement::Cell],
+    /// The cells by block, for [`cells_at`].
+    index: &'a CellIndex,
+    /// The convex polygons where two cells meet (or a cell and the outside of the box).
+    pieces: &'a [overlay::Piece],
+    /// Per cell, how many set and unset voxel centres it holds.
+    counts: &'a [(u64, u64)],
+    /// The exact vertices of the cells and pieces.
+    vt: &'a Vertices,
+    /// The voxels the cells are labelled by.
+    grid: &'a VoxelGrid,
+}
+
+/// The labels of the cells of a [`Complex`] and the faces they make, changed by the repairs.
+struct Labelling<'a> {
+    /// The boundary, updated where cells change rather than extracted anew. It holds the
+    /// labels of its last update: `inside`, except after the trials of `repair::keep_first`,
+    /// where they are the last trial's (each trial updates it first, which is all the
+    /// repairs need).
+    surface: boundary::Boundary<'a>,
+    /// Per cell, whether it is inside the solid.
+    inside: Vec<bool>,
+    /// The faces of `inside`.
+    faces: Vec<boundary::Face>,
+}
+
 /// Rounds of non-manifold repair before the edge is reported (each round fixes every
 /// non-manifold edge found; a flip can expose a new one next to it).
 const MANIFOLD_REPAIRS: usize = 8;
@@ -203,26 +235,23 @@ const MANIFOLD_REPAIRS: usize = 8;
 /// Where inside cells meet only along edge `a b`, make the solid a manifold there: fill
 /// the outside cell around the edge with the fewest voxel centres (then the smallest
 /// volume), joining the two inside cells, as the surfel adjacency joins two set voxels
-/// that share an edge (the set is 18-connected).
-#[allow(clippy::too_many_arguments)]
+/// that share an edge (the set is 18-connected). `inside` are the labels of `complex`'s
+/// cells (the labelling's, or a trial's).
 fn flip_smallest_cell_around(
     a: u32,
     b: u32,
-    cells: &[arrangement::Cell],
-    index: &CellIndex,
-    counts: &[(u64, u64)],
-    planes: &[[i64; 4]],
-    vt: &Vertices,
+    complex: &Complex,
     inside: &mut [bool],
 ) -> CoreResult<()> {
+    let planes = &complex.set.planes;
     let mut best: Option<(u64, f64, usize)> = None;
-    for ci in cells_at(cells, index, &[a, b], planes, vt)? {
-        let cell = &cells[ci];
+    for ci in cells_at(complex.cells, complex.index, &[a, b], planes, complex.vt)? {
+        let cell = &complex.cells[ci];
         if inside[ci] {
             continue;
         }
-        let centres = counts[ci].0 + counts[ci].1;
-        let volume = arrangement::cell_volume(cell, planes, vt)?;
+        let centres = complex.counts[ci].0 + complex.counts[ci].1;
+        let volume = arrangement::cell_volume(cell, planes, complex.vt)?;
         if best.is_none_or(|(c, v, _)| (centres, volume) < (c, v)) {
             best = Some((centres, volume, ci));
         }
@@ -359,19 +388,23 @@ fn defects(faces: &[boundary::Face]) -> usize {
 /// (fewest voxel centres first, then smallest volume; at most [`PINCH_CELL_CENTRES`]
 /// centres) and keep the first flip that lowers the number of defects without reaching
 /// the grid box. Pinches no small flip removes are left to the caller. Each trial updates
-/// `surface` where its cell changes (a whole extraction took a second on a scan); on
-/// return `surface` holds the labels `inside` and `faces` its faces.
-#[allow(clippy::too_many_arguments)]
-fn repair_pinches(
-    set: &PlaneSet,
-    cells: &[arrangement::Cell],
-    index: &CellIndex,
-    counts: &[(u64, u64)],
-    vt: &Vertices,
-    surface: &mut boundary::Boundary,
-    inside: &mut [bool],
-    faces: &mut Vec<boundary::Face>,
-) -> CoreResult<()> {
+/// `labelling.surface` where its cell changes (a whole extraction took a second on a
+/// scan); on return `labelling.surface` holds the labels `labelling.inside` and
+/// `labelling.faces` its faces.
+fn repair_pinches(complex: &Complex, labelling: &mut Labelling) -> CoreResult<()> {
+    let Complex {
+        set,
+        cells,
+        index,
+        counts,
+        vt,
+        ..
+    } = *complex;
+    let Labelling {
+        surface,
+        inside,
+        faces,
+    } = labelling;
     let planes = &set.planes;
     let mut trials = 0;
     'rounds: for _ in 0..PINCH_REPAIRS {
@@ -504,61 +537,45 @@ fn build(
     let cells = arrangement::build_cells(planes, &cut_regions, &order, max_cells, &mut vt)?;
     let counts = arrangement::count_centres(&cells, planes, grid)?;
     let pieces = overlay::pieces(&cells, planes, &mut vt)?;
-    let mut inside = arrangement::labels(&cells, &counts, &pieces, planes, &vt, grid);
+    let inside = arrangement::labels(&cells, &counts, &pieces, planes, &vt, grid);
     // The repairs below change a few cells at a time: the boundary is updated where they
     // change instead of extracted anew (seconds on a scan, for each round and trial).
-    let mut surface = boundary::Boundary::new(&pieces, cells.len(), &inside, planes, &vt)?;
+    let surface = boundary::Boundary::new(&pieces, cells.len(), &inside, planes, &vt)?;
     let index = CellIndex::new(&cells);
-    let mut faces = surface.faces();
+    let faces = surface.faces();
+    let complex = Complex {
+        set: &set,
+        cells: &cells,
+        index: &index,
+        pieces: &pieces,
+        counts: &counts,
+        vt: &vt,
+        grid,
+    };
+    let mut labelling = Labelling {
+        surface,
+        inside,
+        faces,
+    };
     for _ in 0..MANIFOLD_REPAIRS {
-        let edges = boundary::non_manifold_edges(&faces);
+        let edges = boundary::non_manifold_edges(&labelling.faces);
         if edges.is_empty() {
             break;
         }
         for (a, b) in edges {
-            flip_smallest_cell_around(a, b, &cells, &index, &counts, planes, &vt, &mut inside)?;
+            flip_smallest_cell_around(a, b, &complex, &mut labelling.inside)?;
         }
-        surface.update(&inside)?;
-        faces = surface.faces();
+        labelling.surface.update(&labelling.inside)?;
+        labelling.faces = labelling.surface.faces();
     }
-    repair_pinches(
-        &set,
-        &cells,
-        &index,
-        &counts,
-        &vt,
-        &mut surface,
-        &mut inside,
-        &mut faces,
-    )?;
+    repair_pinches(&complex, &mut labelling)?;
     if let Some(genus) = genus {
-        repair::repair_topology(
-            &set,
-            &cells,
-            &index,
-            &pieces,
-            &counts,
-            &vt,
-            grid,
-            genus,
-            &mut surface,
-            &mut inside,
-            &mut faces,
-        )?;
-        repair::reconnect(
-            &set,
-            &cells,
-            &index,
-            &pieces,
-            &counts,
-            &vt,
-            grid,
-            genus,
-            &mut surface,
-            &mut inside,
-            &mut faces,
-        )?;
+        repair::repair_topology(&complex, genus, &mut labelling)?;
+        repair::reconnect(&complex, genus, &mut labelling)?;
     }
+    let Labelling {
+        inside, mut faces, ..
+    } = labelling;
     if faces
         .iter()
         .any(|f| set.input_row(f.plane, f.orient).is_none())

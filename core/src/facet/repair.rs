@@ -54,11 +54,10 @@ use std::collections::{BTreeMap, BinaryHeap, HashMap};
 use crate::error::CoreResult;
 use crate::grid::VoxelGrid;
 
-use super::arrangement::{self, Cell};
+use super::arrangement;
 use super::boundary::{self, Boundary, Face};
-use super::exact::Vertices;
 use super::overlay::{Piece, OUTSIDE};
-use super::{defects, flip_smallest_cell_around, CellIndex, PlaneSet, MANIFOLD_REPAIRS};
+use super::{defects, flip_smallest_cell_around, Complex, Labelling, MANIFOLD_REPAIRS};
 
 /// The trial budget: [`TRIALS`], plus [`TRIALS_PER_HANDLE`] for each handle the labels
 /// miss (or have too many) when the repair starts, at most [`MAX_TRIALS`] in all. An
@@ -174,17 +173,19 @@ fn contact_parts(
         .count()
 }
 
-/// The plain label of each cell: the majority of its voxel centres (ties outside), or for
-/// a weak cell (see `arrangement::labels`) the voxel holding its vertex centroid.
-fn plain_labels(
-    cells: &[Cell],
-    counts: &[(u64, u64)],
-    pieces: &[Piece],
-    planes: &[[i64; 4]],
-    vt: &Vertices,
-    grid: &VoxelGrid,
-) -> Vec<bool> {
-    let thin = arrangement::thin_cells(cells, pieces, planes, vt);
+/// The plain label of each cell of `complex`: the majority of its voxel centres (ties
+/// outside), or for a weak cell (see `arrangement::labels`) the voxel holding its vertex
+/// centroid.
+fn plain_labels(complex: &Complex) -> Vec<bool> {
+    let Complex {
+        cells,
+        pieces,
+        counts,
+        vt,
+        grid,
+        ..
+    } = *complex;
+    let thin = arrangement::thin_cells(cells, pieces, &complex.set.planes, vt);
     cells
         .iter()
         .enumerate()
@@ -199,19 +200,16 @@ fn plain_labels(
         .collect()
 }
 
-/// The faces of labels `inside` after the non-manifold repair and their shells' genera,
-/// if the repair leaves no non-manifold edge and the solid stays inside the box; `inside`
-/// is updated with the repair's flips, and `surface` to `inside`.
+/// The faces of labels `inside` (a trial's, of the cells of `complex`) after the
+/// non-manifold repair and their shells' genera, if the repair leaves no non-manifold edge
+/// and the solid stays inside the box; `inside` is updated with the repair's flips, and
+/// `surface` (a labelling's boundary) to `inside`.
 fn faces_of(
-    set: &PlaneSet,
-    cells: &[Cell],
-    index: &CellIndex,
-    counts: &[(u64, u64)],
-    vt: &Vertices,
+    complex: &Complex,
     surface: &mut Boundary,
     inside: &mut [bool],
 ) -> CoreResult<Option<(Vec<Face>, Vec<i64>)>> {
-    let planes = &set.planes;
+    let set = complex.set;
     surface.update(inside)?;
     let mut faces = surface.faces();
     let mut repairs = 0;
@@ -230,7 +228,7 @@ fn faces_of(
         }
         repairs += 1;
         for (a, b) in edges {
-            flip_smallest_cell_around(a, b, cells, index, counts, planes, vt, inside)?;
+            flip_smallest_cell_around(a, b, complex, inside)?;
         }
         surface.update(inside)?;
         faces = surface.faces();
@@ -352,24 +350,29 @@ impl Singles {
     }
 }
 
-/// The candidates of a round, in the order they are tried: the groups of cells whose
-/// label differs from their plain one, then the single cells, each fewest centres against
-/// the flip first, then smallest volume (`volumes` keeps each cell's once computed).
-#[allow(clippy::too_many_arguments)]
+/// The candidates of a round for the labels `labelling.inside`, in the order they are
+/// tried: the groups of cells whose label differs from their plain one, then the single
+/// cells, each fewest centres against the flip first, then smallest volume (`volumes`
+/// keeps each cell's once computed).
 fn candidates(
+    complex: &Complex,
+    labelling: &Labelling,
     own: bool,
     plain: &[bool],
-    inside: &[bool],
     singles: &Singles,
-    cells: &[Cell],
-    pieces: &[Piece],
-    pieces_of: &[Vec<u32>],
-    counts: &[(u64, u64)],
-    planes: &[[i64; 4]],
-    vt: &Vertices,
     mask: &mut [bool],
     volumes: &mut HashMap<usize, f64>,
 ) -> CoreResult<Vec<Candidate>> {
+    let Complex {
+        cells,
+        pieces,
+        counts,
+        vt,
+        ..
+    } = *complex;
+    let planes = &complex.set.planes;
+    let inside = &labelling.inside;
+    let pieces_of = labelling.surface.pieces_of();
     let differ: Vec<bool> = (0..cells.len()).map(|c| plain[c] != inside[c]).collect();
     let mut out: Vec<Candidate> = Vec::new();
     for k in groups(&differ, inside, pieces_of, pieces) {
@@ -464,36 +467,28 @@ impl Trials {
 /// Try the flips `flips` (each a group of cells whose labels are reversed) in order while
 /// the budget lasts, and keep the first one whose result, after the non-manifold repair,
 /// has no non-manifold edge, stays inside the box, `accept`s (given its shells, its total
-/// genus and `kept`) and has no more pinches than `kept`: `inside`, `faces` and `kept`
-/// then hold its labels, faces and figures. Whether one was kept; `surface` holds the
-/// labels of the last trial.
-#[allow(clippy::too_many_arguments)]
+/// genus and `kept`) and has no more pinches than `kept`: `labelling.inside`,
+/// `labelling.faces` and `kept` then hold its labels, faces and figures. Whether one was
+/// kept; `labelling.surface` holds the labels of the last trial.
 fn keep_first(
-    set: &PlaneSet,
-    cells: &[Cell],
-    index: &CellIndex,
-    counts: &[(u64, u64)],
-    vt: &Vertices,
-    surface: &mut Boundary,
+    complex: &Complex,
+    labelling: &mut Labelling,
     flips: impl IntoIterator<Item = Vec<usize>>,
     accept: impl Fn(usize, i64, &Kept) -> bool,
     round: u32,
     trials: &mut Trials,
     kept: &mut Kept,
-    inside: &mut Vec<bool>,
-    faces: &mut Vec<Face>,
 ) -> CoreResult<bool> {
     for k in flips {
         if trials.spent() {
             break;
         }
         trials.used += 1;
-        let mut trial = inside.clone();
+        let mut trial = labelling.inside.clone();
         for &c in &k {
             trial[c] = !trial[c];
         }
-        let Some((got, genera)) = faces_of(set, cells, index, counts, vt, surface, &mut trial)?
-        else {
+        let Some((got, genera)) = faces_of(complex, &mut labelling.surface, &mut trial)? else {
             trials.rejected.insert(k, round);
             continue;
         };
@@ -514,11 +509,11 @@ fn keep_first(
             genus: sum,
             pinches,
         };
-        for c in (0..trial.len()).filter(|&c| trial[c] != inside[c]) {
+        for c in (0..trial.len()).filter(|&c| trial[c] != labelling.inside[c]) {
             trials.changed[c] = round;
         }
-        *inside = trial;
-        *faces = got;
+        labelling.inside = trial;
+        labelling.faces = got;
         return Ok(true);
     }
     Ok(false)
@@ -529,23 +524,14 @@ fn keep_first(
 /// ([`TRIALS`], [`TRIALS_PER_HANDLE`], [`MAX_TRIALS`]) lasts. A candidate a trial rejected
 /// is not tried again until a flip changes a cell of it or next to it (or the repair
 /// turns from cutting handles to joining them): its trial would give what it gave.
-/// `surface` holds the labels `inside` on entry (its faces are `faces`); each trial
-/// updates it.
-#[allow(clippy::too_many_arguments)]
+/// `labelling.surface` holds the labels `labelling.inside` on entry (its faces are
+/// `labelling.faces`); each trial updates it.
 pub(super) fn repair_topology(
-    set: &PlaneSet,
-    cells: &[Cell],
-    index: &CellIndex,
-    pieces: &[Piece],
-    counts: &[(u64, u64)],
-    vt: &Vertices,
-    grid: &VoxelGrid,
+    complex: &Complex,
     genus: i64,
-    surface: &mut Boundary,
-    inside: &mut Vec<bool>,
-    faces: &mut Vec<Face>,
+    labelling: &mut Labelling,
 ) -> CoreResult<()> {
-    let Some(genera) = boundary::shell_genera(faces) else {
+    let Some(genera) = boundary::shell_genera(&labelling.faces) else {
         return Ok(());
     };
     let found = genera.iter().sum::<i64>();
@@ -554,8 +540,13 @@ pub(super) fn repair_topology(
     }
     let budget =
         trial_budget(usize::try_from((found - genus).unsigned_abs()).unwrap_or(usize::MAX));
-    let planes = &set.planes;
-    let plain = plain_labels(cells, counts, pieces, planes, vt, grid);
+    let Complex {
+        cells,
+        pieces,
+        counts,
+        ..
+    } = *complex;
+    let plain = plain_labels(complex);
     let mut mask = vec![false; cells.len()];
     let mut singles = Singles {
         own: None,
@@ -570,7 +561,7 @@ pub(super) fn repair_topology(
     let mut kept = Kept {
         shells: genera.len(),
         genus: found,
-        pinches: defects(faces),
+        pinches: defects(&labelling.faces),
     };
     for round in 1u32.. {
         if kept.genus == genus || trials.spent() {
@@ -583,19 +574,14 @@ pub(super) fn repair_topology(
             trials.rejected.clear();
             direction = Some(own);
         }
-        let pieces_of = surface.pieces_of();
-        singles.update(own, inside, counts, &mut mask, pieces_of, pieces);
+        let pieces_of = labelling.surface.pieces_of();
+        singles.update(own, &labelling.inside, counts, &mut mask, pieces_of, pieces);
         let mut candidates = candidates(
+            complex,
+            labelling,
             own,
             &plain,
-            inside,
             &singles,
-            cells,
-            pieces,
-            pieces_of,
-            counts,
-            planes,
-            vt,
             &mut mask,
             &mut volumes,
         )?;
@@ -605,19 +591,13 @@ pub(super) fn repair_topology(
         };
         let flips = candidates.into_iter().map(|(_, _, _, k)| k);
         if !keep_first(
-            set,
-            cells,
-            index,
-            counts,
-            vt,
-            surface,
+            complex,
+            labelling,
             flips,
             closer,
             round,
             &mut trials,
             &mut kept,
-            inside,
-            faces,
         )? {
             break;
         }
@@ -743,26 +723,29 @@ fn joins(
 /// the solid stays inside the box. A rejected path is not tried again until a flip
 /// changes a cell of it or next to it. The trials are at most [`TRIALS`] plus
 /// [`TRIALS_PER_HANDLE`] per region too many, at most [`MAX_TRIALS`]; a region no path
-/// joins is left as it is. `surface` holds the labels `inside` on entry (its faces are
-/// `faces`); each trial updates it.
-#[allow(clippy::too_many_arguments)]
+/// joins is left as it is. `labelling.faces` are the faces of `labelling.inside` on entry;
+/// each trial updates `labelling.surface`.
 pub(super) fn reconnect(
-    set: &PlaneSet,
-    cells: &[Cell],
-    index: &CellIndex,
-    pieces: &[Piece],
-    counts: &[(u64, u64)],
-    vt: &Vertices,
-    grid: &VoxelGrid,
+    complex: &Complex,
     genus: i64,
-    surface: &mut Boundary,
-    inside: &mut Vec<bool>,
-    faces: &mut Vec<Face>,
+    labelling: &mut Labelling,
 ) -> CoreResult<()> {
-    let Some(genera) = boundary::shell_genera(faces) else {
+    let Some(genera) = boundary::shell_genera(&labelling.faces) else {
         return Ok(());
     };
-    let mut regions = groups(inside, inside, surface.pieces_of(), pieces);
+    let Complex {
+        cells,
+        pieces,
+        counts,
+        grid,
+        ..
+    } = *complex;
+    let mut regions = groups(
+        &labelling.inside,
+        &labelling.inside,
+        labelling.surface.pieces_of(),
+        pieces,
+    );
     // Most results are one region: the voxels' surface is not computed for them.
     if regions.len() <= 1 {
         return Ok(());
@@ -773,37 +756,36 @@ pub(super) fn reconnect(
     let mut kept = Kept {
         shells: genera.len(),
         genus: genera.iter().sum(),
-        pinches: boundary::pinched_vertices(faces).len(),
+        pinches: boundary::pinched_vertices(&labelling.faces).len(),
     };
     for round in 1u32.. {
         if regions.len() <= bodies || trials.spent() {
             break;
         }
-        let pieces_of = surface.pieces_of();
-        let mut paths = joins(&regions, inside, counts, pieces_of, pieces);
+        let pieces_of = labelling.surface.pieces_of();
+        let mut paths = joins(&regions, &labelling.inside, counts, pieces_of, pieces);
         paths.retain(|k| trials.worth(k, pieces_of, pieces));
         // The path's cells are all outside: the flip turns them inside.
         let joined = |shells: usize, sum: i64, kept: &Kept| {
             shells < kept.shells && (sum - genus).abs() <= (kept.genus - genus).abs()
         };
         if !keep_first(
-            set,
-            cells,
-            index,
-            counts,
-            vt,
-            surface,
+            complex,
+            labelling,
             paths,
             joined,
             round,
             &mut trials,
             &mut kept,
-            inside,
-            faces,
         )? {
             break;
         }
-        regions = groups(inside, inside, surface.pieces_of(), pieces);
+        regions = groups(
+            &labelling.inside,
+            &labelling.inside,
+            labelling.surface.pieces_of(),
+            pieces,
+        );
     }
     Ok(())
 }
