@@ -147,7 +147,10 @@ def test_curved_part_is_within_one_and_a_half_pitch() -> None:
 
 
 def test_a_face_inside_the_voxels_sags_and_one_beyond_them_does_not() -> None:
-    from facetize.facet import _sagging_faces
+    from facetize.facet import _sagging_points
+
+    def _sagging_faces(model: FacetModel, segmentation) -> np.ndarray:
+        return _sagging_points(model, segmentation)[1]
 
     cube = cq.Workplane("XY").box(10, 10, 10, centered=False)
     segmentation = facetize.simplify(cube, pitch=0.5, progress=False).segmentation

@@ -244,7 +244,7 @@ def build_facets(
     def build(kept: np.ndarray) -> FacetModel:
         return _facets_of(segmentation, group, kept, grid, shift, boxes, max_cells, genus)
 
-    return _without_sags(segmentation, roots, model, build)
+    return _without_sags(segmentation, group, roots, margin, model, build)
 
 
 def voxel_genus(surface: Surfels) -> int:
@@ -291,41 +291,79 @@ SAG_SPACING = 1.0
 SAG_ROUNDS = 3
 
 
-def _sagging_faces(model: FacetModel, segmentation: Segmentation) -> np.ndarray:
-    """Return the face of each lattice point of `model` that sags into the voxels.
+def _sagging_points(
+    model: FacetModel, segmentation: Segmentation
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the lattice points of `model`'s faces that sag into the voxels, and their faces.
 
     A point of a face farther than `FAR_VERTEX` + t / 2 voxels from every surfel centre
     has no voxel boundary near it: the voxels around it are all set or all unset. All
     set, the face cuts through the part's voxels, which none of the part's surfaces
-    explains: a plane from far away reaching over a curved region, through a cell its
-    other side's voxel centres outvoted. All unset is not a sag: a face reaching past
-    the voxels to a sharp edge thinner than a voxel, as the part has it.
+    explains. All unset is not a sag: a face reaching past the voxels to a sharp edge
+    thinner than a voxel, as the part has it.
     """
     if len(model) == 0:
-        return np.zeros(0, dtype=np.int64)
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
     p, q = segmentation.thickness
     grid = segmentation.surfels.grid
     points, face = model.lattice_points(SAG_SPACING * grid.pitch)
     gaps, _ = nearest_surfels(segmentation.surfels, points)
     far = gaps > (FAR_VERTEX + p / q / 2.0) * grid.pitch
-    voxel = np.floor((points[far] - grid.origin) / grid.pitch).astype(np.int64)
-    return face[far][grid.is_set(voxel)]
+    points, face = points[far], face[far]
+    sags = grid.is_set(np.floor((points - grid.origin) / grid.pitch).astype(np.int64))
+    return points[sags], face[sags]
+
+
+def _beyond_regions(
+    model: FacetModel,
+    points: np.ndarray,
+    face: np.ndarray,
+    segmentation: Segmentation,
+    group: np.ndarray,
+    margin: int | None,
+) -> np.ndarray:
+    """Return the faces of the `points` (on faces `face`) outside their plane's region.
+
+    A plane cuts every cell its region (its group's box widened by `margin` voxels)
+    meets, however far the cell reaches: a face beyond the region lies on a plane cut
+    through a large cell far from its segments, where nothing holds it to the surface.
+    Without `margin` (the full arrangement) every plane's region is the whole box.
+    """
+    segment = model.segments[face]
+    on_plane = segment >= 0
+    if margin is None:
+        return face[:0]
+    roots = np.unique(segment[on_plane])
+    boxes = group_regions(segment_regions(segmentation, margin), group, roots)
+    box = boxes[np.searchsorted(roots, segment[on_plane])]
+    grid = segmentation.surfels.grid
+    doubled = (points[on_plane] - grid.origin) * (2.0 / grid.pitch)
+    outside = (doubled < box[:, :3]).any(axis=1) | (doubled > box[:, 3:]).any(axis=1)
+    return face[on_plane][outside]
 
 
 def _without_sags(
     segmentation: Segmentation,
+    group: np.ndarray,
     roots: np.ndarray,
+    margin: int | None,
     model: FacetModel,
     build: Callable[[np.ndarray], FacetModel],
 ) -> FacetModel:
-    """Drop the planes of the faces that sag into the voxels, and build again.
+    """Drop the planes of faces that sag into the voxels beyond their regions; build again.
 
-    A sagging face (see `_sagging_faces`) lies on the plane of a group that is the
-    boundary somewhere else; without that plane the cells there are labelled by the
-    planes of the surfels under it. A round is kept when it leaves fewer sagging points
-    and no more far vertices; at most `SAG_ROUNDS` rounds.
+    Such a face (`_sagging_points`, `_beyond_regions`) lies on the plane of a group that
+    is the boundary somewhere else, cutting through a cell that the voxel centres on its
+    other side outvoted; without that plane the cells there are labelled among the
+    planes of the surfels around them. A round is kept when it leaves fewer sagging
+    points and no more far vertices; at most `SAG_ROUNDS` rounds.
     """
-    sagging = _sagging_faces(model, segmentation)
+
+    def sagging_faces(model: FacetModel) -> np.ndarray:
+        points, face = _sagging_points(model, segmentation)
+        return _beyond_regions(model, points, face, segmentation, group, margin)
+
+    sagging = sagging_faces(model)
     far = len(_far_vertices(model, segmentation))
     for _ in range(SAG_ROUNDS):
         dropped = np.unique(model.segments[sagging])
@@ -333,7 +371,7 @@ def _without_sags(
         if len(sagging) == 0 or len(kept) in (0, len(roots)):
             break
         again = build(kept)
-        sagging_again = _sagging_faces(again, segmentation)
+        sagging_again = sagging_faces(again)
         far_again = len(_far_vertices(again, segmentation))
         if len(sagging_again) >= len(sagging) or far_again > far:
             break
