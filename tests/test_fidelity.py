@@ -128,12 +128,21 @@ def domed_cylinder() -> cq.Workplane:
     return tilted(body, (23, 31, 11))
 
 
-def test_curved_part_is_within_one_and_a_half_pitch() -> None:
-    # The curved target at the pitch where the plane of a 15-surfel segment
-    # reached over the dome's top, cutting 2 voxels into the part (its box's longest side
-    # over 192: 1.55 pitch before the sag repair dropped that plane, 0.94 after).
-    resolution = 192
-    part = domed_cylinder()
+def sphere() -> cq.Workplane:
+    return cq.Workplane().sphere(15)
+
+
+@pytest.mark.parametrize(
+    "make, resolution",
+    [(domed_cylinder, 192), (domed_cylinder, 189), (sphere, 96)],
+    ids=["domed cylinder at 192", "domed cylinder at 189", "sphere at 96"],
+)
+def test_curved_part_is_within_one_and_a_half_pitch(make, resolution: int) -> None:
+    # The curved target at pitches (the B-rep box's longest side over the
+    # resolution) where it once failed: 1.55, 1.67 and 1.55 pitch before the sag check
+    # dropped the planes cut far beyond their regions (at 192, a 15-surfel segment's
+    # plane ran 29 pitches over the dome's top, 2 voxels inside it).
+    part = make()
     box = part.val().BoundingBox()
     pitch = max(box.xlen, box.ylen, box.zlen) / resolution
     result = facetize.simplify(part, pitch=pitch, progress=False)

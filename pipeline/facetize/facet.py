@@ -287,6 +287,13 @@ def _far_vertices(model: FacetModel, segmentation: Segmentation) -> np.ndarray:
 #: Spacing, in voxels, of the lattice of points on every face that the sag check tests.
 SAG_SPACING = 1.0
 
+#: A lattice point farther than this (voxels, beyond the half-thickness) from every
+#: surfel centre may sag. The input surface passes within half a voxel of every surfel
+#: centre, so with naive planes a point within 1 voxel of one is within the segmentation
+#: issue's 1.5 voxels of the input. Tighter than `FAR_VERTEX`: only points beyond their
+#: plane's region count (`_beyond_regions`), which noisy scans hardly have.
+SAG_GAP = 0.5
+
 #: Most rounds of the sag repair (each drops planes and builds again).
 SAG_ROUNDS = 3
 
@@ -296,7 +303,7 @@ def _sagging_points(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return the lattice points of `model`'s faces that sag into the voxels, and their faces.
 
-    A point of a face farther than `FAR_VERTEX` + t / 2 voxels from every surfel centre
+    A point of a face farther than `SAG_GAP` + t / 2 voxels from every surfel centre
     has no voxel boundary near it: the voxels around it are all set or all unset. All
     set, the face cuts through the part's voxels, which none of the part's surfaces
     explains. All unset is not a sag: a face reaching past the voxels to a sharp edge
@@ -308,7 +315,7 @@ def _sagging_points(
     grid = segmentation.surfels.grid
     points, face = model.lattice_points(SAG_SPACING * grid.pitch)
     gaps, _ = nearest_surfels(segmentation.surfels, points)
-    far = gaps > (FAR_VERTEX + p / q / 2.0) * grid.pitch
+    far = gaps > (SAG_GAP + p / q / 2.0) * grid.pitch
     points, face = points[far], face[far]
     sags = grid.is_set(np.floor((points - grid.origin) / grid.pitch).astype(np.int64))
     return points[sags], face[sags]
