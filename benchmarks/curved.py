@@ -18,9 +18,9 @@ import time
 import warnings
 
 import cadquery as cq
-from fidelity import domed_cylinder, tilt
+from fidelity import domed_cylinder, solid_figures, table_row, tilt
 
-from facetize import metrics, simplify
+from facetize import simplify
 
 PARTS = {
     "sphere": lambda: cq.Workplane().sphere(15),
@@ -42,14 +42,11 @@ def measure(name: str, resolution: int, samples: int) -> dict:
         warnings.simplefilter("ignore")
         result = simplify(part, pitch=pitch, progress=False)
     seconds = time.perf_counter() - start
-    report = result.report
     return {
         "part": name,
         "resolution": resolution,
-        "faces out": report["faces"],
-        "Hausdorff / pitch": metrics.hausdorff(part, result.shape, samples) / pitch,
-        "volume error %": 100 * report["volume_error"],
-        "valid": report["valid"] and report["closed"],
+        "faces out": result.report["faces"],
+        **solid_figures(part, result, samples),
         "seconds": seconds,
     }
 
@@ -66,11 +63,7 @@ def main() -> None:
     print("|".join("---" for _ in columns))
     for name in args.parts:
         for resolution in args.resolutions:
-            row = measure(name, resolution, args.samples)
-            cells = [
-                f"{row[c]:.3g}" if isinstance(row[c], float) else str(row[c]) for c in columns
-            ]
-            print(" | ".join(cells), flush=True)
+            print(table_row(measure(name, resolution, args.samples), columns), flush=True)
 
 
 if __name__ == "__main__":

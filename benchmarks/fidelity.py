@@ -141,11 +141,26 @@ def measure(
         "ratio": report["faces"] / planar,
         "area matched": share,
         "worst large face": worst,
-        "Hausdorff / pitch": metrics.hausdorff(part, result.shape, samples) / pitch,
-        "volume error %": 100 * report["volume_error"],
-        "valid": report["valid"] and report["closed"],
+        **solid_figures(part, result, samples),
         "seconds": seconds,
     }
+
+
+def solid_figures(part, result, samples: int) -> dict:
+    """The Hausdorff distance in pitches, the volume error and validity of a result."""
+    report = result.report
+    return {
+        "Hausdorff / pitch": metrics.hausdorff(part, result.shape, samples) / report["pitch"],
+        "volume error %": 100 * report["volume_error"],
+        "valid": report["valid"] and report["closed"],
+    }
+
+
+def table_row(row: dict, columns: list[str]) -> str:
+    """One row of a markdown table: floats to three significant digits."""
+    return " | ".join(
+        f"{row[c]:.3g}" if isinstance(row[c], float) else str(row[c]) for c in columns
+    )
 
 
 def main() -> None:
@@ -168,11 +183,7 @@ def main() -> None:
         if "error" in row:
             print(f"{name} | {row['planar faces']} | error: {row['error']}")
             continue
-        print(
-            " | ".join(
-                f"{row[c]:.3g}" if isinstance(row[c], float) else str(row[c]) for c in columns
-            )
-        )
+        print(table_row(row, columns))
 
 
 if __name__ == "__main__":
