@@ -188,3 +188,31 @@ def test_lattice_points_cover_each_face_at_the_spacing() -> None:
         plane = model.planes[index]
         assert np.abs(on @ plane[:3] + plane[3]).max() < 1e-9
         assert (on >= -1e-9).all() and (on <= [4 + 1e-9, 6 + 1e-9, 10 + 1e-9]).all()
+
+
+def test_a_sag_rebuild_is_kept_only_with_the_same_topology(monkeypatch) -> None:
+    import facetize.facet as facet
+
+    cube = cq.Workplane("XY").box(10, 10, 10, centered=False)
+    segmentation = facetize.simplify(cube, pitch=0.5, progress=False).segmentation
+    # Every sagging point counts, wherever its plane's region is (that filter aside).
+    monkeypatch.setattr(facet, "_beyond_regions", lambda model, points, face, *_: face)
+    lowered = cuboid_facets([0, 0, 0], [10, 10, 7])  # its top face sags
+    exact = cuboid_facets([0, 0, 0], [10, 10, 10])
+    inner = cuboid_facets([0.2, 0.2, 0.2], [0.5, 0.5, 0.5])  # by a wall: nothing far
+    cavity = FacetModel(
+        np.vstack([exact.vertices, inner.vertices]),
+        list(exact.faces) + [[loop[::-1] + 8 for loop in face] for face in inner.faces],
+        np.vstack([exact.planes, -inner.planes]),
+        np.concatenate([exact.segments, exact.segments]),
+    )
+    assert len(cavity.shells()) == 2
+    roots = np.arange(6)
+    group = np.arange(len(segmentation))
+
+    def rebuilt(again: FacetModel):
+        return facet._without_sags(segmentation, group, roots, 4, lowered, lambda _: again)
+
+    # Fewer sagging points and no far vertex either way; a second shell is refused.
+    assert rebuilt(exact) is exact
+    assert rebuilt(cavity) is lowered

@@ -363,7 +363,8 @@ def _without_sags(
     is the boundary somewhere else, cutting through a cell that the voxel centres on its
     other side outvoted; without that plane the cells there are labelled among the
     planes of the surfels around them. A round is kept when it leaves fewer sagging
-    points and no more far vertices; at most `SAG_ROUNDS` rounds.
+    points, no more far vertices and the same shells and genus (a dropped plane must not
+    open a tunnel or seal a cavity off); at most `SAG_ROUNDS` rounds.
     """
 
     def sagging_faces(model: FacetModel) -> np.ndarray:
@@ -371,7 +372,10 @@ def _without_sags(
         return _beyond_regions(model, points, face, segmentation, group, margin)
 
     sagging = sagging_faces(model)
+    if len(sagging) == 0:
+        return model
     far = len(_far_vertices(model, segmentation))
+    topology = _shells_and_genus(model)
     for _ in range(SAG_ROUNDS):
         dropped = np.unique(model.segments[sagging])
         kept = roots[~np.isin(roots, dropped)]
@@ -380,10 +384,20 @@ def _without_sags(
         again = build(kept)
         sagging_again = sagging_faces(again)
         far_again = len(_far_vertices(again, segmentation))
-        if len(sagging_again) >= len(sagging) or far_again > far:
+        if (
+            len(sagging_again) >= len(sagging)
+            or far_again > far
+            or _shells_and_genus(again) != topology
+        ):
             break
         model, roots, sagging, far = again, kept, sagging_again, far_again
     return model
+
+
+def _shells_and_genus(model: FacetModel) -> tuple[int, int]:
+    """Return the number of shells of `model` and their total genus."""
+    shells = model.shells()
+    return len(shells), sum(model.shell_genera(shells))
 
 
 def _ungrouped_near(
