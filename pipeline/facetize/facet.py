@@ -290,8 +290,8 @@ SAG_SPACING = 1.0
 #: A lattice point farther than this (voxels, beyond the half-thickness) from every
 #: surfel centre may sag. The input surface passes within half a voxel of every surfel
 #: centre, so with naive planes a point within 1 voxel of one is within the segmentation
-#: issue's 1.5 voxels of the input. Tighter than `FAR_VERTEX`: only points beyond their
-#: plane's region count (`_beyond_regions`), which noisy scans hardly have.
+#: issue's 1.5 voxels of the input. Tighter than `FAR_VERTEX`, since only points beyond
+#: their plane's region count (`_beyond_regions`): DGtal's bust and bunny have none.
 SAG_GAP = 0.5
 
 #: Most rounds of the sag repair (each drops planes and builds again).
