@@ -446,6 +446,19 @@ def test_a_crashed_part_process_is_reported_and_replaced(parts, tmp_path: Path) 
     assert again["status"] == "ok" and task._IDLE[-1].process.pid != victim
 
 
+def test_idle_part_processes_are_stopped_at_exit() -> None:
+    # The worker keeps a part process for the next part; at exit none is left running
+    # (Python warned "subprocess ... is still running" after the test session).
+    from facetize.batch import task
+
+    child = task._take_child(None)
+    task._give_back(child)
+    assert child.alive() and child in task._IDLE
+    task.close_idle_children()
+    assert not child.alive() and not task._IDLE
+    assert child.process.stdin.closed and child.process.stdout.closed
+
+
 def _start(command: list[str], env: dict | None = None) -> subprocess.Popen:
     return subprocess.Popen(
         command,

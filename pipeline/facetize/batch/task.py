@@ -12,6 +12,7 @@ complete or absent.
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import selectors
@@ -148,6 +149,14 @@ def _take_child(threads: int | None) -> _Child:
 def _give_back(child: _Child) -> None:
     with _LOCK:
         _IDLE.append(child)
+
+
+@atexit.register
+def close_idle_children() -> None:
+    """Stop the idle part processes (at exit: a worker leaves none running behind it)."""
+    with _LOCK:
+        while _IDLE:
+            _IDLE.pop().kill()
 
 
 def _worker_info() -> tuple[str, int | None]:
