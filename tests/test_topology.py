@@ -127,7 +127,7 @@ def _shell_scaled(
     model, shell: list[int], factor: float, offset: tuple, copy: bool
 ) -> tuple[np.ndarray, list, np.ndarray, np.ndarray]:
     """`model`'s arrays with `shell` scaled about its centre and moved (or a copy added)."""
-    corners = np.unique(np.concatenate([loop for f in shell for loop in model.faces[f]]))
+    corners = model.face_vertices(shell)
     centre = model.vertices[corners].mean(axis=0)
     placed = centre + factor * (model.vertices[corners] - centre) + np.asarray(offset)
     vertices, faces = model.vertices.copy(), list(model.faces)

@@ -244,7 +244,7 @@ def build_facets(
     def build(kept: np.ndarray) -> FacetModel:
         return _facets_of(segmentation, group, kept, grid, shift, boxes, max_cells, genus)
 
-    return _without_sags(segmentation, group, roots, margin, model, build)
+    return _without_sags(segmentation, group, roots, (boxes, shift), model, build)
 
 
 def voxel_genus(surface: Surfels) -> int:
@@ -327,24 +327,25 @@ def _beyond_regions(
     face: np.ndarray,
     segmentation: Segmentation,
     group: np.ndarray,
-    margin: int | None,
+    boxes: np.ndarray | None,
+    shift: np.ndarray,
 ) -> np.ndarray:
     """Return the faces of the `points` (on faces `face`) outside their plane's region.
 
-    A plane cuts every cell its region (its group's box widened by `margin` voxels)
-    meets, however far the cell reaches: a face beyond the region lies on a plane cut
-    through a large cell far from its segments, where nothing holds it to the surface.
-    Without `margin` (the full arrangement) every plane's region is the whole box.
+    A plane cuts every cell its region (the union of its group's `boxes`, in the padded
+    grid's doubled coordinates: voxel ``i`` there is ``i - shift`` in the segmentation's
+    grid) meets, however far the cell reaches: a face beyond the region lies on a plane
+    cut through a large cell far from its segments, where nothing holds it to the
+    surface. Without `boxes` (the full arrangement) every plane's region is the whole box.
     """
+    if boxes is None:
+        return face[:0]
     segment = model.segments[face]
     on_plane = segment >= 0
-    if margin is None:
-        return face[:0]
     roots = np.unique(segment[on_plane])
-    boxes = group_regions(segment_regions(segmentation, margin), group, roots)
-    box = boxes[np.searchsorted(roots, segment[on_plane])]
+    box = group_regions(boxes, group, roots)[np.searchsorted(roots, segment[on_plane])]
     grid = segmentation.surfels.grid
-    doubled = (points[on_plane] - grid.origin) * (2.0 / grid.pitch)
+    doubled = (points[on_plane] - grid.origin) * (2.0 / grid.pitch) + 2 * shift
     outside = (doubled < box[:, :3]).any(axis=1) | (doubled > box[:, 3:]).any(axis=1)
     return face[on_plane][outside]
 
@@ -353,13 +354,14 @@ def _without_sags(
     segmentation: Segmentation,
     group: np.ndarray,
     roots: np.ndarray,
-    margin: int | None,
+    regions: tuple[np.ndarray | None, np.ndarray],
     model: FacetModel,
     build: Callable[[np.ndarray], FacetModel],
 ) -> FacetModel:
     """Drop the planes of faces that sag into the voxels beyond their regions; build again.
 
-    Such a face (`_sagging_points`, `_beyond_regions`) lies on the plane of a group that
+    Such a face (`_sagging_points`, `_beyond_regions` with `regions`: the segments' boxes
+    and the padding shift the planes were cut with) lies on the plane of a group that
     is the boundary somewhere else, cutting through a cell that the voxel centres on its
     other side outvoted; without that plane the cells there are labelled among the
     planes of the surfels around them. A round is kept when it leaves fewer sagging
@@ -369,7 +371,7 @@ def _without_sags(
 
     def sagging_faces(model: FacetModel) -> np.ndarray:
         points, face = _sagging_points(model, segmentation)
-        return _beyond_regions(model, points, face, segmentation, group, margin)
+        return _beyond_regions(model, points, face, segmentation, group, *regions)
 
     sagging = sagging_faces(model)
     if len(sagging) == 0:
@@ -639,7 +641,7 @@ def drop_strays(model: FacetModel, surface: Surfels) -> FacetModel:
 def _keep_shells(model: FacetModel, kept: list) -> FacetModel:
     """Return the model of the faces of the shells `kept` (vertices renumbered)."""
     faces = sorted(f for shell in kept for f in shell)
-    used = np.unique(np.concatenate([loop for f in faces for loop in model.faces[f]]))
+    used = model.face_vertices(faces)
     remap = np.full(len(model.vertices), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     return FacetModel(

@@ -419,8 +419,7 @@ def _shell_components(
     component = np.where(nearest >= 0, labels.astype(np.int64)[np.maximum(nearest, 0)], -1)
     found = []
     for shell in shells:
-        corners = np.unique(np.concatenate([loop for f in shell for loop in facets.faces[f]]))
-        votes = component[corners]
+        votes = component[facets.face_vertices(shell)]
         votes = votes[votes >= 0]
         found.append(int(np.bincount(votes).argmax()) if len(votes) else -1)
     return found

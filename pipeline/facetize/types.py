@@ -437,6 +437,11 @@ class FacetModel:
         """Return the enclosed volume (divergence theorem over fan triangles)."""
         return sum(self._face_volume(f) for f in range(len(self.faces)))
 
+    def face_vertices(self, faces: list[int]) -> np.ndarray:
+        """Return the distinct vertex indices the faces `faces` use, increasing."""
+        loops = [loop for f in faces for loop in self.faces[f]]
+        return np.unique(np.concatenate(loops)) if loops else np.zeros(0, dtype=np.int64)
+
     def shell_volumes(self, shells: list[list[int]]) -> list[float]:
         """Return the signed volume each shell (a list of faces) encloses.
 
@@ -516,7 +521,7 @@ class FacetModel:
         volumes = self.shell_volumes(shells)
         boxes = []
         for shell in shells:
-            points = self.vertices[np.concatenate([np.concatenate(self.faces[f]) for f in shell])]
+            points = self.vertices[self.face_vertices(shell)]
             boxes.append((points.min(axis=0), points.max(axis=0)))
         outer = sorted((n for n, v in enumerate(volumes) if v > 0), key=lambda n: -volumes[n])
         if not outer:
