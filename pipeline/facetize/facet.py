@@ -19,6 +19,7 @@ from .types import (
     VoxelGrid,
     area_vector,
     model_planes,
+    outer_area_vectors,
 )
 
 #: How far (in voxels) beyond its segment's box a segment's plane cuts the cells.
@@ -556,10 +557,9 @@ def core_faces(
     faces = [loops[face_loop_starts[f] : face_loop_starts[f + 1]] for f in range(len(face_row))]
     faces, face_row = split_pinched_faces(xyz, faces, face_row)
     planes = model_planes(rows[:, :3], rows[:, 3], grid)[face_row]
-    for f, face in enumerate(faces):
-        # The core orients loops counter-clockwise from outside; the plane follows them.
-        if area_vector(xyz[face[0]]) @ planes[f, :3] < 0:
-            planes[f] = -planes[f]
+    # The core orients loops counter-clockwise from outside; the plane follows them.
+    turned = (outer_area_vectors(xyz, faces) * planes[:, :3]).sum(axis=1) < 0
+    planes[turned] = -planes[turned]
     return xyz, faces, face_row, planes
 
 

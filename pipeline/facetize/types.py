@@ -8,6 +8,7 @@ its arrays once, when it is made, so a stage can trust what it is given. All but
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -55,6 +56,28 @@ def _find(parent: list[int], item: int) -> int:
         parent[item] = parent[parent[item]]
         item = parent[item]
     return item
+
+
+def component_roots(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return the smallest item of each item's component, items joined by ``(a[i], b[i])``.
+
+    Union-find over the `count` items in whole-array rounds: each pair hooks the larger
+    of its two roots under the smaller, then pointer jumping flattens the trees
+    (``parent <= item`` throughout, so a component's root is its smallest item); a few
+    rounds where a Python loop over the pairs takes seconds on a scan's many faces.
+    """
+    parent = np.arange(count)
+    while True:
+        ra, rb = parent[a], parent[b]
+        apart = ra != rb
+        if not apart.any():
+            return parent
+        np.minimum.at(parent, np.maximum(ra, rb)[apart], np.minimum(ra, rb)[apart])
+        while True:
+            jumped = parent[parent]
+            if (jumped == parent).all():
+                break
+            parent = jumped
 
 
 def _array(value: object, dtype: type, ndim: int, columns: int | None, what: str) -> np.ndarray:
@@ -371,7 +394,18 @@ def area_vector(points: np.ndarray) -> np.ndarray:
 
     It points to where the loop turns counter-clockwise, and its length is the area.
     """
-    return np.cross(points, np.roll(points, -1, axis=0)).sum(axis=0) / 2.0
+    p = np.asarray(points, dtype=np.float64)
+    return _cross_sum(p, np.concatenate([p[1:], p[:1]])) / 2.0
+
+
+def _cross_sum(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Return the sum of the cross products of the rows of `p` and `q`.
+
+    Written out: `np.cross` costs tens of microseconds a call on a face's few vertices.
+    """
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    u, v, w = q[:, 0], q[:, 1], q[:, 2]
+    return np.array([(y * w - z * v).sum(), (z * u - x * w).sum(), (x * v - y * u).sum()])
 
 
 def plane_basis(normal: np.ndarray) -> np.ndarray:
@@ -379,10 +413,65 @@ def plane_basis(normal: np.ndarray) -> np.ndarray:
 
     The rows and `normal` are a right-handed frame (for projecting a face to 2D).
     """
-    helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
-    u = np.cross(normal, helper)
-    u /= np.linalg.norm(u)
-    return np.array([u, np.cross(normal, u)])
+    return plane_bases(np.asarray(normal, dtype=np.float64)[None])[0]
+
+
+def plane_bases(normals: np.ndarray) -> np.ndarray:
+    """Return the (n, 2, 3) float64 `plane_basis` of each of the (n, 3) unit `normals`."""
+    helper = np.eye(3)[np.argmin(np.abs(normals), axis=1)]
+    u = np.cross(normals, helper)
+    u /= np.sqrt((u * u).sum(axis=1))[:, None]
+    return np.stack([u, np.cross(normals, u)], axis=1)
+
+
+def outer_area_vectors(vertices: np.ndarray, faces: list) -> np.ndarray:
+    """Return the (f, 3) `area_vector` of each face's outer loop, all in one pass."""
+    edges = LoopEdges.of([face[:1] for face in faces])
+    cross = np.cross(vertices[edges.start], vertices[edges.end])
+    sums = [np.bincount(edges.face, weights=cross[:, k], minlength=len(faces)) for k in range(3)]
+    return np.stack(sums, axis=1).reshape(len(faces), 3) / 2.0
+
+
+@dataclass(frozen=True)
+class LoopEdges:
+    """The directed edges of a facet model's loops, as flat arrays (one row per edge).
+
+    Attributes
+    ----------
+    start, end : (e,) int64
+        Vertex indices: the edge runs from `start` to `end` along its loop.
+    face : (e,) int64
+        The face whose loop the edge is on.
+    first : (e,) int64
+        The first vertex of that loop (the apex of its fan of triangles).
+    fan : (e,) bool
+        Whether the edge is the far side of one of the loop's fan triangles (neither
+        end at `first`).
+    """
+
+    start: np.ndarray
+    end: np.ndarray
+    face: np.ndarray
+    first: np.ndarray
+    fan: np.ndarray
+
+    @classmethod
+    def of(cls, faces: list) -> LoopEdges:
+        """Return the edges of the loops of `faces` (per face its loops of vertices)."""
+        loops = [loop for face in faces for loop in face]
+        if not loops:
+            empty = np.zeros(0, dtype=np.int64)
+            return cls(empty, empty, empty, empty, np.zeros(0, dtype=bool))
+        lengths = np.fromiter(map(len, loops), dtype=np.int64, count=len(loops))
+        loop_face = np.repeat(np.arange(len(faces)), [len(face) for face in faces])
+        start = np.concatenate(loops)
+        begins = np.cumsum(lengths) - lengths
+        following = np.arange(len(start)) + 1
+        following[begins + lengths - 1] = begins
+        loop = np.repeat(np.arange(len(loops)), lengths)
+        first = start[begins][loop]
+        end = start[following]
+        return cls(start, end, loop_face[loop], first, (start != first) & (end != first))
 
 
 @dataclass(frozen=True)
@@ -419,6 +508,11 @@ class FacetModel:
     def __len__(self) -> int:
         return len(self.faces)
 
+    @cached_property
+    def edges(self) -> LoopEdges:
+        """The directed edges of every loop (computed once: the model is frozen)."""
+        return LoopEdges.of(self.faces)
+
     def edge_uses(self) -> dict[tuple[int, int], int]:
         """Return how often each directed edge ``(a, b)`` is used by a loop."""
         uses: dict[tuple[int, int], int] = {}
@@ -430,12 +524,26 @@ class FacetModel:
 
     def is_watertight(self) -> bool:
         """Whether every edge is used once in each direction (a closed 2-manifold)."""
-        uses = self.edge_uses()
-        return all(n == 1 and uses.get((b, a)) == 1 for (a, b), n in uses.items())
+        size = len(self.vertices)
+        forward = self.edges.start * size + self.edges.end
+        keys, uses = np.unique(forward, return_counts=True)
+        backward = self.edges.end * size + self.edges.start
+        return bool((uses == 1).all() and np.isin(backward, keys).all())
 
     def volume(self) -> float:
         """Return the enclosed volume (divergence theorem over fan triangles)."""
-        return sum(self._face_volume(f) for f in range(len(self.faces)))
+        return float(self.face_volumes().sum())
+
+    def face_volumes(self) -> np.ndarray:
+        """Return the (f,) signed volume of each face's cone from the origin.
+
+        Summed over a closed shell it is the volume the shell encloses (divergence
+        theorem over each loop's fan of triangles from its first vertex).
+        """
+        e = self.edges
+        p, q, apex = (self.vertices[v[e.fan]] for v in (e.start, e.end, e.first))
+        cones = (np.cross(p, q) * apex).sum(axis=1)
+        return np.bincount(e.face[e.fan], weights=cones, minlength=len(self.faces)) / 6.0
 
     def face_vertices(self, faces: list[int]) -> np.ndarray:
         """Return the distinct vertex indices the faces `faces` use, increasing."""
@@ -448,14 +556,8 @@ class FacetModel:
         Positive for an outer shell, negative for the wall of a cavity (faces are
         oriented outward from the material).
         """
-        return [sum(self._face_volume(f) for f in shell) for shell in shells]
-
-    def _face_volume(self, index: int) -> float:
-        total = 0.0
-        for loop in self.faces[index]:
-            p = self.vertices[loop]
-            total += float((np.cross(p[1:-1], p[2:]) @ p[0]).sum())
-        return total / 6.0
+        cones = self.face_volumes()
+        return [float(cones[shell].sum()) for shell in shells]
 
     def shells(self) -> list[list[int]]:
         """Return the faces of each shell: the classes of faces joined through shared edges.
@@ -465,17 +567,17 @@ class FacetModel:
         list of list of int
             Face indices per shell, shells ordered by their first face.
         """
-        parent = list(range(len(self.faces)))
-        owner: dict[tuple[int, int], int] = {}
-        for f, face in enumerate(self.faces):
-            for loop in face:
-                for a, b in zip(loop.tolist(), np.roll(loop, -1).tolist()):
-                    other = owner.setdefault((min(a, b), max(a, b)), f)
-                    parent[_find(parent, other)] = _find(parent, f)
-        groups: dict[int, list[int]] = {}
-        for f in range(len(self.faces)):
-            groups.setdefault(_find(parent, f), []).append(f)
-        return sorted(groups.values(), key=lambda faces: faces[0])
+        e = self.edges
+        low, high = np.minimum(e.start, e.end), np.maximum(e.start, e.end)
+        order = np.argsort(low * len(self.vertices) + high, kind="stable")
+        key = (low * len(self.vertices) + high)[order]
+        same = key[1:] == key[:-1]
+        face = e.face[order]
+        root = component_roots(len(self.faces), face[:-1][same], face[1:][same])
+        # Each component's root is its smallest face: shells by first face, faces rising.
+        by_root = np.argsort(root, kind="stable")
+        cuts = np.flatnonzero(np.diff(root[by_root])) + 1
+        return [part.tolist() for part in np.split(by_root, cuts)] if len(root) else []
 
     def shell_genera(self, shells: list[list[int]] | None = None) -> list[int]:
         """Return the genus of each shell from its Euler characteristic.
@@ -556,20 +658,26 @@ class FacetModel:
             The face each point lies on.
         """
         points, owners = [np.zeros((0, 3))], [np.zeros(0, dtype=np.int64)]
-        for index, (loops, plane) in enumerate(zip(self.faces, self.planes)):
-            normal = plane[:3] / np.linalg.norm(plane[:3])
-            frame = plane_basis(normal)
+        lengths = np.linalg.norm(self.planes[:, :3], axis=1)
+        normals = self.planes[:, :3] / lengths[:, None]
+        frames = plane_bases(normals)
+        origins = -(self.planes[:, 3] / lengths)[:, None] * normals
+        for index, loops in enumerate(self.faces):
+            frame = frames[index]
             polygon = [self.vertices[loop] @ frame.T for loop in loops]
             low, high = polygon[0].min(axis=0), polygon[0].max(axis=0)
             # Lattice offset by half a step from the box corner (off the box's own edges).
-            axes = [np.arange(low[a] + spacing / 2, high[a], spacing) for a in range(2)]
-            grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
+            u = np.arange(low[0] + spacing / 2, high[0], spacing)
+            v = np.arange(low[1] + spacing / 2, high[1], spacing)
+            grid = np.column_stack([np.repeat(u, len(v)), np.tile(v, len(u))])
             # In chunks: the even-odd test takes points x loop vertices of memory.
-            chunks = np.array_split(grid, 1 + len(grid) // 4096)
-            inside = np.concatenate([inside_loops(chunk, polygon) for chunk in chunks])
+            if len(grid) > 4096:
+                chunks = np.array_split(grid, 1 + len(grid) // 4096)
+                inside = np.concatenate([inside_loops(chunk, polygon) for chunk in chunks])
+            else:
+                inside = inside_loops(grid, polygon)
             grid = grid[inside]
-            on_plane = -plane[3] * normal / np.linalg.norm(plane[:3])
-            points.append(on_plane + grid @ frame)
+            points.append(origins[index] + grid @ frame)
             owners.append(np.full(len(grid), index, dtype=np.int64))
         return np.concatenate(points), np.concatenate(owners)
 
@@ -601,7 +709,7 @@ def inside_loops(points: np.ndarray, loops: list[np.ndarray]) -> np.ndarray:
     inside = np.zeros(len(points), dtype=bool)
     x, y = points[:, 0:1], points[:, 1:2]
     for loop in loops:
-        a, b = loop, np.roll(loop, -1, axis=0)
+        a, b = loop, np.concatenate([loop[1:], loop[:1]])
         crosses = (a[:, 1] > y) != (b[:, 1] > y)
         with np.errstate(divide="ignore", invalid="ignore"):
             at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
