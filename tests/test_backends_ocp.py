@@ -342,6 +342,24 @@ def test_shape_report_of_an_open_shell():
     assert report["faces"] == 5
 
 
+def test_simplify_analyses_its_output_once(monkeypatch) -> None:
+    # to_shape raises unless the analyzer finds its solid valid; the report that follows
+    # takes that answer instead of analysing the solid again.
+    analysed = []
+    analyzer = ocp.BRepCheck_Analyzer
+
+    def counting(shape):
+        analysed.append(shape)
+        return analyzer(shape)
+
+    monkeypatch.setattr(ocp, "BRepCheck_Analyzer", counting)
+    facets = MODELS["rotated-frame"]()
+    report = ocp.shape_report(ocp.to_shape(facets), checked=True)
+    assert report["valid"] and len(analysed) == 1
+    # Unchecked, the report analyses the shape itself.
+    assert ocp.shape_report(cq.Workplane().box(1, 1, 1))["valid"] and len(analysed) == 2
+
+
 @pytest.mark.parametrize("suffix", [".step", ".stp", ".brep"])
 def test_write_shape_brep_formats_read_back(tmp_path, suffix):
     facets = MODELS["rotated-frame"]()

@@ -314,7 +314,7 @@ def _simplify(
                 facets = convex_proxy(facets)
         with timer.stage("brep"):
             shape = ocp.to_shape(facets)
-            info_out = ocp.shape_report(shape)
+            info_out = ocp.shape_report(shape, checked=True)
         if kind == "volume":
             from .ct import l1_distance
 

@@ -3,7 +3,7 @@
 use crate::error::{CoreError, CoreResult};
 use crate::grid::VoxelGrid;
 
-use super::exact::{eval, intersect, Vertices};
+use super::exact::{intersect, rounded, side, Vertices};
 use super::overlay::{Piece, OUTSIDE};
 
 /// A convex cell of the complex: `planes` are the planes carrying a facet (2-face) of the
@@ -45,8 +45,9 @@ impl Cell {
 
     /// Whether the closed cell contains point `h` (exactly).
     pub fn contains(&self, h: &[i128; 4], planes: &[[i64; 4]]) -> CoreResult<bool> {
+        let hf = rounded(h);
         for &(q, s) in &self.planes {
-            if eval(&planes[q as usize], h)?.signum() as i8 == -s {
+            if side(&planes[q as usize], h, &hf)? == -s {
                 return Ok(false);
             }
         }

@@ -129,12 +129,46 @@ pub(super) fn eval(p: &[i64; 4], h: &[i128; 4]) -> CoreResult<i128> {
     Ok(s)
 }
 
+/// A sign from [`side`]'s floating-point sum is certain when the sum exceeds this many
+/// times the sum of its terms' magnitudes: rounding the four coefficients and vertex
+/// coordinates, the four products and the three additions err by at most `6 u` of it
+/// (`u = 2^-53`, about `1.1e-16`), so `9 u` leaves a margin.
+const FILTER: f64 = 1e-15;
+
+/// `h` rounded to `f64`, for the floating-point filter of [`side`].
+pub(super) fn rounded(h: &[i128; 4]) -> [f64; 4] {
+    h.map(|x| x as f64)
+}
+
+/// The sign of [`eval`]`(p, h)`, with `hf` = [`rounded`]`(h)`: from floating point where
+/// its error cannot flip it (nearly every call: a vertex is rarely close to a plane it is
+/// not on), else exactly. Never wrong, overflow or not: the exact path still checks.
+#[inline]
+pub(super) fn side(p: &[i64; 4], h: &[i128; 4], hf: &[f64; 4]) -> CoreResult<i8> {
+    let t = [0, 1, 2, 3].map(|a| p[a] as f64 * hf[a]);
+    let sum = t[3] + t[0] + t[1] + t[2];
+    let size = t[0].abs() + t[1].abs() + t[2].abs() + t[3].abs();
+    if sum.abs() > FILTER * size {
+        return Ok(if sum > 0.0 { 1 } else { -1 });
+    }
+    // Within the documented ranges the products stay below 2^125 and their sum below
+    // 2^127: plain `i128` arithmetic, without the checked multiplication's cost.
+    let small = (0..4).all(|a| p[a].unsigned_abs() < 1 << 35 && hf[a].abs() < 2f64.powi(89));
+    if small {
+        let exact: i128 = (0..4).map(|a| p[a] as i128 * h[a]).sum();
+        return Ok(exact.signum() as i8);
+    }
+    Ok(eval(p, h)?.signum() as i8)
+}
+
 /// All vertices of the cell complex, one per distinct exact point, with their rounded
 /// coordinates. Sides of planes are evaluated exactly on demand ([`eval`]), so any number
 /// of planes can be used.
 #[derive(Debug, Default)]
 pub(super) struct Vertices {
     pub coords: Vec<[i128; 4]>,
+    /// `coords` rounded (see [`rounded`]).
+    pub rounded: Vec<[f64; 4]>,
     pub approx: Vec<[f64; 3]>,
     index: HashMap<[i128; 4], u32>,
 }
@@ -151,6 +185,7 @@ impl Vertices {
         self.approx
             .push([h[0] as f64 / w, h[1] as f64 / w, h[2] as f64 / w]);
         self.coords.push(h);
+        self.rounded.push(rounded(&h));
         self.index.insert(h, v);
         Ok(v)
     }
@@ -184,7 +219,7 @@ impl Vertices {
     /// negative side.
     #[inline]
     pub fn side(&self, v: u32, p: &[i64; 4]) -> CoreResult<i8> {
-        Ok(eval(p, &self.coords[v as usize])?.signum() as i8)
+        side(p, &self.coords[v as usize], &self.rounded[v as usize])
     }
 
     /// `t . x(v)` as the exact fraction `(t . (X, Y, Z), W)` of vertex `v`.
@@ -257,5 +292,47 @@ mod tests {
             &[i64::MAX, 2, i64::MAX, 1],
         );
         assert!(matches!(r, Err(CoreError::Overflow(_))));
+    }
+
+    /// The filtered side against the exact sign of `eval`: at vertices of three random
+    /// planes (coefficients up to the documented limits), for planes through the vertex,
+    /// planes one unit of `d` off it (the closest a plane can pass without containing it)
+    /// and random planes.
+    #[test]
+    fn filtered_side_is_the_exact_sign() {
+        let mut rng = crate::testing::Rng(11);
+        let mut checked = [0usize; 3];
+        for round in 0..3000 {
+            let (c, d) = if round % 2 == 0 {
+                (1 << 20, 1 << 34)
+            } else {
+                (40, 4000)
+            };
+            let mut plane = |rng: &mut crate::testing::Rng| {
+                [
+                    rng.range(-c, c),
+                    rng.range(-c, c),
+                    rng.range(-c, c),
+                    rng.range(-d, d),
+                ]
+            };
+            let (p, q, r) = (plane(&mut rng), plane(&mut rng), plane(&mut rng));
+            let Some(h) = intersect(&p, &q, &r).unwrap() else {
+                continue;
+            };
+            let hf = rounded(&h);
+            let mut near = p;
+            for t in [p, q, r, plane(&mut rng)] {
+                for shift in [0, 1, -1] {
+                    near[..3].copy_from_slice(&t[..3]);
+                    near[3] = t[3] + shift;
+                    let want = eval(&near, &h).unwrap().signum() as i8;
+                    assert_eq!(side(&near, &h, &hf).unwrap(), want, "{near:?} at {h:?}");
+                    checked[(want + 1) as usize] += 1;
+                }
+            }
+        }
+        // Every sign was met, zeros included.
+        assert!(checked.iter().all(|&n| n > 100), "{checked:?}");
     }
 }

@@ -14,7 +14,7 @@ use crate::error::CoreResult;
 
 use super::arrangement::{facet_area, Cell, Incidence};
 use super::boundary::{facet_loop, reversed, Loop};
-use super::exact::{eval, intersect, Vertices};
+use super::exact::{intersect, rounded, side, Vertices};
 
 /// The cell index standing for the outside of the grid box.
 pub(super) const OUTSIDE: u32 = u32::MAX;
@@ -133,6 +133,13 @@ impl Point {
             Point::New(h) => h,
         }
     }
+
+    fn rounded(&self, vt: &Vertices) -> [f64; 4] {
+        match self {
+            Point::Known(v) => vt.rounded[*v as usize],
+            Point::New(h) => rounded(h),
+        }
+    }
 }
 
 type RawPiece = (usize, [u32; 2], Vec<(Point, u32)>);
@@ -223,7 +230,7 @@ fn clip(
         }
         sides.clear();
         for (point, _) in &cur {
-            sides.push(eval(&planes[r], point.coords(vt))?.signum() as i8 * s);
+            sides.push(side(&planes[r], point.coords(vt), &point.rounded(vt))? * s);
         }
         if sides.iter().all(|&x| x >= 0) {
             continue;

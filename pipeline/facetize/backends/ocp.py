@@ -519,13 +519,17 @@ def _count(shape: TopoDS_Shape, kind: TopAbs_ShapeEnum) -> int:
     return found.Extent()
 
 
-def shape_report(shape: object) -> dict[str, Any]:
+def shape_report(shape: object, *, checked: bool = False) -> dict[str, Any]:
     """Summarise a B-rep shape's validity and size.
 
     Parameters
     ----------
     shape : cadquery.Workplane, cadquery.Shape, build123d.Shape or TopoDS_Shape
         The shape to describe.
+    checked : bool
+        The shape comes from `to_shape`, which raises unless ``BRepCheck_Analyzer``
+        finds it valid: ``valid`` is then True without analysing it a second time (half
+        a minute on a scan of 33 000 faces).
 
     Returns
     -------
@@ -538,7 +542,7 @@ def shape_report(shape: object) -> dict[str, Any]:
     area = GProp_GProps()
     BRepGProp.SurfaceProperties_s(topods, area)
     return {
-        "valid": bool(BRepCheck_Analyzer(topods).IsValid()),
+        "valid": checked or bool(BRepCheck_Analyzer(topods).IsValid()),
         "closed": _closed(topods),
         "solids": _count(topods, TopAbs_SOLID),
         "shells": _count(topods, TopAbs_SHELL),

@@ -46,7 +46,7 @@ def egi_result(path: str | Path, *, method: Method = "newton", merge: bool = Fal
         timings["reconstruct"] = round(time.perf_counter() - start, 4)
         start = time.perf_counter()
         shape = ocp.to_shape(polyhedron)
-        info = ocp.shape_report(shape)
+        info = ocp.shape_report(shape, checked=True)
         timings["brep"] = round(time.perf_counter() - start, 4)
     except FacetizeError as err:
         raise named(path, err) from err

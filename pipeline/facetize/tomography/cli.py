@@ -103,8 +103,8 @@ def model_result(facets: FacetModel, mesh: Mesh) -> Result:
     from ..brep import to_shape
     from ..simplify import Result
 
-    shape = to_shape(facets)
-    info = shape_report(shape)
+    shape = to_shape(facets)  # the OCP backend, which checks what it builds
+    info = shape_report(shape, checked=True)
     report = {key: info[key] for key in ("faces", "volume", "valid", "closed", "solids")}
     return Result(facets, shape, report, mesh)
 
