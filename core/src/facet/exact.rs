@@ -308,7 +308,7 @@ mod tests {
             } else {
                 (40, 4000)
             };
-            let mut plane = |rng: &mut crate::testing::Rng| {
+            let plane = |rng: &mut crate::testing::Rng| {
                 [
                     rng.range(-c, c),
                     rng.range(-c, c),
