@@ -315,11 +315,12 @@ def _sagging_points(
     p, q = segmentation.thickness
     grid = segmentation.surfels.grid
     points, face = model.lattice_points(SAG_SPACING * grid.pitch)
+    # The voxel test first: it is a bit lookup, and halves the nearest-surfel queries.
+    sets = grid.is_set(np.floor((points - grid.origin) / grid.pitch).astype(np.int64))
+    points, face = points[sets], face[sets]
     gaps, _ = nearest_surfels(segmentation.surfels, points)
     far = gaps > (SAG_GAP + p / q / 2.0) * grid.pitch
-    points, face = points[far], face[far]
-    sags = grid.is_set(np.floor((points - grid.origin) / grid.pitch).astype(np.int64))
-    return points[sags], face[sags]
+    return points[far], face[far]
 
 
 def _beyond_regions(
