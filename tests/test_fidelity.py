@@ -178,6 +178,34 @@ def test_a_face_inside_the_voxels_sags_and_one_beyond_them_does_not() -> None:
     assert len(_sagging_faces(cuboid_facets([0, 0, 0], [10, 10, 13]), segmentation)) == 0
 
 
+@pytest.mark.parametrize("part", ["sphere", "cube"])
+def test_only_faces_leaving_their_regions_have_points_beyond_them(part: str) -> None:
+    # The sag check looks only at the faces `_leaving_regions` returns: every face with a
+    # lattice point outside its plane's region must be one of them.
+    import facetize.facet as facet
+    from facetize.regularise import share_planes
+
+    if part == "sphere":
+        shape = cq.Workplane().sphere(15)
+    else:
+        shape = tilted(cq.Workplane().box(9, 7, 5), (20.0, 30.0, 40.0))
+    box = shape.val().BoundingBox()
+    pitch = max(box.xlen, box.ylen, box.zlen) / 96
+    result = facetize.simplify(shape, pitch=pitch, progress=False)
+    segmentation, model = result.segmentation, result.facets
+    _, shift = facet.padded_grid(segmentation)
+    boxes = facet.segment_regions(segmentation) + 2 * np.tile(shift, 2)
+    group = share_planes(segmentation)
+    points, face = model.lattice_points(segmentation.surfels.grid.pitch / 2)
+    beyond = facet._beyond_regions(model, points, face, segmentation, group, boxes, shift)
+    leaving = facet._leaving_regions(model, segmentation, group, boxes, shift)
+    assert set(beyond.tolist()) <= set(leaving.tolist())
+    if part == "sphere":
+        assert len(beyond) > 0  # faces reaching beyond their regions exist there
+    else:
+        assert len(leaving) == 0  # a planar part's faces stay in their segments' boxes
+
+
 def test_lattice_points_cover_each_face_at_the_spacing() -> None:
     model = cuboid_facets([0, 0, 0], [4, 6, 10])
     points, face = model.lattice_points(0.5)
@@ -196,6 +224,7 @@ def test_a_sag_rebuild_is_kept_only_with_the_same_topology(monkeypatch) -> None:
     cube = cq.Workplane("XY").box(10, 10, 10, centered=False)
     segmentation = facetize.simplify(cube, pitch=0.5, progress=False).segmentation
     # Every sagging point counts, wherever its plane's region is (that filter aside).
+    monkeypatch.setattr(facet, "_leaving_regions", lambda model, *_: np.arange(len(model)))
     monkeypatch.setattr(facet, "_beyond_regions", lambda model, points, face, *_: face)
     lowered = cuboid_facets([0, 0, 0], [10, 10, 7])  # its top face sags
     exact = cuboid_facets([0, 0, 0], [10, 10, 10])

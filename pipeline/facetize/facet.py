@@ -292,7 +292,8 @@ SAG_SPACING = 1.0
 #: surfel centre may sag. The input surface passes within half a voxel of every surfel
 #: centre, so with naive planes a point within 1 voxel of one is within the segmentation
 #: issue's 1.5 voxels of the input. Tighter than `FAR_VERTEX`, since only points beyond
-#: their plane's region count (`_beyond_regions`): DGtal's bust and bunny have none.
+#: their plane's region count (`_beyond_regions`): DGtal's bust and bunny have 18 and 49
+#: (their rebuilds, with more, are refused).
 SAG_GAP = 0.5
 
 #: Most rounds of the sag repair (each drops planes and builds again).
@@ -300,7 +301,7 @@ SAG_ROUNDS = 3
 
 
 def _sagging_points(
-    model: FacetModel, segmentation: Segmentation
+    model: FacetModel, segmentation: Segmentation, faces: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return the lattice points of `model`'s faces that sag into the voxels, and their faces.
 
@@ -308,19 +309,70 @@ def _sagging_points(
     has no voxel boundary near it: the voxels around it are all set or all unset. All
     set, the face cuts through the part's voxels, which none of the part's surfaces
     explains. All unset is not a sag: a face reaching past the voxels to a sharp edge
-    thinner than a voxel, as the part has it.
+    thinner than a voxel, as the part has it. Only the faces `faces` (default all) are
+    looked at.
     """
     if len(model) == 0:
         return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
     p, q = segmentation.thickness
     grid = segmentation.surfels.grid
-    points, face = model.lattice_points(SAG_SPACING * grid.pitch)
+    points, face = model.lattice_points(SAG_SPACING * grid.pitch, faces)
     # The voxel test first: it is a bit lookup, and halves the nearest-surfel queries.
     sets = grid.is_set(np.floor((points - grid.origin) / grid.pitch).astype(np.int64))
     points, face = points[sets], face[sets]
     gaps, _ = nearest_surfels(segmentation.surfels, points)
     far = gaps > (SAG_GAP + p / q / 2.0) * grid.pitch
     return points[far], face[far]
+
+
+def _face_regions(
+    model: FacetModel, group: np.ndarray, boxes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the row of each face's region (-1 off the segments' planes) and the regions.
+
+    A face's region is the union of its plane's group's `boxes` (the padded grid's
+    doubled coordinates), one row of the returned (r, 6) array per plane.
+    """
+    segment = model.segments
+    on_plane = segment >= 0
+    roots = np.unique(segment[on_plane])
+    row = np.full(len(model), -1, dtype=np.int64)
+    row[on_plane] = np.searchsorted(roots, segment[on_plane])
+    return row, group_regions(boxes, group, roots)
+
+
+def _doubled(points: np.ndarray, segmentation: Segmentation, shift: np.ndarray) -> np.ndarray:
+    """Return `points` (model units) in the padded grid's doubled coordinates."""
+    grid = segmentation.surfels.grid
+    return (points - grid.origin) * (2.0 / grid.pitch) + 2 * shift
+
+
+#: A face within this (doubled grid units) of its region's border counts as leaving it.
+REGION_BORDER = 1e-6
+
+
+def _leaving_regions(
+    model: FacetModel,
+    segmentation: Segmentation,
+    group: np.ndarray,
+    boxes: np.ndarray | None,
+    shift: np.ndarray,
+) -> np.ndarray:
+    """Return the faces with a vertex outside (or on the border of) their plane's region.
+
+    A region is a box, so a face whose vertices are all inside it lies inside it: only
+    the faces returned can have a point `_beyond_regions` (on a planar part, none).
+    """
+    if boxes is None:
+        return np.zeros(0, dtype=np.int64)
+    row, regions = _face_regions(model, group, boxes)
+    edges = model.edges
+    corner = row[edges.face]
+    on = corner >= 0
+    doubled = _doubled(model.vertices[edges.start[on]], segmentation, shift)
+    box = regions[corner[on]]
+    leaves = (doubled < box[:, :3] + REGION_BORDER) | (doubled > box[:, 3:] - REGION_BORDER)
+    return np.unique(edges.face[on][leaves.any(axis=1)])
 
 
 def _beyond_regions(
@@ -342,12 +394,10 @@ def _beyond_regions(
     """
     if boxes is None:
         return face[:0]
-    segment = model.segments[face]
-    on_plane = segment >= 0
-    roots = np.unique(segment[on_plane])
-    box = group_regions(boxes, group, roots)[np.searchsorted(roots, segment[on_plane])]
-    grid = segmentation.surfels.grid
-    doubled = (points[on_plane] - grid.origin) * (2.0 / grid.pitch) + 2 * shift
+    row, regions = _face_regions(model, group, boxes)
+    on_plane = row[face] >= 0
+    box = regions[row[face][on_plane]]
+    doubled = _doubled(points[on_plane], segmentation, shift)
     outside = (doubled < box[:, :3]).any(axis=1) | (doubled > box[:, 3:]).any(axis=1)
     return face[on_plane][outside]
 
@@ -362,8 +412,9 @@ def _without_sags(
 ) -> FacetModel:
     """Drop the planes of faces that sag into the voxels beyond their regions; build again.
 
-    Such a face (`_sagging_points`, `_beyond_regions` with `regions`: the segments' boxes
-    and the padding shift the planes were cut with) lies on the plane of a group that
+    Such a face (`_sagging_points` on the faces `_leaving_regions`, then
+    `_beyond_regions`, with `regions`: the segments' boxes and the padding shift the
+    planes were cut with) lies on the plane of a group that
     is the boundary somewhere else, cutting through a cell that the voxel centres on its
     other side outvoted; without that plane the cells there are labelled among the
     planes of the surfels around them. A round is kept when it leaves fewer sagging
@@ -372,7 +423,8 @@ def _without_sags(
     """
 
     def sagging_faces(model: FacetModel) -> np.ndarray:
-        points, face = _sagging_points(model, segmentation)
+        faces = _leaving_regions(model, segmentation, group, *regions)
+        points, face = _sagging_points(model, segmentation, faces)
         return _beyond_regions(model, points, face, segmentation, group, *regions)
 
     sagging = sagging_faces(model)

@@ -641,13 +641,17 @@ class FacetModel:
             cavities[min(holders, key=lambda m: volumes[m])].append(shells[n])
         return [(shells[n], cavities[n]) for n in outer]
 
-    def lattice_points(self, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    def lattice_points(
+        self, spacing: float, faces: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Return points spread over the faces: a square lattice in each face's plane.
 
         Parameters
         ----------
         spacing : float
             Distance between neighbouring points of a face's lattice, in model units.
+        faces : (k,) int, optional
+            The faces to cover (default all).
 
         Returns
         -------
@@ -662,8 +666,9 @@ class FacetModel:
         normals = self.planes[:, :3] / lengths[:, None]
         frames = plane_bases(normals)
         origins = -(self.planes[:, 3] / lengths)[:, None] * normals
-        for index, loops in enumerate(self.faces):
-            frame = frames[index]
+        chosen = range(len(self.faces)) if faces is None else np.asarray(faces).tolist()
+        for index in chosen:
+            loops, frame = self.faces[index], frames[index]
             polygon = [self.vertices[loop] @ frame.T for loop in loops]
             low, high = polygon[0].min(axis=0), polygon[0].max(axis=0)
             # Lattice offset by half a step from the box corner (off the box's own edges).
