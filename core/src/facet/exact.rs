@@ -151,8 +151,9 @@ pub(super) fn side(p: &[i64; 4], h: &[i128; 4], hf: &[f64; 4]) -> CoreResult<i8>
     if sum.abs() > FILTER * size {
         return Ok(if sum > 0.0 { 1 } else { -1 });
     }
-    // Within the documented ranges the products stay below 2^125 and their sum below
-    // 2^127: plain `i128` arithmetic, without the checked multiplication's cost.
+    // With coefficients below 2^35 and coordinates below 2^89 (the documented ranges are
+    // 2^34 and 2^77) the products stay below 2^124 and their sum below 2^126: plain
+    // `i128` arithmetic, without the checked multiplication's cost.
     let small = (0..4).all(|a| p[a].unsigned_abs() < 1 << 35 && hf[a].abs() < 2f64.powi(89));
     if small {
         let exact: i128 = (0..4).map(|a| p[a] as i128 * h[a]).sum();
