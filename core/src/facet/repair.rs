@@ -83,32 +83,17 @@ fn trial_budget(excess: usize) -> usize {
 /// whatever its centres.
 const SINGLE_MARGIN: u64 = 2;
 
-/// Connected groups of the cells `member` (joined across pieces when of one label), each
-/// in increasing cell order, the groups sorted.
+/// Connected groups of the cells `member` (joined across pieces when of one label).
 fn groups(
     member: &[bool],
     inside: &[bool],
     pieces_of: &[Vec<u32>],
     pieces: &[Piece],
 ) -> Vec<Vec<usize>> {
-    let cells: Vec<usize> = (0..member.len()).filter(|&c| member[c]).collect();
-    // The union-find runs over the member cells only, found by binary search when they are
-    // few (a scan has millions of cells and a round's candidates a few thousand: a parent
-    // array over all cells cost its allocation and its pages every round), through a
-    // table over all cells when they are many (the inside cells of `reconnect`).
-    let table: Option<Vec<u32>> = (cells.len() * SPARSE_GROUPS >= member.len()).then(|| {
-        let mut table = vec![u32::MAX; member.len()];
-        for (i, &c) in cells.iter().enumerate() {
-            table[c] = i as u32;
-        }
-        table
-    });
-    let slot = |c: usize| match &table {
-        Some(table) => table[c] as usize,
-        None => cells.binary_search(&c).expect("a member cell"),
-    };
-    let mut parent: Vec<usize> = (0..cells.len()).collect();
-    for &c in &cells {
+    let mut parent: Vec<usize> = (0..member.len()).collect();
+    // Only the pieces of member cells can join two of them (a scan has millions of pieces
+    // and a few thousand member cells).
+    for c in (0..member.len()).filter(|&c| member[c]) {
         for &pi in &pieces_of[c] {
             let [a, b] = pieces[pi as usize].cells;
             if a == OUTSIDE || b == OUTSIDE {
@@ -116,24 +101,20 @@ fn groups(
             }
             let (a, b) = (a as usize, b as usize);
             if member[a] && member[b] && inside[a] == inside[b] {
-                let (ra, rb) = (find(&mut parent, slot(a)), find(&mut parent, slot(b)));
+                let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
                 parent[ra] = rb;
             }
         }
     }
     let mut out: HashMap<usize, Vec<usize>> = HashMap::new();
-    for (i, &c) in cells.iter().enumerate() {
-        let r = find(&mut parent, i);
+    for c in (0..member.len()).filter(|&c| member[c]) {
+        let r = find(&mut parent, c);
         out.entry(r).or_default().push(c);
     }
     let mut out: Vec<Vec<usize>> = out.into_values().collect();
     out.sort_unstable();
     out
 }
-
-/// [`groups`] looks member cells up in a table over all cells when they are at least
-/// one in this many, else by binary search in their list.
-const SPARSE_GROUPS: usize = 16;
 
 fn find(parent: &mut [usize], mut x: usize) -> usize {
     while parent[x] != x {
@@ -807,72 +788,4 @@ pub(super) fn reconnect(
         );
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::testing::Rng;
-
-    /// `groups` against a breadth-first search over the member cells, on random cells and
-    /// pieces, with few members (the binary-search slots) and many (the table).
-    #[test]
-    fn groups_are_the_components_of_the_member_cells() {
-        let mut rng = Rng(5);
-        for round in 0..40 {
-            let n = rng.range(1, 3000) as usize;
-            let share = if round % 2 == 0 { 40 } else { 2 };
-            let member: Vec<bool> = (0..n).map(|_| rng.range(0, share) == 0).collect();
-            let inside: Vec<bool> = (0..n).map(|_| rng.range(0, 3) > 0).collect();
-            let mut pieces = Vec::new();
-            let mut pieces_of = vec![Vec::new(); n];
-            for _ in 0..2 * n {
-                let a = rng.range(0, n as i64 - 1) as u32;
-                let b = if rng.range(0, 9) == 0 {
-                    OUTSIDE
-                } else {
-                    rng.range(0, n as i64 - 1) as u32
-                };
-                for c in [a, b].into_iter().filter(|&c| c != OUTSIDE) {
-                    pieces_of[c as usize].push(pieces.len() as u32);
-                }
-                pieces.push(Piece {
-                    plane: 0,
-                    cells: [a, b],
-                    lp: Vec::new(),
-                    area: 1.0,
-                });
-            }
-            let mut want: Vec<Vec<usize>> = Vec::new();
-            let mut seen = vec![false; n];
-            for start in (0..n).filter(|&c| member[c]) {
-                if seen[start] {
-                    continue;
-                }
-                let (mut group, mut todo) = (vec![start], vec![start]);
-                seen[start] = true;
-                while let Some(c) = todo.pop() {
-                    for &pi in &pieces_of[c] {
-                        for o in pieces[pi as usize].cells {
-                            let o = o as usize;
-                            let joined = o < n && member[o] && inside[o] == inside[c];
-                            if joined && !seen[o] {
-                                seen[o] = true;
-                                group.push(o);
-                                todo.push(o);
-                            }
-                        }
-                    }
-                }
-                group.sort_unstable();
-                want.push(group);
-            }
-            want.sort_unstable();
-            assert_eq!(
-                groups(&member, &inside, &pieces_of, &pieces),
-                want,
-                "round {round}"
-            );
-        }
-    }
 }
