@@ -186,7 +186,7 @@ def test_only_faces_leaving_their_regions_have_points_beyond_them(part: str) -> 
     from facetize.regularise import share_planes
 
     if part == "sphere":
-        shape = cq.Workplane().sphere(15)
+        shape = sphere()
     else:
         shape = tilted(cq.Workplane().box(9, 7, 5), (20.0, 30.0, 40.0))
     box = shape.val().BoundingBox()
@@ -194,11 +194,13 @@ def test_only_faces_leaving_their_regions_have_points_beyond_them(part: str) -> 
     result = facetize.simplify(shape, pitch=pitch, progress=False)
     segmentation, model = result.segmentation, result.facets
     _, shift = facet.padded_grid(segmentation)
-    boxes = facet.segment_regions(segmentation) + 2 * np.tile(shift, 2)
-    group = share_planes(segmentation)
+    # The regions the planes were cut with, as build_facets has them.
+    regions = facet._face_regions(
+        model, share_planes(segmentation), facet.padded_regions(segmentation, shift)
+    )
     points, face = model.lattice_points(segmentation.surfels.grid.pitch / 2)
-    beyond = facet._beyond_regions(model, points, face, segmentation, group, boxes, shift)
-    leaving = facet._leaving_regions(model, segmentation, group, boxes, shift)
+    beyond = facet._beyond_regions(points, face, segmentation, regions, shift)
+    leaving = facet._leaving_regions(model, segmentation, regions, shift)
     assert set(beyond.tolist()) <= set(leaving.tolist())
     if part == "sphere":
         assert len(beyond) > 0  # faces reaching beyond their regions exist there
@@ -225,7 +227,7 @@ def test_a_sag_rebuild_is_kept_only_with_the_same_topology(monkeypatch) -> None:
     segmentation = facetize.simplify(cube, pitch=0.5, progress=False).segmentation
     # Every sagging point counts, wherever its plane's region is (that filter aside).
     monkeypatch.setattr(facet, "_leaving_regions", lambda model, *_: np.arange(len(model)))
-    monkeypatch.setattr(facet, "_beyond_regions", lambda model, points, face, *_: face)
+    monkeypatch.setattr(facet, "_beyond_regions", lambda points, face, *_: face)
     lowered = cuboid_facets([0, 0, 0], [10, 10, 7])  # its top face sags
     exact = cuboid_facets([0, 0, 0], [10, 10, 10])
     inner = cuboid_facets([0.2, 0.2, 0.2], [0.5, 0.5, 0.5])  # by a wall: nothing far

@@ -58,6 +58,16 @@ def segment_regions(segmentation: Segmentation, margin: int = REGION_MARGIN) -> 
     return np.hstack([2 * (lo - margin), 2 * (hi + 1 + margin)])
 
 
+def padded_regions(
+    segmentation: Segmentation, shift: np.ndarray, margin: int = REGION_MARGIN
+) -> np.ndarray:
+    """Return `segment_regions` in the padded grid's doubled coordinates.
+
+    `shift` is `padded_grid`'s: the boxes each plane cuts the padded grid's cells within.
+    """
+    return segment_regions(segmentation, margin) + 2 * np.tile(shift, 2)
+
+
 def supported_groups(
     segmentation: Segmentation, group: np.ndarray, keep: np.ndarray | None = None
 ) -> np.ndarray:
@@ -221,9 +231,7 @@ def build_facets(
         without `margin`).
     """
     grid, shift = padded_grid(segmentation)
-    boxes = None
-    if margin is not None:
-        boxes = segment_regions(segmentation, margin) + 2 * np.tile(shift, 2)
+    boxes = None if margin is None else padded_regions(segmentation, shift, margin)
     group = share_planes(segmentation)
     roots = supported_groups(segmentation, group)
     genus = voxel_genus(segmentation.surfels) if keep_topology else None
@@ -341,10 +349,26 @@ def _face_regions(
     return row, group_regions(boxes, group, roots)
 
 
-def _doubled(points: np.ndarray, segmentation: Segmentation, shift: np.ndarray) -> np.ndarray:
-    """Return `points` (model units) in the padded grid's doubled coordinates."""
-    grid = segmentation.surfels.grid
-    return (points - grid.origin) * (2.0 / grid.pitch) + 2 * shift
+def _outside(
+    points: np.ndarray,
+    of: np.ndarray,
+    regions: tuple[np.ndarray, np.ndarray],
+    segmentation: Segmentation,
+    shift: np.ndarray,
+    border: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return which `points` (on faces `of`) lie outside their face's region.
+
+    `regions` is `_face_regions`; points of faces off the segments' planes are left out
+    (the first array returned: the points' indices kept), the rest tested against their
+    region shrunk by `border` (doubled grid units; points in a border count as outside).
+    """
+    row, boxes = regions
+    kept = np.flatnonzero(row[of] >= 0)
+    doubled = segmentation.surfels.grid.to_doubled(points[kept]) + 2 * shift
+    box = boxes[row[of[kept]]]
+    out = (doubled < box[:, :3] + border) | (doubled > box[:, 3:] - border)
+    return kept, out.any(axis=1)
 
 
 #: A face within this (doubled grid units) of its region's border counts as leaving it.
@@ -354,52 +378,37 @@ REGION_BORDER = 1e-6
 def _leaving_regions(
     model: FacetModel,
     segmentation: Segmentation,
-    group: np.ndarray,
-    boxes: np.ndarray | None,
+    regions: tuple[np.ndarray, np.ndarray],
     shift: np.ndarray,
 ) -> np.ndarray:
     """Return the faces with a vertex outside (or on the border of) their plane's region.
 
     A region is a box, so a face whose vertices are all inside it lies inside it: only
     the faces returned can have a point `_beyond_regions` (on a planar part, none).
+    `regions` is `_face_regions`.
     """
-    if boxes is None:
-        return np.zeros(0, dtype=np.int64)
-    row, regions = _face_regions(model, group, boxes)
     edges = model.edges
-    corner = row[edges.face]
-    on = corner >= 0
-    doubled = _doubled(model.vertices[edges.start[on]], segmentation, shift)
-    box = regions[corner[on]]
-    leaves = (doubled < box[:, :3] + REGION_BORDER) | (doubled > box[:, 3:] - REGION_BORDER)
-    return np.unique(edges.face[on][leaves.any(axis=1)])
+    corners = model.vertices[edges.start]
+    kept, out = _outside(corners, edges.face, regions, segmentation, shift, REGION_BORDER)
+    return np.unique(edges.face[kept][out])
 
 
 def _beyond_regions(
-    model: FacetModel,
     points: np.ndarray,
     face: np.ndarray,
     segmentation: Segmentation,
-    group: np.ndarray,
-    boxes: np.ndarray | None,
+    regions: tuple[np.ndarray, np.ndarray],
     shift: np.ndarray,
 ) -> np.ndarray:
     """Return the faces of the `points` (on faces `face`) outside their plane's region.
 
-    A plane cuts every cell its region (the union of its group's `boxes`, in the padded
-    grid's doubled coordinates: voxel ``i`` there is ``i - shift`` in the segmentation's
-    grid) meets, however far the cell reaches: a face beyond the region lies on a plane
-    cut through a large cell far from its segments, where nothing holds it to the
-    surface. Without `boxes` (the full arrangement) every plane's region is the whole box.
+    A plane cuts every cell its region (`regions`: `_face_regions`, in the padded grid's
+    doubled coordinates: voxel ``i`` there is ``i - shift`` in the segmentation's grid)
+    meets, however far the cell reaches: a face beyond the region lies on a plane cut
+    through a large cell far from its segments, where nothing holds it to the surface.
     """
-    if boxes is None:
-        return face[:0]
-    row, regions = _face_regions(model, group, boxes)
-    on_plane = row[face] >= 0
-    box = regions[row[face][on_plane]]
-    doubled = _doubled(points[on_plane], segmentation, shift)
-    outside = (doubled < box[:, :3]).any(axis=1) | (doubled > box[:, 3:]).any(axis=1)
-    return face[on_plane][outside]
+    kept, out = _outside(points, face, regions, segmentation, shift)
+    return face[kept][out]
 
 
 def _without_sags(
@@ -414,18 +423,22 @@ def _without_sags(
 
     Such a face (`_sagging_points` on the faces `_leaving_regions`, then
     `_beyond_regions`, with `regions`: the segments' boxes and the padding shift the
-    planes were cut with) lies on the plane of a group that
-    is the boundary somewhere else, cutting through a cell that the voxel centres on its
-    other side outvoted; without that plane the cells there are labelled among the
-    planes of the surfels around them. A round is kept when it leaves fewer sagging
-    points, no more far vertices and the same shells and genus (a dropped plane must not
-    open a tunnel or seal a cavity off); at most `SAG_ROUNDS` rounds.
+    planes were cut with) lies on the plane of a group that is the boundary somewhere
+    else, cutting through a cell that the voxel centres on its other side outvoted;
+    without that plane the cells there are labelled among the planes of the surfels
+    around them. A round is kept when it leaves fewer sagging points, no more far
+    vertices and the same shells and genus (a dropped plane must not open a tunnel or
+    seal a cavity off); at most `SAG_ROUNDS` rounds.
     """
+    boxes, shift = regions
 
     def sagging_faces(model: FacetModel) -> np.ndarray:
-        faces = _leaving_regions(model, segmentation, group, *regions)
+        if boxes is None:  # the full arrangement: every plane's region is the whole box
+            return np.zeros(0, dtype=np.int64)
+        faces_regions = _face_regions(model, group, boxes)
+        faces = _leaving_regions(model, segmentation, faces_regions, shift)
         points, face = _sagging_points(model, segmentation, faces)
-        return _beyond_regions(model, points, face, segmentation, group, *regions)
+        return _beyond_regions(points, face, segmentation, faces_regions, shift)
 
     sagging = sagging_faces(model)
     if len(sagging) == 0:

@@ -120,11 +120,7 @@ def solid_components(surface: Surfels) -> list[SurfaceComponent]:
 
 def _doubled(surface: Surfels, points: np.ndarray) -> np.ndarray:
     """Model-space points in the surfels' doubled grid coordinates, as the core takes them."""
-    grid = surface.grid
-    doubled = (np.asarray(points, dtype=np.float64).reshape(-1, 3) - grid.origin) * (
-        2.0 / grid.pitch
-    )
-    return np.ascontiguousarray(doubled)
+    return np.ascontiguousarray(surface.grid.to_doubled(np.reshape(points, (-1, 3))))
 
 
 def nearest_surfels(surface: Surfels, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

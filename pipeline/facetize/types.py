@@ -7,6 +7,7 @@ its arrays once, when it is made, so a stage can trust what it is given. All but
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -270,6 +271,10 @@ class VoxelGrid:
         """Map doubled grid coordinates (voxel corner ``i`` at ``2 i``) to model space."""
         return self.origin + np.asarray(doubled, dtype=np.float64) * (self.pitch / 2.0)
 
+    def to_doubled(self, points: np.ndarray) -> np.ndarray:
+        """Map model-space points to doubled grid coordinates (the inverse of `to_model`)."""
+        return (np.asarray(points, dtype=np.float64) - self.origin) * (2.0 / self.pitch)
+
 
 def _pack_bits(occupancy: np.ndarray) -> np.ndarray:
     """Bit-pack a bool (nx, ny, nz) array into the core's uint64 words, x fastest."""
@@ -515,12 +520,7 @@ class FacetModel:
 
     def edge_uses(self) -> dict[tuple[int, int], int]:
         """Return how often each directed edge ``(a, b)`` is used by a loop."""
-        uses: dict[tuple[int, int], int] = {}
-        for face in self.faces:
-            for loop in face:
-                for a, b in zip(loop.tolist(), np.roll(loop, -1).tolist()):
-                    uses[(a, b)] = uses.get((a, b), 0) + 1
-        return uses
+        return dict(Counter(zip(self.edges.start.tolist(), self.edges.end.tolist())))
 
     def is_watertight(self) -> bool:
         """Whether every edge is used once in each direction (a closed 2-manifold)."""
@@ -568,11 +568,10 @@ class FacetModel:
             Face indices per shell, shells ordered by their first face.
         """
         e = self.edges
-        low, high = np.minimum(e.start, e.end), np.maximum(e.start, e.end)
-        order = np.argsort(low * len(self.vertices) + high, kind="stable")
-        key = (low * len(self.vertices) + high)[order]
+        undirected = np.minimum(e.start, e.end) * len(self.vertices) + np.maximum(e.start, e.end)
+        order = np.argsort(undirected, kind="stable")
+        key, face = undirected[order], e.face[order]
         same = key[1:] == key[:-1]
-        face = e.face[order]
         root = component_roots(len(self.faces), face[:-1][same], face[1:][same])
         # Each component's root is its smallest face: shells by first face, faces rising.
         by_root = np.argsort(root, kind="stable")
