@@ -102,7 +102,7 @@ pub(super) fn pieces(
             for (point, r) in points {
                 let v = match point {
                     Point::Known(v) => v,
-                    Point::New(h) => vt.get_or_insert(h)?,
+                    Point::New(h, _) => vt.get_or_insert(h)?,
                 };
                 lp.push((v, r));
             }
@@ -119,25 +119,26 @@ pub(super) fn pieces(
     Ok(out)
 }
 
-/// A polygon vertex while clipping: one of the table, or a new exact point.
+/// A polygon vertex while clipping: one of the table, or a new exact point with its
+/// coordinates rounded (see [`rounded`]: rounded once, tested against many planes).
 #[derive(Debug, Clone, Copy)]
 enum Point {
     Known(u32),
-    New([i128; 4]),
+    New([i128; 4], [f64; 4]),
 }
 
 impl Point {
     fn coords<'a>(&'a self, vt: &'a Vertices) -> &'a [i128; 4] {
         match self {
             Point::Known(v) => &vt.coords[*v as usize],
-            Point::New(h) => h,
+            Point::New(h, _) => h,
         }
     }
 
-    fn rounded(&self, vt: &Vertices) -> [f64; 4] {
+    fn rounded<'a>(&'a self, vt: &'a Vertices) -> &'a [f64; 4] {
         match self {
-            Point::Known(v) => vt.rounded[*v as usize],
-            Point::New(h) => rounded(h),
+            Point::Known(v) => &vt.rounded[*v as usize],
+            Point::New(_, hf) => hf,
         }
     }
 }
@@ -230,7 +231,7 @@ fn clip(
         }
         sides.clear();
         for (point, _) in &cur {
-            sides.push(side(&planes[r], point.coords(vt), &point.rounded(vt))? * s);
+            sides.push(side(&planes[r], point.coords(vt), point.rounded(vt))? * s);
         }
         if sides.iter().all(|&x| x >= 0) {
             continue;
@@ -250,7 +251,7 @@ fn clip(
                             "clipping: a parallel edge crosses".into(),
                         )
                     })?;
-                Ok(Point::New(h))
+                Ok(Point::New(h, rounded(&h)))
             };
             if sa >= 0 {
                 if sb >= 0 {
