@@ -243,7 +243,7 @@ def test_a_sag_rebuild_is_kept_only_with_the_same_topology(monkeypatch) -> None:
 
     def rebuilt(again: FacetModel):
         regions = (facet.segment_regions(segmentation), np.zeros(3, dtype=np.int64))
-        return facet._without_sags(segmentation, group, roots, regions, lowered, lambda _: again)
+        return facet._without_sags(segmentation, group, roots, regions, lowered, lambda _: again)[0]
 
     # Fewer sagging points and no far vertex either way; a second shell is refused.
     assert rebuilt(exact) is exact

@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from . import _core
+from .chamfer import CHAMFER_GAP, chamfer_planes, far_vertices
 from .errors import FacetizeWarning, InputError
 from .regularise import MIN_SEGMENT_SIZE, grouped, regularise_planes, share_planes
 from .surface import nearest_surfels, solid_components, surface_components, surfels_near
@@ -250,10 +251,15 @@ def build_facets(
         if len(_far_vertices(again, segmentation)) < len(far):
             model, group, roots = again, group_again, roots_again
 
-    def build(kept: np.ndarray) -> FacetModel:
-        return _facets_of(segmentation, group, kept, grid, shift, boxes, max_cells, genus)
+    def build(kept: np.ndarray, extra: tuple | None = None) -> FacetModel:
+        return _facets_of(
+            segmentation, group, kept, grid, shift, boxes, max_cells, genus, extra
+        )
 
-    return _without_sags(segmentation, group, roots, (boxes, shift), model, build)
+    model, roots = _without_sags(segmentation, group, roots, (boxes, shift), model, build)
+    if boxes is None:
+        return model
+    return _with_chamfers(segmentation, shift, model, lambda extra: build(roots, extra))
 
 
 def voxel_genus(surface: Surfels) -> int:
@@ -418,7 +424,7 @@ def _without_sags(
     regions: tuple[np.ndarray | None, np.ndarray],
     model: FacetModel,
     build: Callable[[np.ndarray], FacetModel],
-) -> FacetModel:
+) -> tuple[FacetModel, np.ndarray]:
     """Drop the planes of faces that sag into the voxels beyond their regions; build again.
 
     Such a face (`_sagging_points` on the faces `_leaving_regions`, then
@@ -442,7 +448,7 @@ def _without_sags(
 
     sagging = sagging_faces(model)
     if len(sagging) == 0:
-        return model
+        return model, roots
     far = len(_far_vertices(model, segmentation))
     topology = _shells_and_genus(model)
     for _ in range(SAG_ROUNDS):
@@ -460,6 +466,40 @@ def _without_sags(
         ):
             break
         model, roots, sagging, far = again, kept, sagging_again, far_again
+    return model, roots
+
+
+#: Most rounds of chamfers (each adds planes and builds again).
+CHAMFER_ROUNDS = 2
+
+
+def _with_chamfers(
+    segmentation: Segmentation,
+    shift: np.ndarray,
+    model: FacetModel,
+    build: Callable[[tuple[np.ndarray, np.ndarray]], FacetModel],
+) -> FacetModel:
+    """Cut the vertices where planes meet beyond the voxels off by chamfer planes.
+
+    `chamfer_planes` proposes a plane across each far convex vertex with unset voxel
+    centres between its faces; the model is built again with them (`build` takes the
+    extra planes and regions). A round is kept when it leaves fewer far vertices (farther
+    than `CHAMFER_GAP` + t / 2 voxels from the surfels) and the same shells and genus;
+    the next round adds its planes to the kept ones; at most `CHAMFER_ROUNDS` rounds.
+    """
+    far = len(far_vertices(model, segmentation, CHAMFER_GAP))
+    topology = _shells_and_genus(model) if far else None
+    kept = np.zeros((0, 4), dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
+    for _ in range(CHAMFER_ROUNDS):
+        rows, regions = chamfer_planes(model, segmentation, shift)
+        if far == 0 or len(rows) == 0:
+            break
+        extra = np.vstack([kept[0], rows]), np.vstack([kept[1], regions])
+        again = build(extra)
+        far_again = len(far_vertices(again, segmentation, CHAMFER_GAP))
+        if far_again >= far or _shells_and_genus(again) != topology:
+            break
+        model, kept, far = again, extra, far_again
     return model
 
 
@@ -507,14 +547,21 @@ def _facets_of(
     boxes: np.ndarray | None,
     max_cells: int | None,
     genus: int | None = None,
+    extra: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> FacetModel:
     """Build the model of the planes of the groups `roots` in the padded `grid`.
 
     With `genus`, the core flips cells while that brings the result's genus closer to it.
+    `extra` adds planes off the segments (rows in the segmentation's doubled coordinates
+    and their regions in the padded grid's, as `chamfer_planes` gives them; their faces on
+    segment -1); it needs `boxes`.
     """
     rows = regularise_planes(segmentation, group, roots)
-    rows[:, 3] -= 2 * rows[:, :3] @ shift  # X = X' - 2 shift in the padded grid
     regions = None if boxes is None else group_regions(boxes, group, roots)
+    if extra is not None:
+        rows = np.vstack([rows, extra[0]])
+        regions = np.vstack([regions, extra[1]])
+    rows[:, 3] -= 2 * rows[:, :3] @ shift  # X = X' - 2 shift in the padded grid
     box = segmentation.surfels.voxel.astype(np.int64) + shift
     built, rows, boxed = build_closed(grid, rows, box, regions, max_cells, genus)
     if boxed:

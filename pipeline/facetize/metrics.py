@@ -147,6 +147,10 @@ def matched_area(
 def hausdorff(original: object, result: object, samples: int = 1000, seed: int = 1) -> float:
     """Two-sided Hausdorff distance between two shapes' surfaces, from samples.
 
+    The points measured are random samples of each surface and the vertices of the
+    result's mesh: a polyhedron's corners are where it stands farthest from a curved
+    surface it approximates, and a random sample almost never falls on one.
+
     Parameters
     ----------
     original, result : cadquery.Workplane, cadquery.Shape, build123d.Shape or TopoDS_Shape
@@ -166,7 +170,6 @@ def hausdorff(original: object, result: object, samples: int = 1000, seed: int =
     to_result = ocp.distances_to_shape(
         sample_triangles(there.vertices, there.triangles, samples, rng), result
     )
-    to_original = ocp.distances_to_shape(
-        sample_triangles(back.vertices, back.triangles, samples, rng), original
-    )
+    on_result = sample_triangles(back.vertices, back.triangles, samples, rng)
+    to_original = ocp.distances_to_shape(np.vstack([on_result, back.vertices]), original)
     return float(max(to_result.max(), to_original.max()))

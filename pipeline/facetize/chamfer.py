@@ -1,0 +1,202 @@
+"""Chamfer planes: a plane across each vertex where a model's planes meet beyond the voxels.
+
+Where three or more planes of a curved surface meet (a fillet's corner, a torus's
+crest), each is faithful along its own segment, yet their vertex can stand more than a
+voxel from every surfel centre, beyond the 1.5 pitch the segmentation promises. A
+chamfer plane is fitted to the surfels nearest such a vertex (their centres' principal
+plane, facing out of the voxels) and given to the facet stage's arrangement with a small
+region around the vertex: the cell beyond it holds the unset voxel centres that were
+labelled inside with the vertex, so the cut-off corner is labelled outside, and the
+model stays watertight with whatever topology the labels give (checked by the caller).
+
+A sharp corner of the part itself also stands far from the surfel centres (a star
+prism's tips are 1.6 voxels out), but it is inside the part, so the voxel centres
+between its faces and beyond a chamfer are set or absent: a chamfer is proposed only
+where one of them is unset.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .surface import nearest_surfels, surfels_near
+from .types import DIRECTIONS, FacetModel, Segmentation
+
+#: A convex or concave vertex farther than this (voxels, beyond the half-thickness) from every
+#: surfel centre gets a chamfer. With naive planes a point within 1 voxel of a surfel
+#: centre is within 1.5 voxels of the input (which passes within half a voxel of it).
+CHAMFER_GAP = 0.5
+
+#: Radius (voxels) around the vertex's nearest surfel centre of the surfels a chamfer's
+#: plane is fitted to.
+CHAMFER_FIT_RADIUS = 2.5
+
+#: Half-side (voxels) of the region around its vertex in which a chamfer's plane cuts.
+CHAMFER_REACH = 3
+
+#: A chamfer's integer normal is its unit normal times this, rounded (about 1 degree).
+NORMAL_SCALE = 64
+
+
+def far_vertices(model: FacetModel, segmentation: Segmentation, gap: float) -> np.ndarray:
+    """Return the vertices farther than `gap` + t / 2 voxels from every surfel centre.
+
+    Ordered farthest first (ties by index).
+    """
+    if len(model.vertices) == 0:
+        return np.zeros(0, dtype=np.int64)
+    p, q = segmentation.thickness
+    distances, _ = nearest_surfels(segmentation.surfels, model.vertices)
+    limit = (gap + p / q / 2.0) * segmentation.surfels.grid.pitch
+    far = np.flatnonzero(distances > limit)
+    return far[np.argsort(-distances[far], kind="stable")]
+
+
+def chamfer_planes(
+    model: FacetModel, segmentation: Segmentation, shift: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the chamfer planes of `model`'s far convex and concave vertices, and regions.
+
+    Parameters
+    ----------
+    model : FacetModel
+        A watertight model of `segmentation`'s planes.
+    segmentation : Segmentation
+        Its surfels, their grid and the planes' thickness.
+    shift : (3,) int64
+        The padded grid's shift (`facet.padded_grid`): the regions are in its doubled
+        coordinates.
+
+    Returns
+    -------
+    rows : (k, 4) int64
+        Per chamfer ``(a, b, c, d)``, ``a X + b Y + c Z + d = 0`` in the segmentation's
+        doubled grid coordinates (voxel corner ``i`` at ``2 i``), normal facing out of
+        the voxels.
+    regions : (k, 6) int64
+        Per chamfer the box ``[lo, hi]`` (padded doubled coordinates) it cuts within.
+    """
+    surfels = segmentation.surfels
+    grid = surfels.grid
+    far = far_vertices(model, segmentation, CHAMFER_GAP)
+    rows, regions = [], []
+    if len(far) == 0:
+        return np.zeros((0, 4), dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
+    _, nearest = nearest_surfels(surfels, model.vertices[far])
+    centres = surfels.centres()
+    fans = VertexFans(model)
+    fitted: set[int] = set()
+    for v, s in zip(far.tolist(), nearest.tolist()):
+        if s in fitted:
+            continue  # one chamfer per patch of surfels
+        planes = model.planes[fans.faces(v)]
+        kind = _vertex_kind(model.vertices[fans.neighbours(v)], planes, grid.pitch)
+        if kind == 0:
+            continue
+        around = surfels_near(surfels, centres[s : s + 1], CHAMFER_FIT_RADIUS * grid.pitch)
+        normal, point = _principal_plane(centres[around], DIRECTIONS[surfels.direction[around]])
+        apex = model.vertices[v]
+        if kind * (normal @ (apex - point)) <= 0.0 or not _mislabelled_beyond(
+            grid, apex, kind * planes, kind * normal, point, kind > 0
+        ):
+            continue
+        fitted.update(around.tolist())
+        rows.append(_integer_plane(normal, grid.to_doubled(point[None])[0]))
+        corner = np.floor(grid.to_doubled(apex[None])[0]).astype(np.int64) + 2 * shift
+        regions.append(np.concatenate([corner - 2 * CHAMFER_REACH, corner + 2 * CHAMFER_REACH]))
+    if not rows:
+        return np.zeros((0, 4), dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
+    return np.array(rows, dtype=np.int64), np.array(regions, dtype=np.int64)
+
+
+class VertexFans:
+    """Per vertex of a facet model the faces around it and its neighbours along edges."""
+
+    def __init__(self, model: FacetModel) -> None:
+        edges = model.edges
+        order = np.argsort(edges.start, kind="stable")
+        self._starts = edges.start[order]
+        self._face = edges.face[order]
+        self._end = edges.end[order]
+
+    def _span(self, v: int) -> slice:
+        return slice(
+            int(np.searchsorted(self._starts, v)), int(np.searchsorted(self._starts, v, "right"))
+        )
+
+    def faces(self, v: int) -> np.ndarray:
+        """Return the faces with a loop through `v` (each once, increasing)."""
+        return np.unique(self._face[self._span(v)])
+
+    def neighbours(self, v: int) -> np.ndarray:
+        """Return the vertices joined to `v` by an edge (each once, increasing).
+
+        In a watertight model every edge is used in both directions, so the edges leaving
+        `v` reach them all.
+        """
+        return np.unique(self._end[self._span(v)])
+
+
+def _vertex_kind(neighbours: np.ndarray, planes: np.ndarray, pitch: float) -> int:
+    """Return 1 for a convex vertex, -1 for a concave one, 0 for another.
+
+    Convex: its `neighbours` are all on the inner side of its faces' `planes`, so the
+    solid near it is the intersection of their half-spaces; concave: all on the outer
+    side, so the outside near it is the intersection of the other half-spaces.
+    """
+    heights = neighbours @ planes[:, :3].T + planes[:, 3]
+    slack = 1e-9 * pitch
+    if np.all(heights <= slack):
+        return 1
+    if np.all(heights >= -slack):
+        return -1
+    return 0
+
+
+def _principal_plane(centres: np.ndarray, outward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the unit normal and a point of the plane fitted to surfel `centres`.
+
+    The normal is the direction of least spread of the centres, turned along the sum of
+    the surfels' `outward` directions; the point is their mean.
+    """
+    mean = centres.mean(axis=0)
+    _, vectors = np.linalg.eigh(np.cov((centres - mean).T))
+    normal = vectors[:, 0]
+    return (normal if normal @ outward.sum(axis=0) >= 0 else -normal), mean
+
+
+def _mislabelled_beyond(
+    grid,
+    apex: np.ndarray,
+    planes: np.ndarray,
+    normal: np.ndarray,
+    point: np.ndarray,
+    convex: bool,
+) -> bool:
+    """Whether a voxel centre between a vertex's faces, beyond a plane, contradicts them.
+
+    The centres looked at are those of the voxels within the vertex's distance from
+    `point` (plus one voxel) of it; between the faces means on the negative side of every
+    one of `planes` (the inner side of a convex vertex's faces, the outer side of a
+    concave one's), beyond the plane ``normal . (x - point) = 0`` means on the side of
+    `apex`. Such a centre contradicts the faces when it is unset at a `convex` vertex
+    (the faces hold it inside) and set at a concave one.
+    """
+    reach = int(np.ceil(np.linalg.norm(apex - point) / grid.pitch)) + 1
+    middle = np.floor((apex - grid.origin) / grid.pitch).astype(np.int64)
+    steps = np.arange(-reach, reach + 1)
+    offsets = np.stack(np.meshgrid(steps, steps, steps, indexing="ij"), axis=-1).reshape(-1, 3)
+    index = middle + offsets
+    centres = grid.origin + (index + 0.5) * grid.pitch
+    between = np.all(centres @ planes[:, :3].T + planes[:, 3] < 0.0, axis=1)
+    beyond = (centres - point) @ normal > 0.0
+    candidates = between & beyond
+    contradicts = grid.is_set(index[candidates]) != convex
+    return bool(contradicts.any())
+
+
+def _integer_plane(normal: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Return the integer row ``(a, b, c, d)`` of the plane through `point` (doubled coords)."""
+    rounded = np.round(normal * NORMAL_SCALE).astype(np.int64)
+    rounded //= max(int(np.gcd.reduce(np.abs(rounded))), 1)
+    return np.append(rounded, -int(np.round(rounded @ point)))
