@@ -123,6 +123,15 @@ def test_hausdorff_of_a_moved_box_is_the_move() -> None:
     assert 0.38 <= distance <= 0.5 + 1e-9
 
 
+def test_hausdorff_finds_a_thin_spike_at_its_tip() -> None:
+    # A needle 3 long on a box: its area is far too small for random samples to find
+    # its tip, which the result's mesh vertices include.
+    box = cq.Workplane("XY").box(10, 10, 10)
+    needle = cq.Workplane("XY").add(cq.Solid.makeCone(0.05, 0.0, 8.0)).translate((0, 0, 0))
+    spiked = box.union(needle)
+    assert metrics.hausdorff(box, spiked, samples=500) == pytest.approx(3.0, abs=1e-6)
+
+
 def domed_cylinder() -> cq.Workplane:
     body = cq.Workplane().cylinder(40, 15).union(cq.Workplane().sphere(15).translate((0, 0, 20)))
     return tilted(body, (23, 31, 11))
@@ -132,16 +141,38 @@ def sphere() -> cq.Workplane:
     return cq.Workplane().sphere(15)
 
 
+def filleted_box() -> cq.Workplane:
+    return tilted(cq.Workplane().box(40, 30, 20).edges().fillet(5), (23, 31, 11))
+
+
+def torus() -> cq.Workplane:
+    return tilted(cq.Workplane().add(cq.Solid.makeTorus(20, 6)), (23, 31, 11))
+
+
 @pytest.mark.parametrize(
     "make, resolution",
-    [(domed_cylinder, 192), (domed_cylinder, 189), (sphere, 96)],
-    ids=["domed cylinder at 192", "domed cylinder at 189", "sphere at 96"],
+    [
+        (domed_cylinder, 192),
+        (domed_cylinder, 189),
+        (sphere, 96),
+        (filleted_box, 160),
+        (torus, 192),
+    ],
+    ids=[
+        "domed cylinder at 192",
+        "domed cylinder at 189",
+        "sphere at 96",
+        "filleted box at 160",
+        "torus at 192",
+    ],
 )
 def test_curved_part_is_within_one_and_a_half_pitch(make, resolution: int) -> None:
     # The curved target at pitches (the B-rep box's longest side over the
     # resolution) where it once failed: 1.55, 1.67 and 1.55 pitch before the sag check
     # dropped the planes cut far beyond their regions (at 192, a 15-surfel segment's
-    # plane ran 29 pitches over the dome's top, 2 voxels inside it).
+    # plane ran 29 pitches over the dome's top, 2 voxels inside it); the filleted box's
+    # and the torus's vertices stood 1.83 and 1.57 pitch out (where planes of the curved
+    # faces met beyond the surface) before the chamfers.
     part = make()
     box = part.val().BoundingBox()
     pitch = max(box.xlen, box.ylen, box.zlen) / resolution
@@ -243,7 +274,10 @@ def test_a_sag_rebuild_is_kept_only_with_the_same_topology(monkeypatch) -> None:
 
     def rebuilt(again: FacetModel):
         regions = (facet.segment_regions(segmentation), np.zeros(3, dtype=np.int64))
-        return facet._without_sags(segmentation, group, roots, regions, lowered, lambda _: again)[0]
+        model, _ = facet._without_sags(
+            segmentation, group, roots, regions, lowered, lambda _: again
+        )
+        return model
 
     # Fewer sagging points and no far vertex either way; a second shell is refused.
     assert rebuilt(exact) is exact

@@ -252,9 +252,7 @@ def build_facets(
             model, group, roots = again, group_again, roots_again
 
     def build(kept: np.ndarray, extra: tuple | None = None) -> FacetModel:
-        return _facets_of(
-            segmentation, group, kept, grid, shift, boxes, max_cells, genus, extra
-        )
+        return _facets_of(segmentation, group, kept, grid, shift, boxes, max_cells, genus, extra)
 
     model, roots = _without_sags(segmentation, group, roots, (boxes, shift), model, build)
     if boxes is None:
