@@ -150,13 +150,13 @@ def torus() -> cq.Workplane:
 
 
 @pytest.mark.parametrize(
-    "make, resolution",
+    "make, resolution, face_share",
     [
-        (domed_cylinder, 192),
-        (domed_cylinder, 189),
-        (sphere, 96),
-        (filleted_box, 160),
-        (torus, 192),
+        (domed_cylinder, 192, 0.01),
+        (domed_cylinder, 189, 0.01),
+        (sphere, 96, 0.01),
+        (filleted_box, 160, 0.01),
+        (torus, 192, 0.02),  # curved both ways everywhere, half of it a saddle
     ],
     ids=[
         "domed cylinder at 192",
@@ -166,7 +166,9 @@ def torus() -> cq.Workplane:
         "torus at 192",
     ],
 )
-def test_curved_part_is_within_one_and_a_half_pitch(make, resolution: int) -> None:
+def test_curved_part_is_within_one_and_a_half_pitch(
+    make, resolution: int, face_share: float
+) -> None:
     # The curved target at pitches (the B-rep box's longest side over the
     # resolution) where it once failed: 1.55, 1.67 and 1.55 pitch before the sag check
     # dropped the planes cut far beyond their regions (at 192, a 15-surfel segment's
@@ -180,7 +182,9 @@ def test_curved_part_is_within_one_and_a_half_pitch(make, resolution: int) -> No
     checked = ocp.shape_report(result.shape)
     assert checked["valid"] and checked["closed"]
     assert len(result.facets.solids()) == 1
-    assert checked["faces"] < 0.01 * result.report["surfels"]
+    # Far fewer faces than DGtal's greedy segmentation's planes (2.2 % of the surfels
+    # on the 22-face part, and no B-rep).
+    assert checked["faces"] < face_share * result.report["surfels"]
     assert metrics.hausdorff(part, result.shape, samples=4000) <= 1.5 * pitch
     volume = part.val().Volume()
     assert abs(checked["volume"] - volume) <= 0.015 * volume

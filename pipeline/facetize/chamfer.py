@@ -38,18 +38,23 @@ CHAMFER_REACH = 3
 NORMAL_SCALE = 64
 
 
+def vertex_gaps(model: FacetModel, segmentation: Segmentation) -> np.ndarray:
+    """Return each vertex's distance to the nearest surfel centre, in voxels beyond t / 2."""
+    if len(model.vertices) == 0:
+        return np.zeros(0)
+    p, q = segmentation.thickness
+    distances, _ = nearest_surfels(segmentation.surfels, model.vertices)
+    return distances / segmentation.surfels.grid.pitch - p / q / 2.0
+
+
 def far_vertices(model: FacetModel, segmentation: Segmentation, gap: float) -> np.ndarray:
     """Return the vertices farther than `gap` + t / 2 voxels from every surfel centre.
 
     Ordered farthest first (ties by index).
     """
-    if len(model.vertices) == 0:
-        return np.zeros(0, dtype=np.int64)
-    p, q = segmentation.thickness
-    distances, _ = nearest_surfels(segmentation.surfels, model.vertices)
-    limit = (gap + p / q / 2.0) * segmentation.surfels.grid.pitch
-    far = np.flatnonzero(distances > limit)
-    return far[np.argsort(-distances[far], kind="stable")]
+    gaps = vertex_gaps(model, segmentation)
+    far = np.flatnonzero(gaps > gap)
+    return far[np.argsort(-gaps[far], kind="stable")]
 
 
 def chamfer_planes(

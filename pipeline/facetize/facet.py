@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from . import _core
-from .chamfer import CHAMFER_GAP, chamfer_planes, far_vertices
+from .chamfer import CHAMFER_GAP, chamfer_planes, far_vertices, vertex_gaps
 from .errors import FacetizeWarning, InputError
 from .regularise import MIN_SEGMENT_SIZE, grouped, regularise_planes, share_planes
 from .surface import nearest_surfels, solid_components, surface_components, surfels_near
@@ -289,12 +289,7 @@ REPAIR_RADIUS = 3.0
 
 def _far_vertices(model: FacetModel, segmentation: Segmentation) -> np.ndarray:
     """Return the vertices farther than `FAR_VERTEX` + t / 2 voxels from every surfel."""
-    if len(model.vertices) == 0:
-        return np.zeros(0, dtype=np.int64)
-    p, q = segmentation.thickness
-    limit = (FAR_VERTEX + p / q / 2.0) * segmentation.surfels.grid.pitch
-    gaps, _ = nearest_surfels(segmentation.surfels, model.vertices)
-    return np.flatnonzero(gaps > limit)
+    return far_vertices(model, segmentation, FAR_VERTEX)
 
 
 #: Spacing, in voxels, of the lattice of points on every face that the sag check tests.
@@ -479,13 +474,20 @@ def _with_chamfers(
 ) -> FacetModel:
     """Cut the vertices where planes meet beyond the voxels off by chamfer planes.
 
-    `chamfer_planes` proposes a plane across each far convex vertex with unset voxel
-    centres between its faces; the model is built again with them (`build` takes the
-    extra planes and regions). A round is kept when it leaves fewer far vertices (farther
-    than `CHAMFER_GAP` + t / 2 voxels from the surfels) and the same shells and genus;
-    the next round adds its planes to the kept ones; at most `CHAMFER_ROUNDS` rounds.
+    `chamfer_planes` proposes a plane across each far convex vertex with an unset voxel
+    centre between its faces (or concave one with a set centre); the model is built again
+    with them (`build` takes the extra planes and regions). A round is kept when it
+    leaves fewer far vertices (farther than `CHAMFER_GAP` + t / 2 voxels from the
+    surfels), none farther than the farthest before (a chamfer cuts every cell of its
+    region, and can make a vertex elsewhere) and the same shells and genus; the next
+    round adds its planes to the kept ones; at most `CHAMFER_ROUNDS` rounds.
     """
-    far = len(far_vertices(model, segmentation, CHAMFER_GAP))
+
+    def far_and_worst(model: FacetModel) -> tuple[int, float]:
+        gaps = vertex_gaps(model, segmentation)
+        return int(np.count_nonzero(gaps > CHAMFER_GAP)), float(gaps.max(initial=0.0))
+
+    far, worst = far_and_worst(model)
     topology = _shells_and_genus(model) if far else None
     kept = np.zeros((0, 4), dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
     for _ in range(CHAMFER_ROUNDS):
@@ -494,10 +496,10 @@ def _with_chamfers(
             break
         extra = np.vstack([kept[0], rows]), np.vstack([kept[1], regions])
         again = build(extra)
-        far_again = len(far_vertices(again, segmentation, CHAMFER_GAP))
-        if far_again >= far or _shells_and_genus(again) != topology:
+        far_again, worst_again = far_and_worst(again)
+        if far_again >= far or worst_again > worst or _shells_and_genus(again) != topology:
             break
-        model, kept, far = again, extra, far_again
+        model, kept, far, worst = again, extra, far_again, worst_again
     return model
 
 
