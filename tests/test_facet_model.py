@@ -138,3 +138,62 @@ def test_outer_area_vectors_are_each_outer_loops_area_vector(holed_part) -> None
         assert vector == pytest.approx(area_vector(model.vertices[face[0]]), abs=1e-9)
     # Outer loops turn counter-clockwise seen from outside: along the outward normals.
     assert ((vectors * model.planes[:, :3]).sum(axis=1) > 0).all()
+
+
+def corner_by_corner_euler(faces: list, shell: list[int]) -> int:
+    """``V - E + F`` of one shell, corner by corner (the oracle): fans of corners joined
+    where two corners at a vertex touch the same edge, one surface vertex per fan."""
+    edges: set[tuple[int, int]] = set()
+    fan_of: dict[int, int] = {}
+    parent: list[int] = []
+
+    def root(c: int) -> int:
+        while parent[c] != c:
+            c = parent[c]
+        return c
+
+    chi = 0
+    at_edge: dict[tuple[int, int], int] = {}
+    for f in shell:
+        chi += 2 - len(faces[f])
+        for loop in faces[f]:
+            ring = [int(v) for v in loop]
+            for i, v in enumerate(ring):
+                corner = len(parent)
+                parent.append(corner)
+                for other in (ring[i - 1], ring[(i + 1) % len(ring)]):
+                    edges.add((min(v, other), max(v, other)))
+                    seen = at_edge.setdefault((v, other), corner)
+                    parent[root(seen)] = root(corner)
+    for c in range(len(parent)):
+        fan_of[c] = root(c)
+    return chi + len(set(fan_of.values())) - len(edges)
+
+
+def test_shell_genera_count_fans_like_the_corner_by_corner_oracle(holed_part) -> None:
+    model, _ = holed_part
+    torus = simplify(
+        cq.Workplane().add(cq.Solid.makeTorus(10, 4)), resolution=40, progress=False
+    ).facets
+    # The hexagonal prism of test_topology glued at two far vertices: two pinches.
+    angles = np.arange(6) * np.pi / 3
+    ring = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(6)])
+    top, bottom = list(range(6)), list(range(6, 12))
+    faces = [[top], [bottom[::-1]]]
+    faces += [[[bottom[i], bottom[(i + 1) % 6], top[(i + 1) % 6], top[i]]] for i in range(6)]
+    glue = {9: 0, 11: 2}
+    faces = [[np.array([glue.get(v, v) for v in loop]) for loop in face] for face in faces]
+    pinched = FacetModel(np.vstack([ring + [0, 0, 1], ring]), faces, np.zeros((8, 4)), np.zeros(8))
+    boxes = merged(
+        [cuboid_facets([0, 0, 0], [3, 3, 3]), cuboid_facets([5, 0, 0], [6, 1, 1])],
+        np.random.default_rng(3).permutation(12),
+    )
+    for each in (model, torus, pinched, boxes):
+        shells = each.shells()
+        expected = [(2 - corner_by_corner_euler(each.faces, shell)) // 2 for shell in shells]
+        assert each.shell_genera(shells) == expected
+        assert each.shell_genera(shells[::-1]) == expected[::-1]  # any order of shells
+        assert each.shell_genera(shells[:1]) == expected[:1]  # and a subset
+    assert sum(torus.shell_genera()) == 1
+    assert pinched.shell_genera() == [0]
+    assert sum(model.shell_genera()) == 1  # the through hole

@@ -25,38 +25,42 @@ DIRECTIONS = np.array(
 Thickness = tuple[int, int]
 
 
-def _euler_characteristic(faces: list, shell: list[int]) -> int:
-    """Return ``V - E + F`` of a shell's surface, a face with h holes counting 1 - h.
+def _euler_characteristics(faces: list, edges: LoopEdges, shells: list[list[int]]) -> list[int]:
+    """Return ``V - E + F`` of each shell's surface, a face with h holes counting 1 - h.
 
     Corners (a loop passing through a vertex) are joined into fans by the edges they
     share at that vertex; each fan is one vertex of the surface, so a pinch (sheets that
-    only touch at a vertex) counts once per sheet.
+    only touch at a vertex) counts once per sheet. `edges` are the faces' loop edges.
     """
-    edges: set[tuple[int, int]] = set()
-    parent: list[int] = []
-    at_edge: dict[tuple[int, int], int] = {}
-    chi = 0
-    for f in shell:
-        chi += 2 - len(faces[f])  # 1 - holes
-        for loop in faces[f]:
-            ring = loop.tolist()
-            for i, v in enumerate(ring):
-                corner = len(parent)
-                parent.append(corner)
-                for other in (ring[i - 1], ring[(i + 1) % len(ring)]):
-                    edges.add((min(v, other), max(v, other)))
-                    seen = at_edge.setdefault((v, other), corner)
-                    parent[_find(parent, seen)] = _find(parent, corner)
-    fans = sum(1 for c in range(len(parent)) if _find(parent, c) == c)
-    return chi + fans - len(edges)
-
-
-def _find(parent: list[int], item: int) -> int:
-    """Union-find root of `item`, halving the path."""
-    while parent[item] != item:
-        parent[item] = parent[parent[item]]
-        item = parent[item]
-    return item
+    shell_of = np.full(len(faces), -1, dtype=np.int64)
+    for n, shell in enumerate(shells):
+        shell_of[shell] = n
+    faces_term = np.zeros(len(shells), dtype=np.int64)  # sum of 1 - holes
+    holes = np.fromiter(map(len, faces), dtype=np.int64, count=len(faces))
+    np.add.at(faces_term, shell_of[shell_of >= 0], 2 - holes[shell_of >= 0])
+    mine = np.flatnonzero(shell_of[edges.face] >= 0)
+    if len(mine) == 0:
+        return faces_term.tolist()
+    start, end = edges.start[mine], edges.end[mine]
+    shell = shell_of[edges.face[mine]]
+    # Corner i (edge i's start) meets the corner of the edge after it at edge i's end:
+    # both touch the undirected edge {start, end} at one of its ends. Keyed by (shell,
+    # vertex, other end), the two corners of a manifold edge's end share a key.
+    size = len(edges.start) + 1
+    local = np.full(len(edges.start), -1, dtype=np.int64)
+    local[mine] = np.arange(len(mine))
+    corner = np.concatenate([np.arange(len(mine)), local[edges.following[mine]]])
+    vertex = np.concatenate([start, end])
+    other = np.concatenate([end, start])
+    key = (np.concatenate([shell, shell]) * size + vertex) * size + other
+    order = np.argsort(key, kind="stable")
+    same = np.flatnonzero(key[order][1:] == key[order][:-1])
+    roots = component_roots(len(mine), corner[order][same], corner[order][same + 1])
+    fans = np.bincount(shell[roots == np.arange(len(mine))], minlength=len(shells))
+    undirected = (shell * size + np.minimum(start, end)) * size + np.maximum(start, end)
+    unique = np.unique(undirected)
+    edge_count = np.bincount(unique // (size * size), minlength=len(shells))
+    return (faces_term + fans - edge_count).tolist()
 
 
 def component_roots(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -452,6 +456,8 @@ class LoopEdges:
     fan : (e,) bool
         Whether the edge is the far side of one of the loop's fan triangles (neither
         end at `first`).
+    following : (e,) int64
+        The row of the next edge along the same loop (it starts where this one ends).
     """
 
     start: np.ndarray
@@ -459,6 +465,7 @@ class LoopEdges:
     face: np.ndarray
     first: np.ndarray
     fan: np.ndarray
+    following: np.ndarray
 
     @classmethod
     def of(cls, faces: list) -> LoopEdges:
@@ -466,7 +473,7 @@ class LoopEdges:
         loops = [loop for face in faces for loop in face]
         if not loops:
             empty = np.zeros(0, dtype=np.int64)
-            return cls(empty, empty, empty, empty, np.zeros(0, dtype=bool))
+            return cls(empty, empty, empty, empty, np.zeros(0, dtype=bool), empty)
         lengths = np.fromiter(map(len, loops), dtype=np.int64, count=len(loops))
         loop_face = np.repeat(np.arange(len(faces)), [len(face) for face in faces])
         start = np.concatenate(loops)
@@ -476,7 +483,8 @@ class LoopEdges:
         loop = np.repeat(np.arange(len(loops)), lengths)
         first = start[begins][loop]
         end = start[following]
-        return cls(start, end, loop_face[loop], first, (start != first) & (end != first))
+        fan = (start != first) & (end != first)
+        return cls(start, end, loop_face[loop], first, fan, following)
 
 
 @dataclass(frozen=True)
@@ -597,10 +605,8 @@ class FacetModel:
         list of int
             One genus per shell.
         """
-        chis = [
-            _euler_characteristic(self.faces, shell)
-            for shell in (self.shells() if shells is None else shells)
-        ]
+        shells = self.shells() if shells is None else shells
+        chis = _euler_characteristics(self.faces, self.edges, shells)
         return [(2 - chi) // 2 for chi in chis]
 
     def solids(self) -> list[tuple[list[int], list[list[int]]]]:
