@@ -104,7 +104,7 @@ def test_a_one_voxel_cavity_is_a_speck_on_both_sides() -> None:
     import warnings
 
     import facetize
-    from facetize.simplify import SPECK_VOXELS, topology
+    from facetize.shells import SPECK_VOXELS, topology
 
     occupancy = np.zeros((14, 12, 10), bool)
     occupancy[2:12, 2:10, 2:8] = True
@@ -152,7 +152,7 @@ def test_a_cavity_the_planes_made_smaller_is_still_counted() -> None:
     """The lobster's result kept 6 cavities whose planes enclose under 8 voxels' volume
     where the voxels' cavities hold 8 or more: the same cavities, once counted as lost."""
     import facetize
-    from facetize.simplify import SPECK_VOXELS, topology
+    from facetize.shells import SPECK_VOXELS, topology
     from facetize.types import FacetModel
 
     occupancy = np.zeros((14, 12, 12), bool)

@@ -18,8 +18,9 @@ from .errors import FacetizeError, FacetizeWarning, InputError, named
 from .facet import build_facets
 from .progress import StageProgress
 from .segment import ThicknessLike, parse_thickness, segment_planes
-from .surface import SPECK_VOXELS, nearest_surfels, surface_components, surfels
-from .types import FacetModel, Mesh, Segmentation, Surfels, VoxelGrid
+from .shells import topology
+from .surface import nearest_surfels, surfels
+from .types import FacetModel, Mesh, Segmentation, VoxelGrid
 from .voxel import choose_fill, choose_pitch, voxelise
 
 Source = Union[str, Path, Mesh, VoxelGrid, Any]
@@ -358,71 +359,6 @@ def distance_bound(segmentation: Segmentation, facets: FacetModel) -> tuple[floa
     gaps, _ = nearest_surfels(segmentation.surfels, facets.vertices)
     checked = float(gaps.max()) + pitch / 2.0 if len(gaps) else 0.0
     return max(bound, checked), checked
-
-
-def topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
-    """Return the shells and genus of the voxel surface and of the result.
-
-    The voxel surface (its components: bodies and cavity walls, with their genus) is
-    what the result should keep; where a feature is thinner than the planes can follow
-    the cell labels can cut it off or open a tunnel through it. A component of the voxel
-    surface enclosing fewer than `SPECK_VOXELS` voxels is a speck and not counted. A
-    shell of the result is counted when it encloses at least that volume, or when it is
-    the largest shell along a counted component (its vertices' nearest surfel centres
-    mostly on it) that no counted shell lies along: a cavity of 9 voxels whose planes
-    enclose the volume of 6 is still that cavity.
-
-    Parameters
-    ----------
-    segmentation : Segmentation
-        The segments (their surfels are the voxel surface).
-    facets : FacetModel
-        The result.
-
-    Returns
-    -------
-    dict
-        ``voxel_shells``, ``voxel_genus`` (summed over components), ``shells``,
-        ``genus`` (of the result) and ``topology_kept`` (both pairs equal).
-    """
-    labels, components = surface_components(segmentation.surfels)
-    counted = np.array([abs(c.volume) >= SPECK_VOXELS for c in components], dtype=bool)
-    shells = facets.shells()
-    speck = SPECK_VOXELS * segmentation.surfels.grid.pitch**3
-    volumes = facets.shell_volumes(shells)
-    along = _shell_components(facets, shells, segmentation.surfels, labels)
-    kept = {n for n, volume in enumerate(volumes) if abs(volume) >= speck}
-    matched = {along[n] for n in kept}
-    # A counted component that no counted shell lies along takes its largest small one.
-    for n in sorted(range(len(shells)), key=lambda n: -abs(volumes[n])):
-        if along[n] >= 0 and counted[along[n]] and along[n] not in matched:
-            kept.add(n)
-            matched.add(along[n])
-    genera = facets.shell_genera([shells[n] for n in sorted(kept)])
-    keys = {
-        "voxel_shells": int(counted.sum()),
-        "voxel_genus": sum(c.genus for c, big in zip(components, counted) if big),
-        "shells": len(genera),
-        "genus": sum(genera),
-    }
-    same = (keys["shells"], keys["genus"]) == (keys["voxel_shells"], keys["voxel_genus"])
-    return {**keys, "topology_kept": same}
-
-
-def _shell_components(
-    facets: FacetModel, shells: list[list[int]], surface: Surfels, labels: np.ndarray
-) -> list[int]:
-    """Return, per shell, the voxel-surface component most of its vertices are nearest."""
-    if not shells or len(surface) == 0:
-        return [-1] * len(shells)
-    _, nearest = nearest_surfels(surface, facets.vertices)
-    component = np.where(nearest >= 0, labels.astype(np.int64)[np.maximum(nearest, 0)], -1)
-    found = []
-    for shell in shells:
-        votes = component[facets.face_vertices(shell)]
-        votes = votes[votes >= 0]
-        found.append(int(np.bincount(votes).argmax()) if len(votes) else -1)
-    return found
 
 
 def _topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
