@@ -144,7 +144,7 @@ def test_a_notch_inside_the_voxels_gets_a_chamfer_at_its_inner_corner() -> None:
     assert np.all(normal <= 1e-9)
 
 
-def test_a_chamfer_round_is_kept_only_with_fewer_far_vertices_and_the_same_topology(
+def test_a_round_of_extra_planes_is_kept_only_with_fewer_far_vertices_and_the_same_topology(
     monkeypatch,
 ) -> None:
     pitch = 0.5
@@ -161,7 +161,7 @@ def test_a_chamfer_round_is_kept_only_with_fewer_far_vertices_and_the_same_topol
     _, shift = facet.padded_grid(segmentation)
 
     def rebuilt(again: FacetModel) -> FacetModel:
-        return facet._with_chamfers(segmentation, shift, notched, lambda extra: again)
+        return facet._with_extra_planes(segmentation, shift, notched, lambda extra: again)
 
     assert rebuilt(exact) is exact  # no far vertex left, one shell as before
     assert rebuilt(with_cavity) is notched  # a second shell: refused

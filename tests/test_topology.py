@@ -291,3 +291,74 @@ def test_the_bunnys_first_build_keeps_the_genus_of_its_voxels() -> None:
     kept = build_facets(segmentation, spike_repair=False)
     assert kept.is_watertight()
     assert len(kept.shells()) == 1 and kept.shell_genera() == [0]
+
+
+def _block_with_hollow(low: tuple, size: tuple) -> np.ndarray:
+    occupancy = np.zeros((20, 18, 16), bool)
+    occupancy[2:18, 2:16, 2:14] = True
+    x, y, z = low
+    a, b, c = size
+    occupancy[x : x + a, y : y + b, z : z + c] = False
+    return occupancy
+
+
+@pytest.mark.parametrize("size", [(2, 2, 2), (3, 3, 3), (3, 3, 1), (2, 5, 1)])
+def test_a_cavity_a_few_voxels_across_is_kept(size: tuple) -> None:
+    """Cavities of 8 to 27 voxels, whose walls the segments mix (a digital plane takes
+    surfels of two walls), were lost: their boxes' planes give them back."""
+    import warnings
+
+    import facetize
+
+    occupancy = _block_with_hollow((6, 5, 4), size)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a topology warning would fail the test
+        result = facetize.simplify(VoxelGrid(np.zeros(3), 1.0, occupancy), progress=False)
+    report = result.report
+    assert (report["voxel_shells"], report["shells"], report["genus"]) == (2, 2, 0)
+    assert report["valid"] and report["closed"]
+    cavity = min(result.facets.shell_volumes(result.facets.shells()), key=abs)
+    assert -cavity == pytest.approx(np.prod(size), rel=0.2)
+    assert report["volume_out"] == pytest.approx(occupancy.sum(), abs=0.2 * np.prod(size))
+
+
+def test_cavity_box_planes_are_the_box_of_the_unset_voxels() -> None:
+    from scipy import ndimage
+
+    from facetize import facet
+    from facetize.surface import surface_components
+
+    occupancy = _block_with_hollow((6, 5, 4), (3, 4, 2))
+    occupancy[7, 9, 4] = False  # an irregular cavity: one more voxel beyond the block
+    segmentation = facetize_segmentation(occupancy)
+    labels, components = surface_components(segmentation.surfels)
+    (cavity,) = [i for i, c in enumerate(components) if c.cavity]
+    shift = np.array([1, 2, 3])
+    rows, regions = facet.cavity_box_planes(segmentation, labels, [cavity], shift)
+    # Oracle: the unset voxels scipy finds enclosed, and their box's six planes.
+    empty, _ = ndimage.label(~occupancy)
+    hollow = np.argwhere(empty == empty[6, 5, 4])
+    low, high = hollow.min(axis=0), hollow.max(axis=0) + 1
+    corners = (
+        np.array(
+            [
+                [x, y, z]
+                for x in (low[0], high[0])
+                for y in (low[1], high[1])
+                for z in (low[2], high[2])
+            ]
+        )
+        * 2
+    )
+    heights = corners @ rows[:, :3].T + rows[:, 3]
+    assert (heights <= 0).all()  # every corner on the inner side of every plane ...
+    assert ((heights == 0).sum(axis=0) == 4).all()  # ... and each plane through four
+    reach = facet.CAVITY_REACH
+    expected = np.concatenate([2 * (low - reach + shift), 2 * (high + reach + shift)])
+    assert (regions == expected).all()
+
+
+def facetize_segmentation(occupancy: np.ndarray):
+    import facetize
+
+    return facetize.segment_planes(facetize.surfels(VoxelGrid(np.zeros(3), 1.0, occupancy)))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -11,6 +12,7 @@ from . import _core
 from .chamfer import CHAMFER_GAP, chamfer_planes, far_vertices, vertex_gaps
 from .errors import FacetizeWarning, InputError
 from .regularise import MIN_SEGMENT_SIZE, grouped, regularise_planes, share_planes
+from .shells import lost_cavities, match_shells
 from .surface import nearest_surfels, solid_components, surface_components, surfels_near
 from .types import (
     DIRECTIONS,
@@ -257,7 +259,7 @@ def build_facets(
     model, roots = _without_sags(segmentation, group, roots, (boxes, shift), model, build)
     if boxes is None:
         return model
-    return _with_chamfers(segmentation, shift, model, lambda extra: build(roots, extra))
+    return _with_extra_planes(segmentation, shift, model, lambda extra: build(roots, extra))
 
 
 def voxel_genus(surface: Surfels) -> int:
@@ -462,44 +464,132 @@ def _without_sags(
     return model, roots
 
 
-#: Most rounds of chamfers (each adds planes and builds again).
-CHAMFER_ROUNDS = 2
+#: Most rounds of chamfers and cavity boxes (each adds planes and builds again).
+EXTRA_ROUNDS = 2
+
+#: Voxels beyond a lost cavity's box within which the box's planes cut.
+CAVITY_REACH = 2
 
 
-def _with_chamfers(
+def cavity_box_planes(
+    segmentation: Segmentation, labels: np.ndarray, cavities: list[int], shift: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the six planes of the box of each of `cavities`, and their regions.
+
+    Parameters
+    ----------
+    segmentation : Segmentation
+        The segments and their surfels.
+    labels : (n,) int
+        Per surfel its component of the voxel surface (`surface_components`).
+    cavities : list of int
+        Components that are cavity walls.
+    shift : (3,) int64
+        The padded grid's shift.
+
+    Returns
+    -------
+    rows : (6 k, 4) int64
+        The planes of the box of each cavity's (unset) voxels, in the segmentation's
+        doubled grid coordinates (`voxel_box_rows`).
+    regions : (6 k, 6) int64
+        Per plane its cavity's box widened by `CAVITY_REACH` voxels, in the padded
+        grid's doubled coordinates.
+    """
+    surfels = segmentation.surfels
+    rows, regions = [np.zeros((0, 4), dtype=np.int64)], [np.zeros((0, 6), dtype=np.int64)]
+    for cavity in cavities:
+        wall = labels == cavity
+        hollow = surfels.voxel[wall].astype(np.int64) + DIRECTIONS[surfels.direction[wall]]
+        rows.append(voxel_box_rows(hollow))
+        low = 2 * (hollow.min(axis=0) - CAVITY_REACH + shift)
+        high = 2 * (hollow.max(axis=0) + 1 + CAVITY_REACH + shift)
+        regions.append(np.repeat(np.concatenate([low, high])[None], 6, axis=0))
+    return np.vstack(rows), np.vstack(regions)
+
+
+@dataclass(frozen=True)
+class _Standing:
+    """How a model stands against its voxels: far vertices, lost cavities, topology."""
+
+    far: int
+    worst: float
+    lost: list[int]
+    shells: int
+    counted_shells: int
+    genus: int
+    labels: np.ndarray
+
+    @classmethod
+    def of(cls, model: FacetModel, segmentation: Segmentation) -> _Standing:
+        gaps = vertex_gaps(model, segmentation)
+        match = match_shells(segmentation, model)
+        genus = sum(model.shell_genera([match.shells[n] for n in match.kept]))
+        return cls(
+            int(np.count_nonzero(gaps > CHAMFER_GAP)),
+            float(gaps.max(initial=0.0)),
+            lost_cavities(match),
+            len(match.shells),
+            len(match.kept),
+            genus,
+            match.labels,
+        )
+
+    def improved_by(self, again: _Standing) -> bool:
+        """Whether `again` has fewer far vertices or lost cavities and nothing worse.
+
+        Nothing worse: no more far vertices, none farther than the farthest here, no
+        more lost cavities, the same genus, and exactly one more shell per cavity found
+        (counted or not: a chamfer must not seal a sliver off).
+        """
+        found = len(self.lost) - len(again.lost)
+        return (
+            again.far <= self.far
+            and again.worst <= self.worst
+            and found >= 0
+            and (again.far < self.far or found > 0)
+            and again.genus == self.genus
+            and again.shells - self.shells == found
+            and again.counted_shells - self.counted_shells == found
+        )
+
+
+def _with_extra_planes(
     segmentation: Segmentation,
     shift: np.ndarray,
     model: FacetModel,
     build: Callable[[tuple[np.ndarray, np.ndarray]], FacetModel],
 ) -> FacetModel:
-    """Cut the vertices where planes meet beyond the voxels off by chamfer planes.
+    """Cut far vertices off by chamfers and give lost cavities their boxes' planes.
 
     `chamfer_planes` proposes a plane across each far convex vertex with an unset voxel
-    centre between its faces (or concave one with a set centre); the model is built again
-    with them (`build` takes the extra planes and regions). A round is kept when it
-    leaves fewer far vertices (farther than `CHAMFER_GAP` + t / 2 voxels from the
-    surfels), none farther than the farthest before (a chamfer cuts every cell of its
-    region, and can make a vertex elsewhere) and the same shells and genus; the next
-    round adds its planes to the kept ones; at most `CHAMFER_ROUNDS` rounds.
+    centre between its faces (or concave one with a set centre); `cavity_box_planes` the
+    planes of the voxel box of each cavity of the voxel surface that no shell stands for
+    (a cavity a few voxels across whose walls the segments mix: the cells inside its
+    box hold its unset voxel centres). The model is built again with them (`build` takes
+    the extra planes and regions); a round is kept when `_Standing.improved_by` says so
+    (a chamfer cuts every cell of its region and can make a vertex elsewhere), and the
+    next round adds its planes to the kept ones; at most `EXTRA_ROUNDS` rounds.
     """
-
-    def far_and_worst(model: FacetModel) -> tuple[int, float]:
-        gaps = vertex_gaps(model, segmentation)
-        return int(np.count_nonzero(gaps > CHAMFER_GAP)), float(gaps.max(initial=0.0))
-
-    far, worst = far_and_worst(model)
-    topology = _shells_and_genus(model) if far else None
+    standing = _Standing.of(model, segmentation)
     kept = np.zeros((0, 4), dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
-    for _ in range(CHAMFER_ROUNDS):
-        rows, regions = chamfer_planes(model, segmentation, shift)
-        if far == 0 or len(rows) == 0:
+    boxed: set[int] = set()
+    for _ in range(EXTRA_ROUNDS):
+        chamfers = chamfer_planes(model, segmentation, shift)
+        cavities = [c for c in standing.lost if c not in boxed]
+        boxes = cavity_box_planes(segmentation, standing.labels, cavities, shift)
+        if len(chamfers[0]) + len(boxes[0]) == 0:
             break
-        extra = np.vstack([kept[0], rows]), np.vstack([kept[1], regions])
+        extra = (
+            np.vstack([kept[0], chamfers[0], boxes[0]]),
+            np.vstack([kept[1], chamfers[1], boxes[1]]),
+        )
         again = build(extra)
-        far_again, worst_again = far_and_worst(again)
-        if far_again >= far or worst_again > worst or _shells_and_genus(again) != topology:
+        standing_again = _Standing.of(again, segmentation)
+        if not standing.improved_by(standing_again):
             break
-        model, kept, far, worst = again, extra, far_again, worst_again
+        model, kept, standing = again, extra, standing_again
+        boxed.update(cavities)
     return model
 
 
