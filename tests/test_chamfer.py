@@ -112,7 +112,7 @@ def test_a_box_around_a_sphere_gets_a_chamfer_at_each_corner() -> None:
     assert (held.sum(axis=1) == 1).all()
 
 
-@pytest.mark.parametrize("pitch", [0.3, 0.45, 0.5])
+@pytest.mark.parametrize("pitch", [0.37, 0.4, 0.55])
 def test_the_part_s_own_sharp_corners_get_no_chamfer(pitch: float) -> None:
     # A sharp wedge (15 degrees) at a generic placement: its tips stand more than a voxel
     # from the surfel centres, but the voxel centres between its faces are set (or

@@ -219,6 +219,21 @@ impl PointIndex {
             .unzip()
     }
 
+    /// `within` for each of many queries, in parallel: the found indices of query `i` are
+    /// `found[starts[i]..starts[i + 1]]` (each list increasing).
+    pub fn within_each(&self, queries: &[[f64; 3]], radius: f64) -> (Vec<usize>, Vec<u32>) {
+        let lists: Vec<Vec<u32>> = queries
+            .par_iter()
+            .map(|&q| self.within(q, radius))
+            .collect();
+        let mut starts = Vec::with_capacity(lists.len() + 1);
+        starts.push(0);
+        for list in &lists {
+            starts.push(starts.last().copied().unwrap_or(0) + list.len());
+        }
+        (starts, lists.concat())
+    }
+
     /// The union of `within` over many queries, increasing and without repeats.
     pub fn within_any(&self, queries: &[[f64; 3]], radius: f64) -> Vec<u32> {
         let mut all: Vec<u32> = queries
@@ -299,6 +314,25 @@ mod tests {
                 .collect();
             assert_eq!(index.within(q, radius), want, "query {q:?} radius {radius}");
         }
+    }
+
+    #[test]
+    fn within_each_lists_each_query_s_within() {
+        let mut next = generator(7);
+        let points = surface_points(&mut next, 1500);
+        let index = PointIndex::new(points);
+        let queries: Vec<[f64; 3]> = (0..50)
+            .map(|_| std::array::from_fn(|_| (next() % 30_000) as f64 / 100.0 - 100.0))
+            .collect();
+        let (starts, found) = index.within_each(&queries, 12.5);
+        assert_eq!(starts.len(), queries.len() + 1);
+        for (i, &q) in queries.iter().enumerate() {
+            assert_eq!(found[starts[i]..starts[i + 1]], index.within(q, 12.5)[..]);
+        }
+        assert!(
+            starts.windows(2).any(|w| w[1] > w[0]),
+            "some query finds points"
+        );
     }
 
     #[test]

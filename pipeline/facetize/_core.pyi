@@ -81,3 +81,9 @@ def surfels_within(
     points: npt.NDArray[np.float64],
     radius: float,
 ) -> npt.NDArray[np.uint32]: ...
+def surfels_within_each(
+    voxel: npt.NDArray[np.int32],
+    dir: npt.NDArray[np.uint8],
+    points: npt.NDArray[np.float64],
+    radius: float,
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint32]]: ...

@@ -19,13 +19,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from .surface import nearest_surfels, surfels_near
+from .surface import nearest_surfels, surfels_near_each
 from .types import DIRECTIONS, FacetModel, Segmentation
 
-#: A convex or concave vertex farther than this (voxels, beyond the half-thickness) from every
-#: surfel centre gets a chamfer. With naive planes a point within 1 voxel of a surfel
-#: centre is within 1.5 voxels of the input (which passes within half a voxel of it).
-CHAMFER_GAP = 0.5
+#: A convex or concave vertex farther than this (voxels, beyond the half-thickness) from
+#: every surfel centre gets a chamfer. The input passes within half a voxel of every
+#: surfel centre, so a vertex within 1.25 voxels of one (naive planes) is within 1.75 of
+#: the input at worst and mostly much closer: the curved parts' vertices that stood
+#: beyond 1.5 pitch were 1.44-2.1 voxels out; at 1 voxel a resampled CT volume's corners,
+#: rounded by the interpolation, got chamfers across a box's sharp corners (1.02-1.06).
+CHAMFER_GAP = 0.75
 
 #: Radius (voxels) around the vertex's nearest surfel centre of the surfels a chamfer's
 #: plane is fitted to.
@@ -89,16 +92,18 @@ def chamfer_planes(
         return np.zeros((0, 4), dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
     _, nearest = nearest_surfels(surfels, model.vertices[far])
     centres = surfels.centres()
+    # The patch of surfels each chamfer would be fitted to, for all far vertices at once.
+    starts, found = surfels_near_each(surfels, centres[nearest], CHAMFER_FIT_RADIUS * grid.pitch)
     fans = VertexFans(model)
     fitted: set[int] = set()
-    for v, s in zip(far.tolist(), nearest.tolist()):
+    for n, (v, s) in enumerate(zip(far.tolist(), nearest.tolist())):
         if s in fitted:
             continue  # one chamfer per patch of surfels
         planes = model.planes[fans.faces(v)]
         kind = _vertex_kind(model.vertices[fans.neighbours(v)], planes, grid.pitch)
         if kind == 0:
             continue
-        around = surfels_near(surfels, centres[s : s + 1], CHAMFER_FIT_RADIUS * grid.pitch)
+        around = found[starts[n] : starts[n + 1]]
         normal, point = _principal_plane(centres[around], DIRECTIONS[surfels.direction[around]])
         apex = model.vertices[v]
         if kind * (normal @ (apex - point)) <= 0.0 or not _mislabelled_beyond(

@@ -118,6 +118,36 @@ def solid_components(surface: Surfels) -> list[SurfaceComponent]:
     return [c for c in components if abs(c.volume) >= SPECK_VOXELS]
 
 
+def surfels_near_each(
+    surface: Surfels, points: np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return, per point, the surfels whose centre lies within `radius` of it.
+
+    Parameters
+    ----------
+    surface : Surfels
+        The surfels.
+    points : (q, 3) float64
+        Query points, in model space.
+    radius : float
+        Distance, in model units (inclusive).
+
+    Returns
+    -------
+    starts : (q + 1,) int64
+        The surfels of point ``i`` are ``found[starts[i]:starts[i + 1]]``.
+    found : (k,) int64
+        Surfel indices, increasing for each point.
+    """
+    starts, found = _core.surfels_within_each(
+        surface.voxel,
+        surface.direction,
+        _doubled(surface, points),
+        float(radius) * 2.0 / surface.grid.pitch,
+    )
+    return starts, found.astype(np.int64)
+
+
 def _doubled(surface: Surfels, points: np.ndarray) -> np.ndarray:
     """Model-space points in the surfels' doubled grid coordinates, as the core takes them."""
     return np.ascontiguousarray(surface.grid.to_doubled(np.reshape(points, (-1, 3))))
