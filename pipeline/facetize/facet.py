@@ -464,9 +464,6 @@ def _without_sags(
     return model, roots
 
 
-#: Most rounds of chamfers and cavity boxes (each adds planes and builds again).
-EXTRA_ROUNDS = 2
-
 #: Voxels beyond a lost cavity's box within which the box's planes cut.
 CAVITY_REACH = 2
 
@@ -567,29 +564,20 @@ def _with_extra_planes(
     planes of the voxel box of each cavity of the voxel surface that no shell stands for
     (a cavity a few voxels across whose walls the segments mix: the cells inside its
     box hold its unset voxel centres). The model is built again with them (`build` takes
-    the extra planes and regions); a round is kept when `_Standing.improved_by` says so
-    (a chamfer cuts every cell of its region and can make a vertex elsewhere), and the
-    next round adds its planes to the kept ones; at most `EXTRA_ROUNDS` rounds.
+    the extra planes and regions) and kept when `_Standing.improved_by` says so (a
+    chamfer cuts every cell of its region and can make a vertex elsewhere). One round: a
+    second, with the planes of the vertices still far, brought the curved parts' worst
+    distance down further (the torus at 192: 1.42 -> 1.32 pitch) for one more build
+    (7.9 -> 13.3 s there; on scans it removes a few far vertices).
     """
     standing = _Standing.of(model, segmentation)
-    kept = np.zeros((0, 4), dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
-    boxed: set[int] = set()
-    for _ in range(EXTRA_ROUNDS):
-        chamfers = chamfer_planes(model, segmentation, shift)
-        cavities = [c for c in standing.lost if c not in boxed]
-        boxes = cavity_box_planes(segmentation, standing.labels, cavities, shift)
-        if len(chamfers[0]) + len(boxes[0]) == 0:
-            break
-        extra = (
-            np.vstack([kept[0], chamfers[0], boxes[0]]),
-            np.vstack([kept[1], chamfers[1], boxes[1]]),
-        )
-        again = build(extra)
-        standing_again = _Standing.of(again, segmentation)
-        if not standing.improved_by(standing_again):
-            break
-        model, kept, standing = again, extra, standing_again
-        boxed.update(cavities)
+    chamfers = chamfer_planes(model, segmentation, shift)
+    boxes = cavity_box_planes(segmentation, standing.labels, standing.lost, shift)
+    if len(chamfers[0]) + len(boxes[0]) == 0:
+        return model
+    again = build((np.vstack([chamfers[0], boxes[0]]), np.vstack([chamfers[1], boxes[1]])))
+    if standing.improved_by(_Standing.of(again, segmentation)):
+        model = again
     return model
 
 
