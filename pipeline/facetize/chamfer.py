@@ -92,6 +92,8 @@ def chamfer_planes(
         return np.zeros((0, 4), dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
     _, nearest = nearest_surfels(surfels, model.vertices[far])
     centres = surfels.centres()
+    p, q = segmentation.thickness
+    depth = (p / q + 1.0) / 2.0 * grid.pitch  # evidence beyond the plane's own spread
     # The patch of surfels each chamfer would be fitted to, for all far vertices at once.
     starts, found = surfels_near_each(surfels, centres[nearest], CHAMFER_FIT_RADIUS * grid.pitch)
     fans = VertexFans(model)
@@ -107,7 +109,7 @@ def chamfer_planes(
         normal, point = _principal_plane(centres[around], DIRECTIONS[surfels.direction[around]])
         apex = model.vertices[v]
         if kind * (normal @ (apex - point)) <= 0.0 or not _mislabelled_beyond(
-            grid, apex, kind * planes, kind * normal, point, kind > 0
+            grid, apex, kind * planes, kind * normal, point + kind * depth * normal, kind > 0
         ):
             continue
         fitted.update(around.tolist())
