@@ -468,10 +468,15 @@ def _without_sags(
 CAVITY_REACH = 2
 
 
-def cavity_box_planes(
+def cavity_planes(
     segmentation: Segmentation, labels: np.ndarray, cavities: list[int], shift: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Return the six planes of the box of each of `cavities`, and their regions.
+    """Return the voxel-boundary planes across the box of each of `cavities`, and regions.
+
+    The six planes of the box of the cavity's (unset) voxels cut within `CAVITY_REACH`
+    voxels of it; the planes between its voxel layers cut within the box, so that the
+    cells there are the voxels' own wherever no other plane crosses them and an irregular
+    cavity (a staircase of voxels filling a third of its box) is labelled voxel by voxel.
 
     Parameters
     ----------
@@ -486,22 +491,30 @@ def cavity_box_planes(
 
     Returns
     -------
-    rows : (6 k, 4) int64
-        The planes of the box of each cavity's (unset) voxels, in the segmentation's
-        doubled grid coordinates (`voxel_box_rows`).
-    regions : (6 k, 6) int64
-        Per plane its cavity's box widened by `CAVITY_REACH` voxels, in the padded
-        grid's doubled coordinates.
+    rows : (k, 4) int64
+        The planes, in the segmentation's doubled grid coordinates, the box's first
+        (`voxel_box_rows`).
+    regions : (k, 6) int64
+        Per plane the box it cuts within, in the padded grid's doubled coordinates.
     """
     surfels = segmentation.surfels
     rows, regions = [np.zeros((0, 4), dtype=np.int64)], [np.zeros((0, 6), dtype=np.int64)]
     for cavity in cavities:
         wall = labels == cavity
         hollow = surfels.voxel[wall].astype(np.int64) + DIRECTIONS[surfels.direction[wall]]
+        low, high = hollow.min(axis=0), hollow.max(axis=0) + 1
+        reach = np.concatenate(
+            [2 * (low - CAVITY_REACH + shift), 2 * (high + CAVITY_REACH + shift)]
+        )
         rows.append(voxel_box_rows(hollow))
-        low = 2 * (hollow.min(axis=0) - CAVITY_REACH + shift)
-        high = 2 * (hollow.max(axis=0) + 1 + CAVITY_REACH + shift)
-        regions.append(np.repeat(np.concatenate([low, high])[None], 6, axis=0))
+        regions.append(np.repeat(reach[None], 6, axis=0))
+        within = np.concatenate([2 * (low + shift), 2 * (high + shift)])
+        for axis in range(3):
+            for layer in range(low[axis] + 1, high[axis]):
+                row = np.zeros(4, dtype=np.int64)
+                row[axis], row[3] = 1, -2 * layer
+                rows.append(row[None])
+                regions.append(within[None])
     return np.vstack(rows), np.vstack(regions)
 
 
@@ -513,7 +526,6 @@ class _Standing:
     worst: float
     lost: list[int]
     shells: int
-    counted_shells: int
     genus: int
     labels: np.ndarray
 
@@ -527,7 +539,6 @@ class _Standing:
             float(gaps.max(initial=0.0)),
             lost_cavities(match),
             len(match.shells),
-            len(match.kept),
             genus,
             match.labels,
         )
@@ -537,7 +548,8 @@ class _Standing:
 
         Nothing worse: no more far vertices, none farther than the farthest here, no
         more lost cavities, the same genus, and exactly one more shell per cavity found
-        (counted or not: a chamfer must not seal a sliver off).
+        (counted or not: a chamfer must not seal a sliver off; a small shell that grows
+        to be counted is no new shell: on the lobster two did).
         """
         found = len(self.lost) - len(again.lost)
         return (
@@ -547,7 +559,6 @@ class _Standing:
             and (again.far < self.far or found > 0)
             and again.genus == self.genus
             and again.shells - self.shells == found
-            and again.counted_shells - self.counted_shells == found
         )
 
 
@@ -560,19 +571,20 @@ def _with_extra_planes(
     """Cut far vertices off by chamfers and give lost cavities their boxes' planes.
 
     `chamfer_planes` proposes a plane across each far convex vertex with an unset voxel
-    centre between its faces (or concave one with a set centre); `cavity_box_planes` the
-    planes of the voxel box of each cavity of the voxel surface that no shell stands for
-    (a cavity a few voxels across whose walls the segments mix: the cells inside its
-    box hold its unset voxel centres). The model is built again with them (`build` takes
-    the extra planes and regions) and kept when `_Standing.improved_by` says so (a
-    chamfer cuts every cell of its region and can make a vertex elsewhere). One round: a
+    centre between its faces (or concave one with a set centre); `cavity_planes` the
+    voxel-boundary planes across the box of each cavity of the voxel surface that no
+    shell stands for (a cavity a few voxels across whose walls the segments mix: the
+    cells inside its box hold its unset voxel centres). The model is built again with
+    them (`build` takes the extra planes and regions) and kept when
+    `_Standing.improved_by` says so (a chamfer cuts every cell of its region and can
+    make a vertex elsewhere). One round: a
     second, with the planes of the vertices still far, brought the curved parts' worst
     distance down further (the torus at 192: 1.42 -> 1.32 pitch) for one more build
     (7.9 -> 13.3 s there; on scans it removes a few far vertices).
     """
     standing = _Standing.of(model, segmentation)
     chamfers = chamfer_planes(model, segmentation, shift)
-    boxes = cavity_box_planes(segmentation, standing.labels, standing.lost, shift)
+    boxes = cavity_planes(segmentation, standing.labels, standing.lost, shift)
     if len(chamfers[0]) + len(boxes[0]) == 0:
         return model
     again = build((np.vstack([chamfers[0], boxes[0]]), np.vstack([chamfers[1], boxes[1]])))
