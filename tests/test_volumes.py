@@ -33,10 +33,9 @@ def test_dgtal_bust_is_one_valid_closed_solid(tmp_path: Path) -> None:
     assert report["segments"] > 1000  # far beyond the full arrangement's 64 planes
     assert abs(report["volume_error"]) < 0.01
     # Plane sharing and leaving specks to the cell labels trade a little L1 (2.4 % with a
-    # plane per segment) for far fewer faces (4 300 with a plane per segment); the
-    # chamfers add about 120 (1 573 -> 1 659 for 1 087 segments).
+    # plane per segment) for far fewer faces (4 300 with a plane per segment).
     assert report["l1_fraction"] < 0.04
-    assert report["faces"] < 1.6 * report["segments"]
+    assert report["faces"] < 1.5 * report["segments"]
     # Spikes where shared planes met (5 pitches from the surface) are repaired by giving
     # the segments around them their planes back.
     assert report["distance_checked"] <= 3.0 * report["pitch"]
