@@ -41,27 +41,38 @@ CHAMFER_REACH = 3
 NORMAL_SCALE = 64
 
 
-def vertex_gaps(model: FacetModel, segmentation: Segmentation) -> np.ndarray:
-    """Return each vertex's distance to the nearest surfel centre, in voxels beyond t / 2."""
+def vertex_gaps(
+    model: FacetModel, segmentation: Segmentation, nearest: tuple | None = None
+) -> np.ndarray:
+    """Return each vertex's distance to the nearest surfel centre, in voxels beyond t / 2.
+
+    `nearest` is `nearest_surfels` of the model's vertices when the caller has it.
+    """
     if len(model.vertices) == 0:
         return np.zeros(0)
     p, q = segmentation.thickness
-    distances, _ = nearest_surfels(segmentation.surfels, model.vertices)
-    return distances / segmentation.surfels.grid.pitch - p / q / 2.0
+    if nearest is None:
+        nearest = nearest_surfels(segmentation.surfels, model.vertices)
+    return nearest[0] / segmentation.surfels.grid.pitch - p / q / 2.0
 
 
-def far_vertices(model: FacetModel, segmentation: Segmentation, gap: float) -> np.ndarray:
+def far_vertices(
+    model: FacetModel, segmentation: Segmentation, gap: float, nearest: tuple | None = None
+) -> np.ndarray:
     """Return the vertices farther than `gap` + t / 2 voxels from every surfel centre.
 
-    Ordered farthest first (ties by index).
+    Ordered farthest first (ties by index); `nearest` as `vertex_gaps` takes it.
     """
-    gaps = vertex_gaps(model, segmentation)
+    gaps = vertex_gaps(model, segmentation, nearest)
     far = np.flatnonzero(gaps > gap)
     return far[np.argsort(-gaps[far], kind="stable")]
 
 
 def chamfer_planes(
-    model: FacetModel, segmentation: Segmentation, shift: np.ndarray
+    model: FacetModel,
+    segmentation: Segmentation,
+    shift: np.ndarray,
+    nearest: tuple | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return the chamfer planes of `model`'s far convex and concave vertices, and regions.
 
@@ -74,6 +85,8 @@ def chamfer_planes(
     shift : (3,) int64
         The padded grid's shift (`facet.padded_grid`): the regions are in its doubled
         coordinates.
+    nearest : tuple, optional
+        `nearest_surfels` of the model's vertices, when the caller has it.
 
     Returns
     -------
@@ -86,11 +99,13 @@ def chamfer_planes(
     """
     surfels = segmentation.surfels
     grid = surfels.grid
-    far = far_vertices(model, segmentation, CHAMFER_GAP)
+    if nearest is None and len(model.vertices):
+        nearest = nearest_surfels(surfels, model.vertices)
+    far = far_vertices(model, segmentation, CHAMFER_GAP, nearest)
     rows, regions = [], []
     if len(far) == 0:
         return np.zeros((0, 4), dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
-    _, nearest = nearest_surfels(surfels, model.vertices[far])
+    nearest = nearest[1][far]
     centres = surfels.centres()
     p, q = segmentation.thickness
     depth = (p / q + 1.0) / 2.0 * grid.pitch  # evidence beyond the plane's own spread

@@ -528,11 +528,13 @@ class _Standing:
     shells: int
     genus: int
     labels: np.ndarray
+    nearest: tuple
 
     @classmethod
     def of(cls, model: FacetModel, segmentation: Segmentation) -> _Standing:
-        gaps = vertex_gaps(model, segmentation)
-        match = match_shells(segmentation, model)
+        nearest = nearest_surfels(segmentation.surfels, model.vertices)
+        gaps = vertex_gaps(model, segmentation, nearest)
+        match = match_shells(segmentation, model, nearest[1])
         genus = sum(model.shell_genera([match.shells[n] for n in match.kept]))
         return cls(
             int(np.count_nonzero(gaps > CHAMFER_GAP)),
@@ -541,6 +543,7 @@ class _Standing:
             len(match.shells),
             genus,
             match.labels,
+            nearest,
         )
 
     def improved_by(self, again: _Standing) -> bool:
@@ -583,7 +586,7 @@ def _with_extra_planes(
     (7.9 -> 13.3 s there; on scans it removes a few far vertices).
     """
     standing = _Standing.of(model, segmentation)
-    chamfers = chamfer_planes(model, segmentation, shift)
+    chamfers = chamfer_planes(model, segmentation, shift, standing.nearest)
     boxes = cavity_planes(segmentation, standing.labels, standing.lost, shift)
     if len(chamfers[0]) + len(boxes[0]) == 0:
         return model

@@ -46,8 +46,13 @@ class ShellMatch:
     kept: list[int]
 
 
-def match_shells(segmentation: Segmentation, facets: FacetModel) -> ShellMatch:
+def match_shells(
+    segmentation: Segmentation, facets: FacetModel, nearest: np.ndarray | None = None
+) -> ShellMatch:
     """Match the shells of `facets` with the components of the voxel surface.
+
+    `nearest` is the nearest surfel of each vertex (`nearest_surfels`'s second array),
+    when the caller has it.
 
     A component enclosing fewer than `SPECK_VOXELS` voxels is a speck and not counted. A
     shell is counted when it encloses at least that volume, or when it is the largest
@@ -60,7 +65,7 @@ def match_shells(segmentation: Segmentation, facets: FacetModel) -> ShellMatch:
     shells = facets.shells()
     speck = SPECK_VOXELS * segmentation.surfels.grid.pitch**3
     volumes = facets.shell_volumes(shells)
-    along = _shell_components(facets, shells, segmentation.surfels, labels)
+    along = _shell_components(facets, shells, segmentation.surfels, labels, nearest)
     kept = {n for n, volume in enumerate(volumes) if abs(volume) >= speck}
     matched = {along[n] for n in kept}
     # A counted component that no counted shell lies along takes its largest small one.
@@ -112,12 +117,17 @@ def lost_cavities(match: ShellMatch) -> list[int]:
 
 
 def _shell_components(
-    facets: FacetModel, shells: list[list[int]], surface: Surfels, labels: np.ndarray
+    facets: FacetModel,
+    shells: list[list[int]],
+    surface: Surfels,
+    labels: np.ndarray,
+    nearest: np.ndarray | None = None,
 ) -> list[int]:
     """Return, per shell, the voxel-surface component most of its vertices are nearest."""
     if not shells or len(surface) == 0:
         return [-1] * len(shells)
-    _, nearest = nearest_surfels(surface, facets.vertices)
+    if nearest is None:
+        _, nearest = nearest_surfels(surface, facets.vertices)
     component = np.where(nearest >= 0, labels.astype(np.int64)[np.maximum(nearest, 0)], -1)
     found = []
     for shell in shells:

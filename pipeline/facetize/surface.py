@@ -85,7 +85,7 @@ def surface_components(surface: Surfels) -> tuple[np.ndarray, list[SurfaceCompon
     >>> torus.genus, torus.volume, torus.cavity
     (1, 8, False)
     """
-    labels, table = _core.surface_components(surface.voxel, surface.direction, surface.neighbours)
+    labels, table = surface.component_table
     components = [
         SurfaceComponent(int(f), int(chi), int(g), int(vol), bool(inner))
         for f, _v, _e, chi, g, vol, inner in table

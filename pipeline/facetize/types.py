@@ -338,6 +338,14 @@ class Surfels:
         """Return the (n, 3) float64 outward unit normals of the surfels."""
         return DIRECTIONS[self.direction].astype(np.float64)
 
+    @cached_property
+    def component_table(self) -> tuple[np.ndarray, np.ndarray]:
+        """The core's components of the surface: labels and one row per component.
+
+        Computed once: the facet stage and the report both ask.
+        """
+        return _core.surface_components(self.voxel, self.direction, self.neighbours)
+
 
 @dataclass(frozen=True)
 class Segmentation:
