@@ -12,7 +12,7 @@ from . import _core
 from .chamfer import CHAMFER_GAP, chamfer_planes, far_vertices, vertex_gaps
 from .errors import FacetizeWarning, InputError
 from .regularise import MIN_SEGMENT_SIZE, grouped, regularise_planes, share_planes
-from .shells import lost_cavities, match_shells
+from .shells import match_shells, unmatched_components
 from .surface import nearest_surfels, solid_components, surface_components, surfels_near
 from .types import (
     DIRECTIONS,
@@ -520,7 +520,7 @@ def cavity_planes(
 
 @dataclass(frozen=True)
 class _Standing:
-    """How a model stands against its voxels: far vertices, lost cavities, topology."""
+    """How a model stands against its voxels: far vertices, lost components, topology."""
 
     far: int
     worst: float
@@ -528,6 +528,7 @@ class _Standing:
     shells: int
     genus: int
     labels: np.ndarray
+    components: list
     nearest: tuple
 
     @classmethod
@@ -539,20 +540,23 @@ class _Standing:
         return cls(
             int(np.count_nonzero(gaps > CHAMFER_GAP)),
             float(gaps.max(initial=0.0)),
-            lost_cavities(match),
+            unmatched_components(match),
             len(match.shells),
             genus,
             match.labels,
+            match.components,
             nearest,
         )
 
     def improved_by(self, again: _Standing) -> bool:
-        """Whether `again` has fewer far vertices or lost cavities and nothing worse.
+        """Whether `again` has fewer far vertices or lost components and nothing worse.
 
-        Nothing worse: no more far vertices, none farther than the farthest here, no
-        more lost cavities, the same genus, and exactly one more shell per cavity found
-        (counted or not: a chamfer must not seal a sliver off; a small shell that grows
-        to be counted is no new shell: on the lobster two did).
+        `lost` are the counted components of the voxel surface (bodies and cavities)
+        that no counted shell stands for. Nothing worse: no more far vertices, none
+        farther than the farthest here, no more lost components, the same genus, and no
+        more new shells than components found (a chamfer must not seal a sliver off; a
+        small shell of no component may go: on the lobster one did as a cavity was
+        found).
         """
         found = len(self.lost) - len(again.lost)
         return (
@@ -561,7 +565,7 @@ class _Standing:
             and found >= 0
             and (again.far < self.far or found > 0)
             and again.genus == self.genus
-            and again.shells - self.shells == found
+            and again.shells - self.shells <= found
         )
 
 
@@ -587,7 +591,8 @@ def _with_extra_planes(
     """
     standing = _Standing.of(model, segmentation)
     chamfers = chamfer_planes(model, segmentation, shift, standing.nearest)
-    boxes = cavity_planes(segmentation, standing.labels, standing.lost, shift)
+    cavities = [c for c in standing.lost if standing.components[c].cavity]
+    boxes = cavity_planes(segmentation, standing.labels, cavities, shift)
     if len(chamfers[0]) + len(boxes[0]) == 0:
         return model
     again = build((np.vstack([chamfers[0], boxes[0]]), np.vstack([chamfers[1], boxes[1]])))

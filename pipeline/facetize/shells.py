@@ -4,7 +4,7 @@ The voxel surface (its components: bodies and cavity walls, with their genus) is
 result should keep; where a feature is thinner than the planes can follow the cell
 labels can cut it off, seal a small cavity or open a tunnel. The report compares the
 two (`topology`), and the facet stage looks for the cavities the planes lost
-(`lost_cavities`).
+(`unmatched_components`).
 """
 
 from __future__ import annotations
@@ -106,14 +106,10 @@ def topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
     return {**keys, "topology_kept": same}
 
 
-def lost_cavities(match: ShellMatch) -> list[int]:
-    """Return the counted cavity components that no counted shell lies along."""
+def unmatched_components(match: ShellMatch) -> list[int]:
+    """Return the counted components (bodies and cavities) no counted shell lies along."""
     found = {match.along[n] for n in match.kept}
-    return [
-        i
-        for i, component in enumerate(match.components)
-        if component.cavity and match.counted[i] and i not in found
-    ]
+    return [i for i in range(len(match.components)) if match.counted[i] and i not in found]
 
 
 def _shell_components(
