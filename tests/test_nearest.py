@@ -7,7 +7,7 @@ import pytest
 
 from facetize import VoxelGrid, surfels
 from facetize.errors import InputError
-from facetize.surface import nearest_surfels, surfels_near
+from facetize.surface import nearest_surfels, surfels_near, surfels_near_each
 
 
 @pytest.fixture(scope="module")
@@ -49,6 +49,20 @@ def test_surfels_near_matches_brute_force(blob):
         np.testing.assert_array_equal(surfels_near(blob, queries, radius), want)
 
 
+def test_surfels_near_each_lists_each_point_s_surfels(blob):
+    centres = blob.centres()
+    rng = np.random.default_rng(2)
+    queries = centres[rng.integers(0, len(centres), 15)] + rng.normal(0, 0.4, (15, 3))
+    radius = 0.9
+    starts, found = surfels_near_each(blob, queries, radius)
+    assert starts[0] == 0 and starts[-1] == len(found) and len(starts) == len(queries) + 1
+    gaps = np.linalg.norm(queries[:, None, :] - centres[None, :, :], axis=2)
+    for i in range(len(queries)):
+        want = np.flatnonzero(gaps[i] <= radius)
+        np.testing.assert_array_equal(found[starts[i] : starts[i + 1]], want)
+    assert (np.diff(starts) > 0).any()
+
+
 def test_no_surfels():
     empty = surfels(VoxelGrid(np.zeros(3), 1.0, np.zeros((2, 2, 2), bool)))
     distance, index = nearest_surfels(empty, np.zeros((2, 3)))
@@ -64,4 +78,4 @@ def test_bad_direction_is_refused(blob):
     with pytest.raises(InputError, match="direction 9"):
         _core.nearest_surfels(blob.voxel, direction, np.zeros((1, 3)))
     with pytest.raises(InputError, match="differ in length"):
-        _core.surfels_within(blob.voxel, direction[:-1], np.zeros((1, 3)), 1.0)
+        _core.surfels_within_each(blob.voxel, direction[:-1], np.zeros((1, 3)), 1.0)

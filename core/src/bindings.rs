@@ -343,22 +343,6 @@ fn nearest_surfels<'py>(
     ))
 }
 
-/// surfels_within(voxel, dir, points (q, 3) float64 doubled, radius doubled) -> the
-/// surfels (k,) uint32, increasing, whose centre is within `radius` of some point.
-#[pyfunction]
-fn surfels_within<'py>(
-    py: Python<'py>,
-    voxel: PyReadonlyArray2<'py, i32>,
-    dir: PyReadonlyArray1<'py, u8>,
-    points: PyReadonlyArray2<'py, f64>,
-    radius: f64,
-) -> PyResult<Bound<'py, PyArray1<u32>>> {
-    let index = centre_index(&voxel, &dir)?;
-    let points = rows::<3, f64>(&points)?;
-    let found = py.detach(|| index.within_any(&points, radius));
-    Ok(Array1::from_vec(found).into_pyarray(py))
-}
-
 /// surfels_within_each(voxel, dir, points (q, 3) float64 doubled, radius doubled) ->
 /// (starts (q + 1,) int64, found (k,) uint32): the surfels whose centre is within
 /// `radius` of point `i` are `found[starts[i]:starts[i + 1]]`, increasing.
@@ -393,7 +377,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(segment_planes, m)?)?;
     m.add_function(wrap_pyfunction!(build_facets, m)?)?;
     m.add_function(wrap_pyfunction!(nearest_surfels, m)?)?;
-    m.add_function(wrap_pyfunction!(surfels_within, m)?)?;
     m.add_function(wrap_pyfunction!(surfels_within_each, m)?)?;
     m.add_class::<PyPlaneRecognizer>()?;
     m.add_function(wrap_pyfunction!(is_digital_plane, m)?)?;

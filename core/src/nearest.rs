@@ -233,17 +233,6 @@ impl PointIndex {
         }
         (starts, lists.concat())
     }
-
-    /// The union of `within` over many queries, increasing and without repeats.
-    pub fn within_any(&self, queries: &[[f64; 3]], radius: f64) -> Vec<u32> {
-        let mut all: Vec<u32> = queries
-            .par_iter()
-            .flat_map_iter(|&q| self.within(q, radius))
-            .collect();
-        all.sort_unstable();
-        all.dedup();
-        all
-    }
 }
 
 #[cfg(test)]

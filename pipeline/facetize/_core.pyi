@@ -75,12 +75,6 @@ def nearest_surfels(
     dir: npt.NDArray[np.uint8],
     points: npt.NDArray[np.float64],
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32]]: ...
-def surfels_within(
-    voxel: npt.NDArray[np.int32],
-    dir: npt.NDArray[np.uint8],
-    points: npt.NDArray[np.float64],
-    radius: float,
-) -> npt.NDArray[np.uint32]: ...
 def surfels_within_each(
     voxel: npt.NDArray[np.int32],
     dir: npt.NDArray[np.uint8],

@@ -208,10 +208,5 @@ def surfels_near(surface: Surfels, points: np.ndarray, radius: float) -> np.ndar
     (k,) int64
         Surfel indices, increasing, without repeats.
     """
-    found = _core.surfels_within(
-        surface.voxel,
-        surface.direction,
-        _doubled(surface, points),
-        float(radius) * 2.0 / surface.grid.pitch,
-    )
-    return found.astype(np.int64)
+    _, found = surfels_near_each(surface, points, radius)
+    return np.unique(found)
