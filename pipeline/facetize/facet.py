@@ -220,7 +220,10 @@ def build_facets(
         solids outnumber the voxels' bodies.
     spike_repair : bool
         Where a vertex lies far from every surfel centre, give the segments around it their
-        own planes back and build again (kept when it has fewer such vertices).
+        own planes back and build again (kept when it has fewer such vertices); then drop
+        the planes of faces sagging into the voxels, and cut the vertices still standing
+        out off with chamfer planes while giving the cavities no shell stands for the
+        planes of their voxels (`_with_extra_planes`), each kept when it does better.
 
     Returns
     -------
