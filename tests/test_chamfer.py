@@ -166,3 +166,16 @@ def test_a_round_of_extra_planes_is_kept_only_with_fewer_far_vertices_and_the_sa
     assert rebuilt(exact) is exact  # no far vertex left, one shell as before
     assert rebuilt(with_cavity) is notched  # a second shell: refused
     assert rebuilt(notched) is notched  # as many far vertices: refused
+
+
+def test_a_build_that_loses_a_component_is_refused_even_when_it_finds_another() -> None:
+    def standing(far: int, lost: list[int], shells: int) -> facet._Standing:
+        return facet._Standing(far, 1.0, lost, shells, 0, np.zeros(0), [], ())
+
+    before = standing(10, [3, 5], 6)
+    assert before.improved_by(standing(10, [5], 7))  # cavity 3 found: one more shell
+    assert before.improved_by(standing(4, [3, 5], 6))  # fewer far vertices
+    assert not before.improved_by(standing(10, [3, 5], 6))  # nothing better
+    assert not before.improved_by(standing(4, [5, 8], 6))  # 3 found but 8 lost
+    assert not before.improved_by(standing(4, [3, 5], 7))  # a new shell, nothing found
+    assert not before.improved_by(standing(11, [5], 7))  # more far vertices

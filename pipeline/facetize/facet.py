@@ -565,7 +565,7 @@ class _Standing:
         return (
             again.far <= self.far
             and again.worst <= self.worst
-            and found >= 0
+            and set(again.lost) <= set(self.lost)
             and (again.far < self.far or found > 0)
             and again.genus == self.genus
             and again.shells - self.shells <= found
