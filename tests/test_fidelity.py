@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import facetize
-from facetize import metrics
+from facetize import facet, metrics
 from facetize.backends import ocp
 from facetize.types import FacetModel
 
@@ -186,6 +186,11 @@ def test_curved_part_is_within_one_and_a_half_pitch(
     # on the issue's 22-face part, and no B-rep).
     assert checked["faces"] < face_share * result.report["surfels"]
     assert metrics.hausdorff(part, result.shape, samples=4000) <= 1.5 * pitch
+    # Chamfer faces are the facet stage's own planes, not the voxels' box's.
+    extra = int((result.facets.segments == facet.EXTRA_PLANE).sum())
+    assert (result.report["extra_faces"], result.report["box_faces"]) == (extra, 0)
+    if make is filleted_box:
+        assert extra > 0
     volume = part.val().Volume()
     assert abs(checked["volume"] - volume) <= 0.015 * volume
 

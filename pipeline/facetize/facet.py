@@ -467,6 +467,9 @@ def _without_sags(
     return model, roots
 
 
+#: The segment of the faces on a chamfer's or a lost cavity's plane (off the segments).
+EXTRA_PLANE = -2
+
 #: Voxels beyond a lost cavity's box within which the box's planes cut.
 CAVITY_REACH = 2
 
@@ -655,7 +658,7 @@ def _facets_of(
     With `genus`, the core flips cells while that brings the result's genus closer to it.
     `extra` adds planes off the segments (rows in the segmentation's doubled coordinates
     and their regions in the padded grid's, as `chamfer_planes` gives them; their faces on
-    segment -1); it needs `boxes`.
+    segment `EXTRA_PLANE`); it needs `boxes`.
     """
     rows = regularise_planes(segmentation, group, roots)
     regions = None if boxes is None else group_regions(boxes, group, roots)
@@ -678,8 +681,16 @@ def _facets_of(
             stacklevel=4,
         )
     xyz, faces, face_plane, planes = core_faces(built, rows, grid)
-    # The segment of each face: the first of its plane's group, -1 on a box plane.
-    segment_of_row = np.concatenate([roots, np.full(len(rows) - len(roots), -1)])
+    # The segment of each face: the first of its plane's group, `EXTRA_PLANE` on an extra
+    # plane (a chamfer or a cavity's), -1 on a plane of the voxels' box.
+    extras = 0 if extra is None else len(extra[0])
+    segment_of_row = np.concatenate(
+        [
+            roots,
+            np.full(extras, EXTRA_PLANE),
+            np.full(len(rows) - len(roots) - extras, -1),
+        ]
+    )
     model = FacetModel(xyz, faces, planes, segment_of_row[face_plane])
     return drop_strays(drop_crumbs(model, grid.pitch**3), segmentation.surfels)
 

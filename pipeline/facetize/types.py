@@ -509,7 +509,9 @@ class FacetModel:
     planes : (f, 4) float64
         Per face its plane: unit outward normal and offset, ``n . x + d = 0``.
     segments : (f,) int64
-        Per face the segment (label of the `Segmentation`) it comes from, or -1.
+        Per face the segment (label of the `Segmentation`) it comes from; -1 off the
+        segments (a plane of the voxels' box, a B-rep's own face), -2 on a plane the
+        facet stage added (a chamfer or a lost cavity's).
     """
 
     vertices: np.ndarray
