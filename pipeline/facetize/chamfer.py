@@ -12,7 +12,11 @@ model stays watertight with whatever topology the labels give (checked by the ca
 A sharp corner of the part itself also stands far from the surfel centres (a star
 prism's tips are 1.6 voxels out), but it is inside the part, so the voxel centres
 between its faces and beyond a chamfer are set or absent: a chamfer is proposed only
-where one of them is unset.
+where one of them is unset, and more than `(t + 1) / 2` voxels beyond the chamfer (the
+spread of a digital plane's surfel centres about it: on a noisy scan of a star prism
+the eroded tips hold unset centres closer than that). Concave vertices (standing into
+the voxels) are the mirror case: a chamfer fills the corner in where a voxel centre
+beyond it, outside the faces, is set.
 """
 
 from __future__ import annotations
@@ -104,7 +108,7 @@ def chamfer_planes(
     far = far_vertices(model, segmentation, CHAMFER_GAP, nearest)
     rows, regions = [], []
     if len(far) == 0:
-        return np.zeros((0, 4), dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
+        return _rows(rows, regions)
     nearest = nearest[1][far]
     centres = surfels.centres()
     p, q = segmentation.thickness
@@ -131,9 +135,15 @@ def chamfer_planes(
         rows.append(_integer_plane(normal, grid.to_doubled(point[None])[0]))
         corner = np.floor(grid.to_doubled(apex[None])[0]).astype(np.int64) + 2 * shift
         regions.append(np.concatenate([corner - 2 * CHAMFER_REACH, corner + 2 * CHAMFER_REACH]))
-    if not rows:
-        return np.zeros((0, 4), dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
-    return np.array(rows, dtype=np.int64), np.array(regions, dtype=np.int64)
+    return _rows(rows, regions)
+
+
+def _rows(rows: list, regions: list) -> tuple[np.ndarray, np.ndarray]:
+    """Return the chamfers' planes and regions as (k, 4) and (k, 6) int64 arrays."""
+    return (
+        np.array(rows, dtype=np.int64).reshape(-1, 4),
+        np.array(regions, dtype=np.int64).reshape(-1, 6),
+    )
 
 
 class VertexFans:

@@ -559,10 +559,10 @@ class _Standing:
 
         `lost` are the counted components of the voxel surface (bodies and cavities)
         that no counted shell stands for. Nothing worse: no more far vertices, none
-        farther than the farthest here, no more lost components, the same genus, and no
-        more new shells than components found (a chamfer must not seal a sliver off; a
-        small shell of no component may go: on the lobster one did as a cavity was
-        found).
+        farther than the farthest here, no component lost that a shell stood for here
+        (whatever else is found: on the lobster a cavity came back as a limb merged into
+        the body), the same genus, and no more new shells than components found (a
+        chamfer must not seal a sliver off; a small shell of no component may go).
         """
         found = len(self.lost) - len(again.lost)
         return (
@@ -590,10 +590,10 @@ def _with_extra_planes(
     cells inside its box hold its unset voxel centres). The model is built again with
     them (`build` takes the extra planes and regions) and kept when
     `_Standing.improved_by` says so (a chamfer cuts every cell of its region and can
-    make a vertex elsewhere). One round: a
-    second, with the planes of the vertices still far, brought the curved parts' worst
-    distance down further (the torus at 192: 1.42 -> 1.32 pitch) for one more build
-    (7.9 -> 13.3 s there; on scans it removes a few far vertices).
+    make a vertex elsewhere). One round: a second, with the planes of the vertices
+    still far, brought the curved parts' worst distance down further (the torus at
+    192: 1.42 -> 1.32 pitch) for one more build (7.9 -> 13.3 s there; on scans it
+    removes a few far vertices).
     """
     standing = _Standing.of(model, segmentation)
     chamfers = chamfer_planes(model, segmentation, shift, standing.nearest)

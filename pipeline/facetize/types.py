@@ -36,8 +36,8 @@ def _euler_characteristics(faces: list, edges: LoopEdges, shells: list[list[int]
     for n, shell in enumerate(shells):
         shell_of[shell] = n
     faces_term = np.zeros(len(shells), dtype=np.int64)  # sum of 1 - holes
-    holes = np.fromiter(map(len, faces), dtype=np.int64, count=len(faces))
-    np.add.at(faces_term, shell_of[shell_of >= 0], 2 - holes[shell_of >= 0])
+    loops = np.fromiter(map(len, faces), dtype=np.int64, count=len(faces))
+    np.add.at(faces_term, shell_of[shell_of >= 0], 2 - loops[shell_of >= 0])
     mine = np.flatnonzero(shell_of[edges.face] >= 0)
     if len(mine) == 0:
         return faces_term.tolist()
@@ -46,7 +46,7 @@ def _euler_characteristics(faces: list, edges: LoopEdges, shells: list[list[int]
     # Corner i (edge i's start) meets the corner of the edge after it at edge i's end:
     # both touch the undirected edge {start, end} at one of its ends. Keyed by (shell,
     # vertex, other end), the two corners of a manifold edge's end share a key.
-    size = len(edges.start) + 1
+    size = int(max(edges.start.max(), edges.end.max())) + 1  # past every vertex index
     local = np.full(len(edges.start), -1, dtype=np.int64)
     local[mine] = np.arange(len(mine))
     corner = np.concatenate([np.arange(len(mine)), local[edges.following[mine]]])
