@@ -10,6 +10,7 @@ from test_fidelity import cuboid_facets, tilted
 import facetize
 from facetize import chamfer, facet
 from facetize.backends import ocp
+from facetize.surface import SurfaceComponent
 from facetize.types import FacetModel
 
 
@@ -168,14 +169,24 @@ def test_a_round_of_extra_planes_is_kept_only_with_fewer_far_vertices_and_the_sa
     assert rebuilt(notched) is notched  # as many far vertices: refused
 
 
-def test_a_build_that_loses_a_component_is_refused_even_when_it_finds_another() -> None:
-    def standing(far: int, lost: list[int], shells: int) -> facet._Standing:
-        return facet._Standing(far, 1.0, lost, shells, 0, np.zeros(0), [], ())
+def test_a_build_may_trade_cavities_but_never_a_body_or_a_solid() -> None:
+    # Components 3, 5 and 8 are cavities, 7 a body.
+    components = [
+        SurfaceComponent(6, 2, 0, -9 if c in (3, 5, 8) else 50, c in (3, 5, 8)) for c in range(10)
+    ]
+
+    def standing(far: int, lost: list[int], shells: int, solids: int = 2) -> facet._Standing:
+        return facet._Standing(far, 1.0, lost, shells, 0, solids, np.zeros(0), components, ())
 
     before = standing(10, [3, 5], 6)
     assert before.improved_by(standing(10, [5], 7))  # cavity 3 found: one more shell
     assert before.improved_by(standing(4, [3, 5], 6))  # fewer far vertices
+    assert before.improved_by(standing(10, [8], 6))  # 3 and 5 found, cavity 8 lost
+    assert before.improved_by(standing(4, [5, 8], 6))  # one cavity for another, fewer far
     assert not before.improved_by(standing(10, [3, 5], 6))  # nothing better
-    assert not before.improved_by(standing(4, [5, 8], 6))  # 3 found but 8 lost
+    assert not before.improved_by(standing(10, [5, 8], 6))  # one cavity for another only
+    assert not before.improved_by(standing(4, [5, 7], 6))  # 3 found but body 7 lost
+    assert not before.improved_by(standing(10, [5], 6, solids=1))  # 3 found, a solid merged
     assert not before.improved_by(standing(4, [3, 5], 7))  # a new shell, nothing found
+    assert not before.improved_by(standing(10, [8], 8))  # net one found, two new shells
     assert not before.improved_by(standing(11, [5], 7))  # more far vertices

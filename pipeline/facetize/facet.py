@@ -533,6 +533,7 @@ class _Standing:
     lost: list[int]
     shells: int
     genus: int
+    solids: int
     labels: np.ndarray
     components: list
     nearest: tuple
@@ -542,13 +543,14 @@ class _Standing:
         nearest = nearest_surfels(segmentation.surfels, model.vertices)
         gaps = vertex_gaps(model, segmentation, nearest)
         match = match_shells(segmentation, model, nearest[1])
-        genus = sum(model.shell_genera([match.shells[n] for n in match.kept]))
+        kept = [match.shells[n] for n in match.kept]
         return cls(
             int(np.count_nonzero(gaps > CHAMFER_GAP)),
             float(gaps.max(initial=0.0)),
             unmatched_components(match),
             len(match.shells),
-            genus,
+            sum(model.shell_genera(kept)),
+            sum(volume > 0 for volume in model.shell_volumes(match.shells)),
             match.labels,
             match.components,
             nearest,
@@ -558,20 +560,29 @@ class _Standing:
         """Whether `again` has fewer far vertices or lost components and nothing worse.
 
         `lost` are the counted components of the voxel surface (bodies and cavities)
-        that no counted shell stands for. Nothing worse: no more far vertices, none
-        farther than the farthest here, no component lost that a shell stood for here
-        (whatever else is found: on the lobster a cavity came back as a limb merged into
-        the body), the same genus, and no more new shells than components found (a
-        chamfer must not seal a sliver off; a small shell of no component may go).
+        that no counted shell stands for; `solids` counts the shells enclosing a
+        positive volume. Better: more components found than newly lost, or as many and
+        fewer far vertices. Nothing worse: no more far vertices, none farther than the
+        farthest here, no body lost that a shell stood for here, no fewer solids (a
+        limb merged into the body), the same genus, and no more new shells than the
+        components gained (a chamfer must not seal a sliver off; a small shell of no
+        component may go). A cavity may be lost for more found: a rebuild moves the
+        flips of the cell labels' topology repair everywhere: on the lobster two
+        9-voxel cavities went as three of 11-20 voxels came back, and one of the two
+        goes with the cavities' planes alone too, none of which comes near it.
         """
-        found = len(self.lost) - len(again.lost)
+        found = set(self.lost) - set(again.lost)
+        newly = set(again.lost) - set(self.lost)
+        gain = len(found) - len(newly)
         return (
             again.far <= self.far
             and again.worst <= self.worst
-            and set(again.lost) <= set(self.lost)
-            and (again.far < self.far or found > 0)
+            and all(self.components[c].cavity for c in newly)
+            and again.solids >= self.solids
+            and gain >= 0
+            and (again.far < self.far or gain > 0)
             and again.genus == self.genus
-            and again.shells - self.shells <= found
+            and again.shells - self.shells <= gain
         )
 
 
@@ -603,7 +614,7 @@ def _with_extra_planes(
         return model
     again = build((np.vstack([chamfers[0], boxes[0]]), np.vstack([chamfers[1], boxes[1]])))
     if standing.improved_by(_Standing.of(again, segmentation)):
-        model = again
+        return again
     return model
 
 
