@@ -101,3 +101,38 @@ def test_a_sphere_is_one_solid_without_stray_pieces() -> None:
         )
         assert len(both.shells()) == 2
         assert len(drop_strays(both, result.segmentation.surfels).shells()) == shells
+
+
+def _with_moved_copy(model, faces: list[int], scale: float, shift: np.ndarray):
+    """`model`'s faces `faces` with a copy of them scaled about the origin and shifted."""
+    count = len(model.vertices)
+    planes = model.planes[faces].copy()
+    planes[:, 3] = scale * planes[:, 3] - planes[:, :3] @ shift
+    return type(model)(
+        np.vstack([model.vertices, model.vertices * scale + shift]),
+        [model.faces[f] for f in faces]
+        + [[loop + count for loop in model.faces[f]] for f in faces],
+        np.vstack([model.planes[faces], planes]),
+        np.concatenate([model.segments[faces], model.segments[faces]]),
+    )
+
+
+def test_a_small_fragment_beside_a_body_is_dropped_even_when_the_count_matches() -> None:
+    # Two spheres' voxels: the result's shell of the first, and a tiny copy of it (a
+    # ten-thousandth of its volume) just outside it. Two outer shells for two bodies, so
+    # counting keeps both; but the copy lies along the first sphere, which has a larger
+    # shell: a fragment, dropped. Next to the second sphere, which has no other shell,
+    # it stays.
+    from facetize.facet import drop_strays
+
+    part = cq.Workplane().sphere(10).union(cq.Workplane().sphere(10).translate((40, 0, 0)))
+    result = facetize.simplify(part, resolution=48, progress=False)
+    surfels = result.segmentation.surfels
+    model = result.facets
+    first = next(
+        s for s in model.shells() if model.vertices[model.face_vertices(s)][:, 0].max() < 20
+    )
+    for centre, shells in ((11.5, 1), (28.5, 2)):
+        moved = _with_moved_copy(model, first, 0.05, np.array([centre, 0.0, 0.0]))
+        assert len(moved.shells()) == 2
+        assert len(drop_strays(moved, surfels).shells()) == shells

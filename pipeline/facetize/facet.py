@@ -12,7 +12,7 @@ from . import _core
 from .chamfer import CHAMFER_GAP, chamfer_planes, far_vertices, vertex_gaps
 from .errors import FacetizeWarning, InputError
 from .regularise import MIN_SEGMENT_SIZE, grouped, regularise_planes, share_planes
-from .shells import match_shells, unmatched_components
+from .shells import match_shells, shell_components, unmatched_components
 from .surface import nearest_surfels, solid_components, surface_components, surfels_near
 from .types import (
     DIRECTIONS,
@@ -842,7 +842,11 @@ def drop_strays(model: FacetModel, surface: Surfels) -> FacetModel:
     bodies and cavities there are (`surface_components`); beyond that count, the
     smallest shells of each kind are dropped while each encloses less than
     `STRAY_SHARE` of the volume (a larger one is kept: it is more likely a part the
-    planes cut off than noise).
+    planes cut off than noise). So is an outer shell under that share along a body
+    (`shell_components`) that a larger outer shell lies along: a fragment of that body,
+    even where the count matches because another body has no shell of its own (on the
+    lobster two limb pieces join the body at a corner contact, and two fragments beside
+    the body made up the count).
 
     Parameters
     ----------
@@ -859,7 +863,7 @@ def drop_strays(model: FacetModel, surface: Surfels) -> FacetModel:
     shells = model.shells()
     if len(shells) < 2:
         return model
-    _, components = surface_components(surface)
+    labels, components = surface_components(surface)
     volumes = np.array(model.shell_volumes(shells))
     total = float(volumes.sum())
     dropped: set[int] = set()
@@ -869,9 +873,39 @@ def drop_strays(model: FacetModel, surface: Surfels) -> FacetModel:
         mine.sort(key=lambda i: abs(volumes[i]))
         while len(mine) > want and abs(volumes[mine[0]]) < STRAY_SHARE * total:
             dropped.add(mine.pop(0))
+    dropped |= _body_fragments(model, shells, volumes, surface, labels, components)
     if not dropped:
         return model
     return _keep_shells(model, [s for i, s in enumerate(shells) if i not in dropped])
+
+
+def _body_fragments(
+    model: FacetModel,
+    shells: list[list[int]],
+    volumes: np.ndarray,
+    surface: Surfels,
+    labels: np.ndarray,
+    components: list,
+) -> set[int]:
+    """Return the small outer shells along a body that a larger one lies along.
+
+    Small: under `STRAY_SHARE` of the volume (see `drop_strays`).
+    """
+    outer = [i for i in range(len(shells)) if volumes[i] > 0]
+    if len(outer) < 2:
+        return set()
+    along = shell_components(model, [shells[i] for i in outer], surface, labels)
+    small = STRAY_SHARE * float(volumes.sum())
+    seen: set[int] = set()
+    fragments: set[int] = set()
+    for n in sorted(range(len(outer)), key=lambda n: -volumes[outer[n]]):
+        body = along[n]
+        if body < 0 or components[body].cavity:
+            continue
+        if body in seen and volumes[outer[n]] < small:
+            fragments.add(outer[n])
+        seen.add(body)
+    return fragments
 
 
 def _keep_shells(model: FacetModel, kept: list) -> FacetModel:

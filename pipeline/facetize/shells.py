@@ -65,7 +65,7 @@ def match_shells(
     shells = facets.shells()
     speck = SPECK_VOXELS * segmentation.surfels.grid.pitch**3
     volumes = facets.shell_volumes(shells)
-    along = _shell_components(facets, shells, segmentation.surfels, labels, nearest)
+    along = shell_components(facets, shells, segmentation.surfels, labels, nearest)
     kept = {n for n, volume in enumerate(volumes) if abs(volume) >= speck}
     matched = {along[n] for n in kept}
     # A counted component that no counted shell lies along takes its largest small one.
@@ -112,14 +112,33 @@ def unmatched_components(match: ShellMatch) -> list[int]:
     return [i for i in range(len(match.components)) if match.counted[i] and i not in found]
 
 
-def _shell_components(
+def shell_components(
     facets: FacetModel,
     shells: list[list[int]],
     surface: Surfels,
     labels: np.ndarray,
     nearest: np.ndarray | None = None,
 ) -> list[int]:
-    """Return, per shell, the voxel-surface component most of its vertices are nearest."""
+    """Return, per shell, the voxel-surface component most of its vertices are nearest.
+
+    Parameters
+    ----------
+    facets : FacetModel
+        The result.
+    shells : list of list of int
+        Its shells (`FacetModel.shells`).
+    surface : Surfels
+        The voxel surface.
+    labels : (n,) int
+        Per surfel its component (`surface_components`).
+    nearest : (v,) int, optional
+        The nearest surfel of each vertex, when the caller has it.
+
+    Returns
+    -------
+    list of int
+        Per shell its component (-1 for a shell without a vertex near a surfel).
+    """
     if not shells or len(surface) == 0:
         return [-1] * len(shells)
     if nearest is None:
