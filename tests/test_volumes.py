@@ -118,8 +118,8 @@ def _with_moved_copy(model, faces: list[int], scale: float, shift: np.ndarray):
 
 
 def test_a_small_fragment_beside_a_body_is_dropped_even_when_the_count_matches() -> None:
-    # Two spheres' voxels: the result's shell of the first, and a tiny copy of it (a
-    # ten-thousandth of its volume) just outside it. Two outer shells for two bodies, so
+    # Two spheres' voxels: the result's shell of the first, and a copy of it scaled by
+    # 0.05 (1/8000 of its volume) just outside it. Two outer shells for two bodies, so
     # counting keeps both; but the copy lies along the first sphere, which has a larger
     # shell: a fragment, dropped. Next to the second sphere, which has no other shell,
     # it stays.
