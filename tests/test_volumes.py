@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import facetize
+from facetize.types import FacetModel
 
 SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "data" / "dgtal-samples"
 
@@ -74,6 +75,22 @@ def test_faces_lie_on_their_segments_planes_whatever_the_margin(margin: int) -> 
     assert model.max_plane_distance() < 1e-6 * result.report["pitch"] * 40
 
 
+def _with_moved_copy(
+    model: FacetModel, faces: list[int], scale: float, shift: np.ndarray
+) -> FacetModel:
+    """`model`'s faces `faces` with a copy of them scaled about the origin and shifted."""
+    count = len(model.vertices)
+    planes = model.planes[faces].copy()
+    planes[:, 3] = scale * planes[:, 3] - planes[:, :3] @ shift
+    return type(model)(
+        np.vstack([model.vertices, model.vertices * scale + shift]),
+        [model.faces[f] for f in faces]
+        + [[loop + count for loop in model.faces[f]] for f in faces],
+        np.vstack([model.planes[faces], planes]),
+        np.concatenate([model.segments[faces], model.segments[faces]]),
+    )
+
+
 def test_a_sphere_is_one_solid_without_stray_pieces() -> None:
     # At 48 the planes around the sphere once left a 30-voxel piece as a second body:
     # shells the voxel surface does not have, under 1 % of the volume, are dropped.
@@ -88,33 +105,11 @@ def test_a_sphere_is_one_solid_without_stray_pieces() -> None:
     # A copy moved aside is a shell the surface does not have: dropped when small (scaled
     # to a tenth, a thousandth of the volume), kept when as large as the first.
     model = result.facets
+    every = list(range(len(model.faces)))
     for scale, shells in ((0.1, 1), (1.0, 2)):
-        copy = model.vertices * scale + [50.0, 0.0, 0.0]
-        planes = model.planes.copy()
-        planes[:, 3] = scale * planes[:, 3] - 50.0 * planes[:, 0]
-        count = len(model.vertices)
-        both = type(model)(
-            np.vstack([model.vertices, copy]),
-            list(model.faces) + [[loop + count for loop in face] for face in model.faces],
-            np.vstack([model.planes, planes]),
-            np.concatenate([model.segments, model.segments]),
-        )
+        both = _with_moved_copy(model, every, scale, np.array([50.0, 0.0, 0.0]))
         assert len(both.shells()) == 2
         assert len(drop_strays(both, result.segmentation.surfels).shells()) == shells
-
-
-def _with_moved_copy(model, faces: list[int], scale: float, shift: np.ndarray):
-    """`model`'s faces `faces` with a copy of them scaled about the origin and shifted."""
-    count = len(model.vertices)
-    planes = model.planes[faces].copy()
-    planes[:, 3] = scale * planes[:, 3] - planes[:, :3] @ shift
-    return type(model)(
-        np.vstack([model.vertices, model.vertices * scale + shift]),
-        [model.faces[f] for f in faces]
-        + [[loop + count for loop in model.faces[f]] for f in faces],
-        np.vstack([model.planes[faces], planes]),
-        np.concatenate([model.segments[faces], model.segments[faces]]),
-    )
 
 
 def test_a_small_fragment_beside_a_body_is_dropped_even_when_the_count_matches() -> None:

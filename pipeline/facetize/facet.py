@@ -550,7 +550,7 @@ class _Standing:
             unmatched_components(match),
             len(match.shells),
             sum(model.shell_genera(kept)),
-            sum(volume > 0 for volume in model.shell_volumes(match.shells)),
+            sum(volume > 0 for volume in match.volumes),
             match.labels,
             match.components,
             nearest,

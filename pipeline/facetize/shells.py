@@ -32,6 +32,8 @@ class ShellMatch:
         Whether each component counts (encloses at least `SPECK_VOXELS` voxels).
     shells : list of list of int
         The result's shells (faces each).
+    volumes : list of float
+        The signed volume each shell encloses (`FacetModel.shell_volumes`).
     along : list of int
         Per shell the component most of its vertices' nearest surfel centres are on.
     kept : list of int
@@ -42,6 +44,7 @@ class ShellMatch:
     components: list[SurfaceComponent]
     counted: np.ndarray
     shells: list[list[int]]
+    volumes: list[float]
     along: list[int]
     kept: list[int]
 
@@ -73,7 +76,7 @@ def match_shells(
         if along[n] >= 0 and counted[along[n]] and along[n] not in matched:
             kept.add(n)
             matched.add(along[n])
-    return ShellMatch(labels, components, counted, shells, along, sorted(kept))
+    return ShellMatch(labels, components, counted, shells, volumes, along, sorted(kept))
 
 
 def topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
