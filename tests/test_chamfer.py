@@ -162,7 +162,7 @@ def test_a_round_of_extra_planes_is_kept_only_with_fewer_far_vertices_and_the_sa
     _, shift = facet.padded_grid(segmentation)
 
     def rebuilt(again: FacetModel) -> FacetModel:
-        return facet._with_extra_planes(segmentation, shift, notched, lambda extra: again)
+        return facet._with_extra_planes(segmentation, shift, notched, lambda extra: again)[0]
 
     assert rebuilt(exact) is exact  # no far vertex left, one shell as before
     assert rebuilt(with_cavity) is notched  # a second shell: refused

@@ -14,9 +14,10 @@ from conftest import DGTAL
 from skimage.measure import label
 
 import facetize
-from facetize import ct, io
+from facetize import cavity_walls, ct, facet, io
 from facetize.backends import ocp
 from facetize.errors import InputError, ResourceError
+from facetize.shells import match_shells, unmatched_components
 from facetize.surface import SPECK_VOXELS
 from facetize.types import VoxelGrid
 
@@ -369,6 +370,21 @@ def test_lobster_scan_comes_out_valid_and_closed(tmp_path: Path) -> None:
     volumes = result.facets.shell_volumes([faces for faces, _ in solids])
     assert max(volumes) > 0.99 * sum(volumes)
     assert abs(report["volume_error"]) < 0.02 and report["l1_fraction"] < 0.1
+    # Every cavity the planes lost whose voxel wall would fit has that wall as its shell
+    # (on the lobster, flat cavities of 8-9 voxels): what is left is a wall that meets
+    # itself at an edge or lies near a face.
+    match = match_shells(result.segmentation, result.facets)
+    for lost in unmatched_components(match):
+        component = match.components[lost]
+        if component.cavity:
+            wall = cavity_walls.cavity_wall(
+                result.facets,
+                result.segmentation.surfels,
+                match.labels == lost,
+                component.genus,
+                facet.EXTRA_PLANE,
+            )
+            assert wall is None
     result.export(out)
     assert ocp.shape_report(ocp.read_shape(out))["valid"]
 

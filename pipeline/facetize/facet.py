@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _core
+from .cavity_walls import cavity_wall, hollow_voxels, joined
 from .chamfer import CHAMFER_GAP, chamfer_planes, far_vertices, vertex_gaps
 from .errors import FacetizeWarning, InputError
 from .regularise import MIN_SEGMENT_SIZE, grouped, regularise_planes, share_planes
@@ -223,7 +224,9 @@ def build_facets(
         own planes back and build again (kept when it has fewer such vertices); then drop
         the planes of faces sagging into the voxels, and cut the vertices still standing
         out off with chamfer planes while giving the cavities no shell stands for the
-        planes of their voxels (`_with_extra_planes`), each kept when it does better.
+        planes of their voxels (`_with_extra_planes`), each kept when it does better;
+        last, give each cavity still lost its voxel wall as a shell where that fits
+        (`_with_cavity_walls`).
 
     Returns
     -------
@@ -262,7 +265,10 @@ def build_facets(
     model, roots = _without_sags(segmentation, group, roots, (boxes, shift), model, build)
     if boxes is None:
         return model
-    return _with_extra_planes(segmentation, shift, model, lambda extra: build(roots, extra))
+    model, standing = _with_extra_planes(
+        segmentation, shift, model, lambda extra: build(roots, extra)
+    )
+    return _with_cavity_walls(segmentation, model, standing)
 
 
 def voxel_genus(surface: Surfels) -> int:
@@ -506,8 +512,7 @@ def cavity_planes(
     surfels = segmentation.surfels
     rows, regions = [np.zeros((0, 4), dtype=np.int64)], [np.zeros((0, 6), dtype=np.int64)]
     for cavity in cavities:
-        wall = labels == cavity
-        hollow = surfels.voxel[wall].astype(np.int64) + DIRECTIONS[surfels.direction[wall]]
+        hollow = hollow_voxels(surfels, labels == cavity)
         low, high = hollow.min(axis=0), hollow.max(axis=0) + 1
         reach = np.concatenate(
             [2 * (low - CAVITY_REACH + shift), 2 * (high + CAVITY_REACH + shift)]
@@ -591,7 +596,7 @@ def _with_extra_planes(
     shift: np.ndarray,
     model: FacetModel,
     build: Callable[[tuple[np.ndarray, np.ndarray]], FacetModel],
-) -> FacetModel:
+) -> tuple[FacetModel, _Standing]:
     """Cut far vertices off by chamfers and give lost cavities their boxes' planes.
 
     `chamfer_planes` proposes a plane across each far convex vertex with an unset voxel
@@ -604,17 +609,39 @@ def _with_extra_planes(
     make a vertex elsewhere). One round: a second, with the planes of the vertices
     still far, brought the curved parts' worst distance down further (the torus at
     192: 1.42 -> 1.32 pitch) for one more build (7.9 -> 13.3 s there; on scans it
-    removes a few far vertices).
+    removes a few far vertices). Returns the model kept and its `_Standing`.
     """
     standing = _Standing.of(model, segmentation)
     chamfers = chamfer_planes(model, segmentation, shift, standing.nearest)
     cavities = [c for c in standing.lost if standing.components[c].cavity]
     boxes = cavity_planes(segmentation, standing.labels, cavities, shift)
     if len(chamfers[0]) + len(boxes[0]) == 0:
-        return model
+        return model, standing
     again = build((np.vstack([chamfers[0], boxes[0]]), np.vstack([chamfers[1], boxes[1]])))
-    if standing.improved_by(_Standing.of(again, segmentation)):
-        return again
+    standing_again = _Standing.of(again, segmentation)
+    if standing.improved_by(standing_again):
+        return again, standing_again
+    return model, standing
+
+
+def _with_cavity_walls(
+    segmentation: Segmentation, model: FacetModel, standing: _Standing
+) -> FacetModel:
+    """Give each cavity still lost its voxel wall as a shell, where the wall fits.
+
+    `standing` is `model`'s. The wall fits inside the material, clear of every face and
+    of the walls added before it (`cavity_walls.cavity_wall`): on DGtal's lobster, flat
+    cavities of 8-9 voxels a voxel thick, which the planes of their boxes did not give
+    back, get their shells this way. Its faces are on `EXTRA_PLANE`.
+    """
+    for c in standing.lost:
+        component = standing.components[c]
+        if not component.cavity:
+            continue
+        wall = standing.labels == c
+        shell = cavity_wall(model, segmentation.surfels, wall, component.genus, EXTRA_PLANE)
+        if shell is not None:
+            model = joined(model, shell)
     return model
 
 
