@@ -32,6 +32,10 @@ def _box(low: tuple, size: tuple) -> list[tuple[int, int, int]]:
     ]
 
 
+#: A ring of 8 voxels around a set one: a torus-shaped cavity, its floor a face with a hole.
+RING = [v for v in _box((6, 5, 4), (3, 3, 1)) if v != (7, 6, 4)]
+
+
 def _cavity(occupancy: np.ndarray):
     segmentation = facetize.segment_planes(
         facetize.surfels(VoxelGrid(np.zeros(3), 1.0, occupancy))
@@ -72,8 +76,7 @@ def _planar_pieces(hollow: list[tuple[int, int, int]]) -> int:
         _box((6, 5, 4), (3, 3, 1)),
         [(6, 5, 4), (7, 5, 4), (7, 6, 4), (8, 6, 4), (8, 7, 4), (9, 7, 4)],
         CORNER_CONTACT,
-        # A ring around a set voxel: a torus-shaped cavity, its floor a face with a hole.
-        [v for v in _box((6, 5, 4), (3, 3, 1)) if v != (7, 6, 4)],
+        RING,
     ],
     ids=["cube", "flat", "stair", "corner-contact", "ring"],
 )
@@ -101,11 +104,15 @@ def test_a_wall_meeting_itself_at_an_edge_is_no_shell() -> None:
     assert cavity_walls.wall_shell(segmentation.surfels, wall, facet.EXTRA_PLANE) is None
 
 
-@pytest.mark.parametrize("size", [(2, 2, 2), (3, 3, 1)])
-def test_a_lost_cavity_gets_its_wall_where_it_fits(size) -> None:
+@pytest.mark.parametrize(
+    "hollow",
+    [_box((6, 5, 4), (2, 2, 2)), _box((6, 5, 4), (3, 3, 1)), RING],
+    ids=["cube", "flat", "ring"],
+)
+def test_a_lost_cavity_gets_its_wall_where_it_fits(hollow) -> None:
     from facetize.brep import to_shape
 
-    occupancy = _block(_box((6, 5, 4), size))
+    occupancy = _block(hollow)
     segmentation, wall, component = _cavity(occupancy)
     # Without the repairs (no cavity planes) the cell labels seal the cavity.
     sealed = facet.build_facets(segmentation, spike_repair=False)
@@ -116,7 +123,8 @@ def test_a_lost_cavity_gets_its_wall_where_it_fits(size) -> None:
     assert len(walled.shells()) == 2
     assert facet._Standing.of(walled, segmentation).lost == []
     volumes = sorted(walled.shell_volumes(walled.shells()))
-    assert volumes[0] == pytest.approx(-np.prod(size), abs=1e-9)
+    assert volumes[0] == pytest.approx(-len(hollow), abs=1e-9)
+    assert sum(walled.shell_genera()) == component.genus
     assert sum(volumes) == pytest.approx(occupancy.sum(), abs=1e-6)
     assert (walled.segments[len(sealed) :] == facet.EXTRA_PLANE).all()
     # OpenCascade's own check: `to_shape` raises unless BRepCheck_Analyzer passes.

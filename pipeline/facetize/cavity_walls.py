@@ -3,7 +3,7 @@
 A cavity of a few voxels whose walls the segments mix (a digital plane takes surfels of
 two walls, or the walls are too small to be segments) can be sealed by the cell labels
 even with the planes of its box (`facet.cavity_planes`): on DGtal's lobster five flat
-cavities of 8-9 voxels, one voxel thick, stay lost. Their walls are planar pieces too: the
+cavities of 8-9 voxels, one voxel thick, were still lost. Their walls are planar pieces: the
 voxel faces of the cavity, merged per plane. Where such a wall lies inside the result's
 material, clear of every face, it is added as the cavity's shell: exactly the voxels'
 cavity, one face per planar piece of its wall.
