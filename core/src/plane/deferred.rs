@@ -24,7 +24,11 @@
 //! The held normal is the exact recogniser's simplest normal (for the faces of CAD parts the
 //! face's own normal once a few points are in), chosen again after an exact extension once
 //! the exact set has grown by a fraction since the last choice (each choice scans the
-//! stored voxels once; the fraction keeps those scans linear in all).
+//! stored voxels once; the fraction keeps those scans linear in all). A set of a few
+//! points without a held normal (a new segment, before that fraction is reached) first
+//! looks for one among the small normals with components in `-2..=2`
+//! ([`DeferredRecognizer::small_witness`]): the small segments at a face's edges then
+//! often never reach the exact recogniser at all.
 //!
 //! The simplest normal itself is often answered without the preimage too: when exactly one
 //! of the 26 normals with components in `{-1, 0, 1}` holds the points strictly (both
@@ -50,6 +54,40 @@ const FAST: i64 = 1 << 20;
 /// more than it saves there).
 const REHOLD_FRACTION: usize = 8;
 const REHOLD_MIN: usize = 8;
+
+/// A set of at most this many points without a held normal looks for one among
+/// [`WITNESSES`] before the exact recogniser takes an offer (callgrind, one thread, the
+/// segmentation's own thread: 8, 16, 32 or 64 points give the bracket the same 387 M
+/// instructions instead of 418 M, the sphere 895-906 M instead of 1 000 M; 256 makes the
+/// sphere's failing searches cost 1 624 M).
+const SMALL_WITNESS: usize = 16;
+
+/// Largest component of the normals [`DeferredRecognizer::small_witness`] tries (1 or 3
+/// cost within 0.5 % of 2).
+const WITNESS_RANGE: i64 = 2;
+
+/// The primitive integer normals with components in `-WITNESS_RANGE..=WITNESS_RANGE`, by
+/// increasing largest component, then sum of absolute values (simple normals first: they
+/// hold a face's first points longest when the face is axis-aligned or nearly so).
+static WITNESSES: std::sync::LazyLock<Vec<[i64; 3]>> = std::sync::LazyLock::new(|| {
+    let r = WITNESS_RANGE;
+    let gcd = |a: i64, b: i64| {
+        let (mut a, mut b) = (a.abs(), b.abs());
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        a
+    };
+    let mut out: Vec<[i64; 3]> = (-r..=r)
+        .flat_map(|a| (-r..=r).flat_map(move |b| (-r..=r).map(move |c| [a, b, c])))
+        .filter(|n| gcd(gcd(n[0], n[1]), n[2]) == 1)
+        .collect();
+    out.sort_by_key(|n| {
+        let big = n.iter().map(|c| c.abs()).max();
+        (big, n.iter().map(|c| c.abs()).sum::<i64>(), *n)
+    });
+    out
+});
 
 /// The simplest normal of at least this many pending points comes from [`reduced`] ones.
 const REDUCE_MIN: usize = 256;
@@ -381,7 +419,7 @@ impl DeferredRecognizer {
         if points.is_empty() {
             return Ok(true);
         }
-        if let Some(next) = self.fitting(points) {
+        if let Some(next) = self.fitting(points).or_else(|| self.small_witness(points)) {
             self.held = Some(next);
             (self.hull, self.reduced) = (None, None);
             self.pending.extend_from_slice(points);
@@ -458,6 +496,33 @@ impl DeferredRecognizer {
             return Ok(true);
         }
         self.exact()?.is_extendable(voxel, dir)
+    }
+
+    /// For a small set (at most `SMALL_WITNESS` points with `points`), a normal with
+    /// components in `-WITNESS_RANGE..=WITNESS_RANGE` that holds every accepted point and
+    /// `points`, if one does. A new segment starts without a held normal and would
+    /// otherwise extend the exact recogniser point by point (tens of thousands of
+    /// instructions each) until `REHOLD_MIN` points are in; most of the small segments
+    /// at a face's edges never get there. Any normal that holds is a witness, so the
+    /// answer is the exact recogniser's.
+    fn small_witness(&self, points: &[([i64; 3], u8)]) -> Option<Held> {
+        if self.len() + points.len() > SMALL_WITNESS {
+            return None;
+        }
+        let mask = self.directions() | mask_of(points)?;
+        let voxels = || self.voxels().chain(points.iter().map(|p| &p.0));
+        // First the normals facing every direction seen (a tilted one, level with a
+        // direction, holds a row of the face only and fails at the next).
+        let facing = |tilted: bool| {
+            WITNESSES.iter().find_map(move |&normal| {
+                let start = Held::empty(normal, self.num, self.den)?;
+                if !tilted && mask & !start.positive != 0 {
+                    return None;
+                }
+                start.with(voxels(), mask)
+            })
+        };
+        facing(false).or_else(|| facing(true))
     }
 
     /// The held normal after adding `points`, when it still holds.
@@ -893,22 +958,23 @@ mod tests {
 
     #[test]
     fn a_face_is_answered_without_the_preimage() {
-        // A 20 x 20 face x = 3, outward +x: every offer after the first `REHOLD_MIN` fits
-        // (1, 0, 0).
+        // A 20 x 20 face x = 3, outward +x: from the first point on, every offer fits
+        // (1, 0, 0), the first of the small witnesses that holds it.
         let mut deferred = DeferredRecognizer::new(1, 1);
         for y in 0..20 {
             for z in 0..20 {
                 assert!(deferred.extend_many(&[([3, y, z], 0)]).unwrap());
             }
         }
-        assert_eq!(deferred.flushed_len, REHOLD_MIN);
-        assert_eq!(deferred.pending.len(), 400 - REHOLD_MIN);
+        assert_eq!(deferred.flushed_len, 0);
+        assert_eq!(deferred.pending.len(), 400);
+        assert_eq!(deferred.held_normal(), Some([1, 0, 0]));
         // Edge surfels of its +y rim tilt the witness towards +y: still a plane.
         assert!(deferred.extend_many(&[([3, 19, 5], 2)]).unwrap());
-        assert_eq!(deferred.flushed_len, REHOLD_MIN);
+        assert_eq!(deferred.flushed_len, 0);
         // The opposite rim as well cannot tilt both ways: the exact recogniser refuses.
         assert!(!deferred.extend_many(&[([3, 0, 5], 3)]).unwrap());
-        // The 393 pending points went to the exact recogniser as their reduced stand-ins.
+        // The 401 pending points went to the exact recogniser as their reduced stand-ins.
         assert_eq!(deferred.flushed_len, 401);
         assert!(deferred.rec.len() < 100, "{}", deferred.rec.len());
         // The simplest normal comes from the unit normals, and is the exact one.
@@ -923,17 +989,48 @@ mod tests {
     }
 
     #[test]
+    fn a_small_set_is_held_by_a_simple_normal_without_the_exact_recogniser() {
+        // An edge strip of a staircase x + y = 5 (naive, normal (1, 1, 0)): surfels
+        // facing +x and +y, held by (1, 1, 0) from its second point on.
+        let strip: Vec<([i64; 3], u8)> = (0..6)
+            .flat_map(|x| (0..4).map(move |z| ([x, 5 - x, z], if x % 2 == 0 { 0 } else { 2 })))
+            .collect();
+        let mut deferred = DeferredRecognizer::new(1, 1);
+        let mut exact = SurfelPlaneRecognizer::new(1, 1);
+        for p in &strip {
+            assert_eq!(
+                deferred.extend_many(&[*p]).unwrap(),
+                exact.extend_many(&[*p]).unwrap()
+            );
+        }
+        assert_eq!(
+            (deferred.flushed_len, deferred.pending.len()),
+            (0, strip.len())
+        );
+        assert_eq!(deferred.held_normal(), Some([1, 1, 0]));
+        // A point off the strip's plane fits no small witness: the exact recogniser
+        // decides, as it would have.
+        let off = ([2, 2, 0], 0);
+        assert_eq!(
+            deferred.extend_many(&[off]).unwrap(),
+            exact.extend_many(&[off]).unwrap()
+        );
+        assert_eq!(deferred.simplest_normal().unwrap(), exact.simplest_normal());
+    }
+
+    #[test]
     fn a_witness_that_does_not_hold_is_checked() {
-        let face: Vec<([i64; 3], u8)> = (0..50).map(|i| ([i / 7, i % 7, 2], 4)).collect();
+        // More points than a small witness is looked for.
+        let face: Vec<([i64; 3], u8)> = (0..100).map(|i| ([i / 10, i % 10, 2], 4)).collect();
         // (0, 1, 0) does not hold a face z = 2: built exactly instead.
         let rec = DeferredRecognizer::of_points(face.clone(), 1, 1, Some([0, 1, 0]))
             .unwrap()
             .unwrap();
-        assert_eq!(rec.flushed_len, 50);
+        assert_eq!(rec.flushed_len, 100);
         let rec = DeferredRecognizer::of_points(face.clone(), 1, 1, Some([0, 0, 1]))
             .unwrap()
             .unwrap();
-        assert_eq!((rec.flushed_len, rec.pending.len()), (0, 50));
+        assert_eq!((rec.flushed_len, rec.pending.len()), (0, 100));
         // Points that are no plane are refused whatever the witness.
         let mut bad = face;
         bad.push(([0, 0, 4], 4));
