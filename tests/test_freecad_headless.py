@@ -684,6 +684,52 @@ def test_cavities_and_bodies_match_the_ocp_backend(
         assert got["volume"] == pytest.approx(report["volume"], rel=1e-9)
 
 
+WALLS = """
+import numpy as np
+
+def main():
+    import facetize
+    from facetize import VoxelGrid, facet
+    from facetize.brep import to_shape
+
+    # A block with a ring-shaped cavity (8 voxels around a set one), sealed by a build
+    # without the repairs, then given its voxel wall.
+    occupancy = np.zeros((20, 18, 16), bool)
+    occupancy[2:18, 2:16, 2:14] = True
+    for i in range(6, 9):
+        for j in range(5, 8):
+            if (i, j) != (7, 6):
+                occupancy[i, j, 4] = False
+    grid = VoxelGrid(np.zeros(3), 1.0, occupancy)
+    segmentation = facetize.segment_planes(facetize.surfels(grid))
+    sealed = facet.build_facets(segmentation, spike_repair=False)
+    standing = facet._Standing.of(sealed, segmentation)
+    walled = facet._with_cavity_walls(segmentation, sealed, standing)
+    shape = to_shape(walled, backend="freecad")
+    out["walls"] = {
+        "valid": shape.isValid(),
+        "solids": len(shape.Solids),
+        "shells": len(shape.Shells),
+        "faces": len(shape.Faces),
+        "model_faces": len(walled),
+        "volume": shape.Volume,
+        "voxels": int(occupancy.sum()),
+    }
+"""
+
+
+def test_a_cavity_wall_is_an_inner_shell_in_freecad_too(
+    freecad_home: Path, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    # FreeCAD's Part builds the voxel wall of a lost cavity as the solid's inner shell,
+    # with the model's faces and the voxels' volume exactly.
+    out = run_script(WALLS, freecad_home, tmp_path_factory.mktemp("walls"), name="walls")
+    got = out["walls"]
+    assert got["valid"] and (got["solids"], got["shells"]) == (1, 2), got
+    assert got["faces"] == got["model_faces"]
+    assert got["volume"] == pytest.approx(got["voxels"], rel=1e-9)
+
+
 # --------------------------------------------------------------------------- EGI
 
 EGI_SCENARIO = """
