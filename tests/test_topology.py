@@ -187,6 +187,12 @@ def test_summary_tells_the_topology() -> None:
     assert rows["topology"] == "13 shells, genus 0 (voxels: 1 shell, genus 2)"
     same = {"shells": 1, "genus": 2, "voxel_shells": 1, "voxel_genus": 2}
     assert "1 shell, genus 2 (as the voxels)" in summary_table(_minimal_report(same, kept=True))
+    # As many shells as the voxels, one of their components without one.
+    lost = {"shells": 2, "genus": 0, "voxel_shells": 2, "voxel_genus": 0, "components_lost": 1}
+    assert (
+        "2 shells, genus 0 (voxels: 2 shells, genus 0; 1 of their components without a shell)"
+        in summary_table(_minimal_report(lost, kept=False))
+    )
 
 
 def _minimal_report(topology: dict, kept: bool) -> dict:

@@ -112,6 +112,27 @@ def test_a_sphere_is_one_solid_without_stray_pieces() -> None:
         assert len(drop_strays(both, result.segmentation.surfels).shells()) == shells
 
 
+def test_two_shells_along_one_body_do_not_keep_the_topology_of_two_bodies() -> None:
+    # Two spheres' voxels, and a model with the first sphere's shell and a half-size copy
+    # of it beside the first (its vertices nearest the first sphere's surfels): as many
+    # shells as bodies and the same genus, but the second body has none. The report's
+    # topology counts that component as lost.
+    from facetize.shells import topology
+
+    part = cq.Workplane().sphere(10).union(cq.Workplane().sphere(10).translate((40, 0, 0)))
+    result = facetize.simplify(part, resolution=48, progress=False)
+    assert result.report["topology_kept"] and result.report["components_lost"] == 0
+    model = result.facets
+    first = next(
+        s for s in model.shells() if model.vertices[model.face_vertices(s)][:, 0].max() < 20
+    )
+    moved = _with_moved_copy(model, first, 0.5, np.array([16.0, 0.0, 0.0]))
+    found = topology(result.segmentation, moved)
+    assert (found["shells"], found["voxel_shells"], found["genus"]) == (2, 2, 0)
+    assert found["components_lost"] == 1
+    assert found["topology_kept"] is False
+
+
 def test_a_small_fragment_beside_a_body_is_dropped_even_when_the_count_matches() -> None:
     # Two spheres' voxels: the result's shell of the first, and a copy of it scaled by
     # 0.05 (1/8000 of its volume) just outside it. Two outer shells for two bodies, so

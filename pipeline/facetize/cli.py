@@ -330,12 +330,11 @@ def _topology_rows(report: dict) -> list[tuple[str, str]]:
 
     found = shells(report["shells"], report["genus"])
     voxels = shells(report["voxel_shells"], report["voxel_genus"])
-    return [
-        (
-            "topology",
-            f"{found} ({'as the voxels' if report['topology_kept'] else 'voxels: ' + voxels})",
-        )
-    ]
+    note = "as the voxels" if report["topology_kept"] else "voxels: " + voxels
+    lost = report.get("components_lost", 0)
+    if lost:
+        note += f"; {lost} of their components without a shell"
+    return [("topology", f"{found} ({note})")]
 
 
 def _bound(report: dict) -> str:

@@ -95,7 +95,10 @@ def topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
     -------
     dict
         ``voxel_shells``, ``voxel_genus`` (summed over components), ``shells``,
-        ``genus`` (of the result) and ``topology_kept`` (both pairs equal).
+        ``genus`` (of the result), ``components_lost`` (counted components of the voxels
+        no counted shell lies along: a result can have as many shells as the voxels with
+        two along one component and none along another) and ``topology_kept`` (both
+        pairs equal and no component lost).
     """
     match = match_shells(segmentation, facets)
     genera = facets.shell_genera([match.shells[n] for n in match.kept])
@@ -104,9 +107,10 @@ def topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
         "voxel_genus": sum(c.genus for c, big in zip(match.components, match.counted) if big),
         "shells": len(genera),
         "genus": sum(genera),
+        "components_lost": len(unmatched_components(match)),
     }
     same = (keys["shells"], keys["genus"]) == (keys["voxel_shells"], keys["voxel_genus"])
-    return {**keys, "topology_kept": same}
+    return {**keys, "topology_kept": same and keys["components_lost"] == 0}
 
 
 def unmatched_components(match: ShellMatch) -> list[int]:

@@ -365,10 +365,12 @@ def _topology(segmentation: Segmentation, facets: FacetModel) -> dict[str, Any]:
     """`topology`, with a warning when the result's differs."""
     found = topology(segmentation, facets)
     if not found["topology_kept"]:
+        lost = found["components_lost"]
         warnings.warn(
             f"the result has {found['shells']} shells of total genus {found['genus']} where "
-            f"the voxels have {found['voxel_shells']} of genus {found['voxel_genus']} "
-            "(features thinner than the planes can follow: a smaller pitch keeps them)",
+            f"the voxels have {found['voxel_shells']} of genus {found['voxel_genus']}"
+            + (f", and {lost} of the voxels' components have no shell" if lost else "")
+            + " (features thinner than the planes can follow: a smaller pitch keeps them)",
             FacetizeWarning,
             stacklevel=4,
         )
