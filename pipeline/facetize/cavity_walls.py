@@ -237,24 +237,32 @@ def clear_of_faces(model: FacetModel, low: np.ndarray, high: np.ndarray) -> bool
 
 
 def inside_solid(model: FacetModel, point: np.ndarray) -> bool:
-    """Whether `point` lies inside the closed `model`: odd crossings of a ray along +x.
+    """Whether `point` lies inside the closed `model`: odd crossings of rays along +x and -x.
 
-    The point must not lie on a face, and the ray should miss the edges (start it off
-    the planes a voxel model's faces lie on, see `RAY_START`).
+    Both rays must say so (they agree unless one grazes an edge, which the start off the
+    planes a voxel model's faces lie on makes unlikely, see `RAY_START`: a wall taken
+    for inside where it is not would be a cavity in no solid). The point must not lie on
+    a face.
     """
+    return all(_odd_crossings(model, point, sign) for sign in (1.0, -1.0))
+
+
+def _odd_crossings(model: FacetModel, point: np.ndarray, sign: float) -> bool:
+    """Whether the ray from `point` along ``sign`` x crosses the faces an odd number of times."""
     face_low, face_high = face_boxes(model)
     y, z = point[1], point[2]
-    ahead = (face_high[:, 0] > point[0]) & (face_low[:, 1] <= y) & (face_high[:, 1] >= y)
+    ahead = face_high[:, 0] > point[0] if sign > 0 else face_low[:, 0] < point[0]
+    ahead &= (face_low[:, 1] <= y) & (face_high[:, 1] >= y)
     ahead &= (face_low[:, 2] <= z) & (face_high[:, 2] >= z)
     crossings = 0
     for f in np.flatnonzero(ahead):
         normal, offset = model.planes[f, :3], model.planes[f, 3]
         if abs(normal[0]) < 1e-12:
             continue  # parallel to the ray
-        t = -(normal @ point + offset) / normal[0]
+        t = -(normal @ point + offset) / (sign * normal[0])
         if t <= 0:
             continue
-        hit = point + np.array([t, 0.0, 0.0])
+        hit = point + np.array([sign * t, 0.0, 0.0])
         frame = plane_bases((normal / np.linalg.norm(normal))[None])[0]
         loops = [model.vertices[loop] @ frame.T for loop in model.faces[f]]
         crossings += bool(inside_loops((hit @ frame.T)[None], loops)[0])
