@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import nrrd
@@ -16,7 +17,7 @@ from skimage.measure import label
 import facetize
 from facetize import cavity_walls, ct, facet, io
 from facetize.backends import ocp
-from facetize.errors import InputError, ResourceError
+from facetize.errors import FacetizeWarning, InputError, ResourceError
 from facetize.shells import match_shells, unmatched_components
 from facetize.surface import SPECK_VOXELS
 from facetize.types import VoxelGrid
@@ -354,12 +355,18 @@ def test_lobster_scan_comes_out_valid_and_closed(tmp_path: Path) -> None:
     # more solids than bodies of the voxels as the surface sees them, 18-connected
     # (--largest keeps a 26-connected component: limb pieces touching at a corner only
     # are bodies too), one of them holding nearly all the volume. Two of the three limb
-    # pieces come out joined to the body at their corner contact (README, Limits).
+    # pieces come out joined to the body at their corner contact (README, Limits): bodies
+    # of the voxels without a shell of their own, which the report's topology counts
+    # and warns of.
     out = tmp_path / "lobster.step"
-    result = facetize.simplify(
-        DGTAL / "lobster.vol", threshold=40, largest=True, min_volume=8, progress=False
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", FacetizeWarning)
+        result = facetize.simplify(
+            DGTAL / "lobster.vol", threshold=40, largest=True, min_volume=8, progress=False
+        )
     report = result.report
+    told = [w for w in caught if "components have no shell" in str(w.message)]
+    assert bool(told) == (report["components_lost"] > 0)
     assert report["valid"] and report["closed"] and report["box_faces"] == 0
     bodies, count = label(
         result.segmentation.surfels.grid.occupancy, connectivity=2, return_num=True
@@ -374,6 +381,7 @@ def test_lobster_scan_comes_out_valid_and_closed(tmp_path: Path) -> None:
     # (on the lobster, flat cavities of 8-9 voxels): what is left is a wall that meets
     # itself at an edge or lies near a face.
     match = match_shells(result.segmentation, result.facets)
+    assert report["components_lost"] == len(unmatched_components(match))
     for lost in unmatched_components(match):
         component = match.components[lost]
         if component.cavity:
