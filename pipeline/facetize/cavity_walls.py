@@ -188,17 +188,6 @@ def _without_straight_points(
     return [[loop[bent[loop]] for loop in face] for face in faces]
 
 
-def face_boxes(model: FacetModel) -> tuple[np.ndarray, np.ndarray]:
-    """Return the (f, 3) lowest and highest corners of each face's bounding box."""
-    edges = model.edges
-    points = model.vertices[edges.start]
-    low = np.full((len(model), 3), np.inf)
-    high = np.full((len(model), 3), -np.inf)
-    np.minimum.at(low, edges.face, points)
-    np.maximum.at(high, edges.face, points)
-    return low, high
-
-
 def meets_box(model: FacetModel, face: int, low: np.ndarray, high: np.ndarray) -> bool:
     """Whether the outer loop of `face` of `model` meets the box ``[low, high]``.
 
@@ -228,7 +217,7 @@ def clear_of_faces(model: FacetModel, low: np.ndarray, high: np.ndarray) -> bool
 
     `low` and `high` are (b, 3) corners, in model units.
     """
-    face_low, face_high = face_boxes(model)
+    face_low, face_high = model.face_boxes
     for lo, hi in zip(low, high):
         near = np.flatnonzero(((face_low <= hi) & (face_high >= lo)).all(axis=1))
         if any(meets_box(model, int(f), lo, hi) for f in near):
@@ -249,7 +238,7 @@ def inside_solid(model: FacetModel, point: np.ndarray) -> bool:
 
 def _odd_crossings(model: FacetModel, point: np.ndarray, sign: float) -> bool:
     """Whether the ray from `point` along ``sign`` x crosses the faces an odd number of times."""
-    face_low, face_high = face_boxes(model)
+    face_low, face_high = model.face_boxes
     y, z = point[1], point[2]
     ahead = face_high[:, 0] > point[0] if sign > 0 else face_low[:, 0] < point[0]
     ahead &= (face_low[:, 1] <= y) & (face_high[:, 1] >= y)

@@ -561,6 +561,11 @@ class _Standing:
             nearest,
         )
 
+    @property
+    def lost_cavities(self) -> list[int]:
+        """The lost components (`lost`) that are cavity walls."""
+        return [c for c in self.lost if self.components[c].cavity]
+
     def improved_by(self, again: _Standing) -> bool:
         """Whether `again` has fewer far vertices or lost components and nothing worse.
 
@@ -613,8 +618,7 @@ def _with_extra_planes(
     """
     standing = _Standing.of(model, segmentation)
     chamfers = chamfer_planes(model, segmentation, shift, standing.nearest)
-    cavities = [c for c in standing.lost if standing.components[c].cavity]
-    boxes = cavity_planes(segmentation, standing.labels, cavities, shift)
+    boxes = cavity_planes(segmentation, standing.labels, standing.lost_cavities, shift)
     if len(chamfers[0]) + len(boxes[0]) == 0:
         return model, standing
     again = build((np.vstack([chamfers[0], boxes[0]]), np.vstack([chamfers[1], boxes[1]])))
@@ -634,12 +638,10 @@ def _with_cavity_walls(
     cavities of 8-9 voxels a voxel thick, which the planes of their boxes did not give
     back, get their shells this way. Its faces are on `EXTRA_PLANE`.
     """
-    for c in standing.lost:
-        component = standing.components[c]
-        if not component.cavity:
-            continue
+    for c in standing.lost_cavities:
         wall = standing.labels == c
-        shell = cavity_wall(model, segmentation.surfels, wall, component.genus, EXTRA_PLANE)
+        genus = standing.components[c].genus
+        shell = cavity_wall(model, segmentation.surfels, wall, genus, EXTRA_PLANE)
         if shell is not None:
             model = joined(model, shell)
     return model

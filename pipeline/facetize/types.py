@@ -536,6 +536,16 @@ class FacetModel:
         """The directed edges of every loop (computed once: the model is frozen)."""
         return LoopEdges.of(self.faces)
 
+    @cached_property
+    def face_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The (f, 3) lowest and highest corners of each face's bounding box (once)."""
+        points = self.vertices[self.edges.start]
+        low = np.full((len(self.faces), 3), np.inf)
+        high = np.full((len(self.faces), 3), -np.inf)
+        np.minimum.at(low, self.edges.face, points)
+        np.maximum.at(high, self.edges.face, points)
+        return low, high
+
     def edge_uses(self) -> dict[tuple[int, int], int]:
         """Return how often each directed edge ``(a, b)`` is used by a loop."""
         return dict(Counter(zip(self.edges.start.tolist(), self.edges.end.tolist())))
