@@ -511,18 +511,18 @@ impl DeferredRecognizer {
         }
         let mask = self.directions() | mask_of(points)?;
         let voxels = || self.voxels().chain(points.iter().map(|p| &p.0));
-        // First the normals facing every direction seen (a tilted one, level with a
-        // direction, holds a row of the face only and fails at the next).
-        let facing = |tilted: bool| {
+        // First the normals facing every direction seen, then the others (a tilted one,
+        // level with a direction, holds a row of the face only and fails at the next).
+        let among = |facing: bool| {
             WITNESSES.iter().find_map(move |&normal| {
                 let start = Held::empty(normal, self.num, self.den)?;
-                if !tilted && mask & !start.positive != 0 {
+                if (mask & !start.positive == 0) != facing {
                     return None;
                 }
                 start.with(voxels(), mask)
             })
         };
-        facing(false).or_else(|| facing(true))
+        among(true).or_else(|| among(false))
     }
 
     /// The held normal after adding `points`, when it still holds.
