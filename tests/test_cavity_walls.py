@@ -181,3 +181,130 @@ def test_inside_solid_agrees_with_the_voxels(seed) -> None:
     for v in voxels:
         point = v + 0.5 + cavity_walls.RAY_START
         assert cavity_walls.inside_solid(result.facets, point) == bool(occupancy[tuple(v)])
+
+
+def _is_two_manifold(cells: set) -> bool:
+    """Oracle: whether the union of the cubes `cells` has a 2-manifold boundary.
+
+    Every edge of the boundary squares is in exactly two of them, and around every
+    vertex the squares through it form one cycle (joined through the edges they share).
+    """
+    squares = []
+    for x, y, z in cells:
+        for axis in range(3):
+            for side in (0, 1):
+                beyond = [x, y, z]
+                beyond[axis] += 1 if side else -1
+                if tuple(beyond) in cells:
+                    continue
+                base = [x, y, z]
+                base[axis] += side
+                a, b = [o for o in range(3) if o != axis]
+                ring = []
+                for da, db in ((0, 0), (1, 0), (1, 1), (0, 1)):
+                    p = list(base)
+                    p[a] += da
+                    p[b] += db
+                    ring.append(tuple(p))
+                squares.append(ring)
+    edges: dict = {}
+    at_vertex: dict = {}
+    for n, ring in enumerate(squares):
+        for i in range(4):
+            edge = frozenset((ring[i], ring[(i + 1) % 4]))
+            edges.setdefault(edge, []).append(n)
+            at_vertex.setdefault(ring[i], []).append(n)
+    if any(len(owners) != 2 for owners in edges.values()):
+        return False
+    for vertex, around in at_vertex.items():
+        # Squares through the vertex, joined when they share an edge at the vertex.
+        seen, todo = {around[0]}, [around[0]]
+        while todo:
+            n = todo.pop()
+            for edge, owners in edges.items():
+                if vertex in edge and n in owners:
+                    for m in owners:
+                        if m not in seen:
+                            seen.add(m)
+                            todo.append(m)
+        if len(seen) != len(around):
+            return False
+    return True
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_a_pinch_is_found_exactly_where_the_cubes_are_no_manifold(seed) -> None:
+    rng = np.random.default_rng(seed)
+    box = rng.random((3, 3, 3)) < rng.uniform(0.3, 0.7)
+    cells = {tuple(int(c) for c in v) for v in np.argwhere(box)}
+    if not cells:
+        return
+    pinch = cavity_walls._pinch(cells)
+    assert (pinch == []) == _is_two_manifold(cells)
+    # Every cell offered lies in the pinch's square or block, outside `cells`.
+    assert all(c not in cells for c in pinch)
+    # Opening up in a grid where every other voxel is material gives a manifold.
+    grid = VoxelGrid(np.zeros(3), 1.0, np.ones((5, 5, 5), bool))
+    hollow = np.array(sorted(cells)) + 1
+    opened = cavity_walls.opened_up(grid, hollow)
+    if opened is not None:
+        assert (opened[: len(hollow)] == hollow).all()
+        assert _is_two_manifold({tuple(v) for v in opened.tolist()})
+
+
+#: Hollow (6, 5, 4) and (7, 6, 4) diagonal across the edge x = 7, y = 6 (joined
+#: through the layer above), (7, 5, 4) and (6, 6, 4) set; 8 voxels, so not a speck.
+PINCHED = [(5, 5, 4), (6, 5, 4), (6, 5, 5), (7, 5, 5), (7, 6, 5), (7, 6, 4), (7, 7, 4), (8, 6, 4)]
+
+
+def test_a_pinched_cavity_opens_up_by_the_voxel_with_most_faces_on_it() -> None:
+    grid = VoxelGrid(np.zeros(3), 1.0, _block(PINCHED))
+    opened = cavity_walls.opened_up(grid, np.array(PINCHED))
+    # (7, 5, 4) has three faces on the cavity, (6, 6, 4) two.
+    assert opened[len(PINCHED) :].tolist() == [[7, 5, 4]]
+    # No material to open it with (the other cells are a second void): none.
+    occupancy = _block(PINCHED)
+    occupancy[7, 5, 4] = occupancy[6, 6, 4] = False
+    assert (
+        cavity_walls.opened_up(VoxelGrid(np.zeros(3), 1.0, occupancy), np.array(PINCHED)) is None
+    )
+
+
+def test_a_lost_pinched_cavity_gets_the_wall_of_its_opened_up_voxels() -> None:
+    from facetize.backends.ocp import shape_report
+    from facetize.brep import to_shape
+
+    occupancy = _block(PINCHED)
+    segmentation, wall, component = _cavity(occupancy)
+    assert cavity_walls.wall_shell(segmentation.surfels, wall, facet.EXTRA_PLANE) is None
+    sealed = facet.build_facets(segmentation, spike_repair=False)
+    standing = facet._Standing.of(sealed, segmentation)
+    assert len(standing.lost) == 1
+    walled = facet._with_cavity_walls(segmentation, sealed, standing)
+    assert len(walled) > len(sealed) and walled.is_watertight()
+    assert len(walled.shells()) == 2
+    volumes = sorted(walled.shell_volumes(walled.shells()))
+    # The cavity and the voxel that opened it up, exactly.
+    assert volumes[0] == pytest.approx(-(len(PINCHED) + 1), abs=1e-9)
+    assert sum(walled.shell_genera()) == component.genus
+    report = shape_report(to_shape(walled), checked=True)
+    assert (report["solids"], report["shells"]) == (1, 2)
+    assert report["volume"] == pytest.approx(occupancy.sum() - 1, rel=1e-9)
+
+
+def test_a_thick_cavity_is_not_opened_up() -> None:
+    # A 3x3x3 cavity with a pinched bud (the pattern of `PINCHED`): the centre voxel
+    # faces no wall surfel, so the wall's voxels are not the whole cavity and its wall,
+    # which pinches, does not fit.
+    bud = [(9, 5, 4), (9, 5, 5), (10, 5, 5), (10, 6, 5), (10, 6, 4)]
+    hollow = _box((6, 5, 4), (3, 3, 3)) + bud
+    segmentation, wall, _ = _cavity(_block(hollow))
+    surfels = segmentation.surfels
+    assert cavity_walls.wall_shell(surfels, wall, facet.EXTRA_PLANE) is None
+    voxels = cavity_walls.hollow_voxels(surfels, wall)
+    assert len(voxels) == len(hollow) - 1
+    assert not cavity_walls._is_whole_cavity(surfels, wall, voxels)
+    # Whole: the voxels of `PINCHED` are.
+    pinched, pinched_wall, _ = _cavity(_block(PINCHED))
+    every = cavity_walls.hollow_voxels(pinched.surfels, pinched_wall)
+    assert cavity_walls._is_whole_cavity(pinched.surfels, pinched_wall, every)

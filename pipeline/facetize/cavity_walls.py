@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .types import DIRECTIONS, FacetModel, Surfels, inside_loops, plane_bases
+from .types import DIRECTIONS, FacetModel, Surfels, VoxelGrid, inside_loops, plane_bases
 
 #: A wall is added only where no face of the result comes within this many voxels of its
 #: cavity's voxels (the backends build the shells from shared vertices, without sewing:
@@ -49,6 +49,16 @@ def wall_shell(surface: Surfels, wall: np.ndarray, segment: int) -> FacetModel |
     """
     voxel = surface.voxel[wall].astype(np.int64)
     direction = surface.direction[wall].astype(np.int64)
+    return _squares_shell(surface.grid, voxel, direction, segment)
+
+
+def _squares_shell(
+    grid: VoxelGrid, voxel: np.ndarray, direction: np.ndarray, segment: int
+) -> FacetModel | None:
+    """Return the squares of the surfels ``(voxel, direction)`` as one closed shell.
+
+    See `wall_shell`; `None` where they close into no single 2-manifold shell.
+    """
     if len(voxel) == 0:
         return None
     corners = _squares(voxel, direction)
@@ -66,7 +76,7 @@ def wall_shell(surface: Surfels, wall: np.ndarray, segment: int) -> FacetModel |
     used = np.unique(np.concatenate([loop for face in faces for loop in face]))
     remap = np.full(len(positions), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
-    xyz = surface.grid.to_model(2 * positions[used])
+    xyz = grid.to_model(2 * positions[used])
     faces = [[remap[loop] for loop in face] for face in faces]
     normal = np.asarray(normals, dtype=np.float64)
     offsets = -np.einsum("ij,ij->i", normal, xyz[[face[0][0] for face in faces]])
@@ -275,6 +285,107 @@ def hollow_voxels(surface: Surfels, wall: np.ndarray) -> np.ndarray:
     return np.unique(outer, axis=0)
 
 
+def boundary_surfels(hollow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the surfels around the voxels `hollow`: (k, 3) inner voxels, (k,) directions.
+
+    Each face of a voxel of `hollow` whose neighbour across it is not in `hollow` is the
+    surfel of that neighbour (taken for material) pointing into the voxel.
+    """
+    cells = {tuple(v) for v in hollow.tolist()}
+    voxel, direction = [], []
+    for v in hollow.tolist():
+        for d, step in enumerate(DIRECTIONS.tolist()):
+            beyond = (v[0] + step[0], v[1] + step[1], v[2] + step[2])
+            if beyond not in cells:
+                voxel.append(beyond)
+                direction.append(d ^ 1)  # directions come in opposite pairs 2a, 2a + 1
+    return np.array(voxel, dtype=np.int64).reshape(-1, 3), np.array(direction, dtype=np.int64)
+
+
+def _pinch(cells: set[tuple[int, int, int]]) -> list[tuple[int, int, int]]:
+    """Return the cells that would open the first pinch of `cells`, or none if it has none.
+
+    A pinch is where the union of the cells' cubes is no 2-manifold (the critical
+    configurations of well-composed sets, Latecki): a 2x2 square of cells whose two
+    diagonals differ, one in `cells` and one not, or a 2x2x2 block where two opposite
+    corners are alone, in or out of `cells`. The squares come first, then the blocks,
+    each in increasing order of its lowest cell; the cells offered are those of the
+    pinch not in `cells`.
+    """
+    pts = np.array(sorted(cells), dtype=np.int64)
+    low = pts.min(axis=0) - 1
+    dense = np.zeros(tuple(pts.max(axis=0) - low + 2), dtype=bool)
+    dense[tuple((pts - low).T)] = True
+    nx, ny, nz = (n - 1 for n in dense.shape)
+    # The cell at each corner (i, j, k) of every block, blocks by their lowest cell.
+    corner = {
+        (i, j, k): dense[i : nx + i, j : ny + j, k : nz + k]
+        for i in (0, 1)
+        for j in (0, 1)
+        for k in (0, 1)
+    }
+
+    def cells_of(base: np.ndarray, offsets) -> list[tuple[int, int, int]]:
+        found = [tuple(int(c) for c in base + low + np.array(o)) for o in offsets]
+        return [c for c in found if c not in cells]
+
+    unit = [(1, 0, 0), (0, 1, 0), (0, 0, 1)]
+    for axis in range(3):
+        # The squares normal to `axis` through each block's lowest cell (the padding
+        # holds no cell, so these are all the squares that meet `cells`).
+        a, b = (unit[o] for o in range(3) if o != axis)
+        ab = tuple(p + q for p, q in zip(a, b))
+        c00, c11, c01, c10 = corner[(0, 0, 0)], corner[ab], corner[a], corner[b]
+        where = np.argwhere((c00 == c11) & (c01 == c10) & (c00 != c01))
+        if len(where):
+            return cells_of(where[0], [(0, 0, 0), a, b, ab])
+    count = sum(m.astype(np.int64) for m in corner.values())
+    for i, j, k in ((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)):
+        near, far = corner[(i, j, k)], corner[(1 - i, 1 - j, 1 - k)]
+        where = np.argwhere(((count == 2) & near & far) | ((count == 6) & ~near & ~far))
+        if len(where):
+            return cells_of(where[0], list(corner))
+    return []
+
+
+def opened_up(grid: VoxelGrid, hollow: np.ndarray) -> np.ndarray | None:
+    """Return `hollow` with voxels of material added until its cubes form a 2-manifold.
+
+    Each pinch (see `_pinch`) takes the set voxel of those that open it with the most
+    faces on the cavity (ties: the smallest); at most ``len(hollow)`` voxels are added.
+
+    Parameters
+    ----------
+    grid : VoxelGrid
+        The voxels (the added ones must be set in it).
+    hollow : (k, 3) int
+        A cavity's voxels.
+
+    Returns
+    -------
+    (m, 3) int64 or None
+        `hollow`, then the added voxels; ``None`` where a pinch has no set voxel to open
+        it or more than ``len(hollow)`` would be needed.
+    """
+    cells = {tuple(v) for v in np.asarray(hollow, dtype=np.int64).tolist()}
+    added: list[tuple[int, int, int]] = []
+    while pinch := _pinch(cells):
+        material = grid.is_set(np.array(pinch))
+        options = [c for c, m in zip(pinch, material) if m]
+        if not options or len(added) == len(hollow):
+            return None
+        best = min(options, key=lambda c: (-_faces_on(c, cells), c))
+        cells.add(best)
+        added.append(best)
+    return np.vstack([hollow, np.array(added, dtype=np.int64).reshape(-1, 3)])
+
+
+def _faces_on(cell: tuple[int, int, int], cells: set[tuple[int, int, int]]) -> int:
+    """Return how many of the six neighbours of `cell` across a face are in `cells`."""
+    x, y, z = cell
+    return sum((x + dx, y + dy, z + dz) in cells for dx, dy, dz in DIRECTIONS.tolist())
+
+
 def cavity_wall(
     model: FacetModel, surface: Surfels, wall: np.ndarray, genus: int, segment: int
 ) -> FacetModel | None:
@@ -282,7 +393,10 @@ def cavity_wall(
 
     It fits where it is one 2-manifold shell of the cavity's `genus` (`wall_shell`),
     lies inside `model`'s material and no face of `model` comes within `WALL_CLEARANCE`
-    voxels of the cavity's voxels.
+    voxels of the cavity's voxels. A wall meeting itself at an edge or a vertex (two
+    of the cavity's voxels touch there only) is the wall of the cavity opened up there
+    by a voxel of material (`opened_up`), when its voxels are the whole cavity: a
+    B-rep shell cannot pinch, and a voxel more of cavity is within the bound.
 
     Parameters
     ----------
@@ -302,14 +416,30 @@ def cavity_wall(
     FacetModel or None
         The wall's shell (its own vertices), or ``None`` where it does not fit.
     """
-    shell = wall_shell(surface, wall, segment)
-    if shell is None or shell.shell_genera() != [genus]:
-        return None
     grid = surface.grid
     hollow = hollow_voxels(surface, wall)
+    shell = wall_shell(surface, wall, segment)
+    if shell is None and _is_whole_cavity(surface, wall, hollow):
+        opened = opened_up(grid, hollow)
+        if opened is not None:
+            hollow = opened
+            shell = _squares_shell(grid, *boundary_surfels(hollow), segment)
+    if shell is None or shell.shell_genera() != [genus]:
+        return None
     low = grid.origin + (hollow - WALL_CLEARANCE) * grid.pitch
     high = grid.origin + (hollow + 1 + WALL_CLEARANCE) * grid.pitch
     if not clear_of_faces(model, low, high):
         return None
     start = grid.origin + (hollow[0] + 0.5 + RAY_START) * grid.pitch
     return shell if inside_solid(model, start) else None
+
+
+def _is_whole_cavity(surface: Surfels, wall: np.ndarray, hollow: np.ndarray) -> bool:
+    """Whether the surfels around the voxels `hollow` are exactly those of `wall`.
+
+    (Else the cavity has voxels no surfel of its wall faces: it is thicker.)
+    """
+    voxel, direction = boundary_surfels(hollow)
+    around = {(*v, d) for v, d in zip(voxel.tolist(), direction.tolist())}
+    mine = zip(surface.voxel[wall].tolist(), surface.direction[wall].tolist())
+    return around == {(*v, int(d)) for v, d in mine}

@@ -636,7 +636,9 @@ def _with_cavity_walls(
     `standing` is `model`'s. The wall fits inside the material, clear of every face and
     of the walls added before it (`cavity_walls.cavity_wall`): on DGtal's lobster, flat
     cavities of 8-9 voxels a voxel thick, which the planes of their boxes did not give
-    back, get their shells this way. Its faces are on `EXTRA_PLANE`.
+    back, get their shells this way; a wall that would pinch where two voxels meet
+    across an edge or at a vertex is that of the cavity opened up by a voxel of
+    material there. Its faces are on `EXTRA_PLANE`.
     """
     for c in standing.lost_cavities:
         wall = standing.labels == c
