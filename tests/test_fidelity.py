@@ -45,7 +45,43 @@ def hex_frame() -> cq.Workplane:
     return tilted(prism.faces(">Z").workplane().rect(14, 14).cutThruAll(), (41, 13, 7))
 
 
+def turned_boxes(boxes: list[tuple], angles: tuple[float, float, float]) -> cq.Workplane:
+    """The union of boxes ``(size, angles, shift)``, each turned then moved, then turned."""
+    union = None
+    for size, turn, shift in boxes:
+        box = tilted(cq.Workplane("XY").box(*size), turn).translate(shift)
+        union = box if union is None else union.union(box)
+    return tilted(union, angles)
+
+
+def three_boxes() -> cq.Workplane:
+    """Three turned boxes, one's side a ledge under 2 pitches off another's face.
+
+    (A random draw of the kind that found the facet stage losing such ledges.)
+    """
+    boxes = [
+        ((22.075, 33.191, 33.602), (34.485, 1.492, 36.325), (3.248, -6.526, 2.798)),
+        ((26.461, 44.349, 44.599), (22.958, 22.577, 7.591), (6.82, 5.257, 1.701)),
+        ((39.471, 32.586, 43.268), (4.11, 25.496, 16.762), (-4.978, -7.826, -3.06)),
+    ]
+    return turned_boxes(boxes, (26.047, 23.18, 88.529))
+
+
+def ledged_boxes() -> cq.Workplane:
+    """Three turned boxes, a wedge-shaped ledge up to 2 pitches thick ending in a face
+    of a few surfels. (Another random draw.)
+    """
+    boxes = [
+        ((46.605, 18.349, 22.763), (19.708, 38.029, 28.219), (-2.161, -2.508, -3.671)),
+        ((19.799, 26.322, 17.869), (12.474, 39.632, 27.156), (-0.644, 3.295, -2.868)),
+        ((36.992, 44.947, 25.463), (28.233, 10.648, 3.015), (-7.901, -3.187, -4.644)),
+    ]
+    return turned_boxes(boxes, (33.471, 19.862, 50.984))
+
+
 PARTS = {
+    "three boxes": three_boxes,
+    "ledged boxes": ledged_boxes,
     "slotted block": slotted_block,
     "wedge and post": wedge_and_post,
     "cross": cross,
@@ -291,3 +327,20 @@ def test_a_sag_rebuild_is_kept_only_with_the_same_topology(monkeypatch) -> None:
     # Fewer sagging points and no far vertex either way; a second shell is refused.
     assert rebuilt(exact) is exact
     assert rebuilt(cavity) is lowered
+
+
+@pytest.mark.parametrize("name", ["three boxes", "ledged boxes"])
+def test_the_speck_at_a_ledges_end_gets_its_plane(name: str, monkeypatch) -> None:
+    from facetize.brep import to_shape
+
+    part = PARTS[name]()
+    result = facetize.simplify(part, resolution=192, progress=False)
+    segmentation, pitch = result.segmentation, result.report["pitch"]
+    # Some segment under `MIN_SEGMENT_SIZE` surfels has a face of its own.
+    small = segmentation.sizes[result.facets.segments[result.facets.segments >= 0]]
+    assert (small < facet.MIN_SEGMENT_SIZE).any()
+    # Without the speck repair the ledge is cut off.
+    monkeypatch.setattr(facet, "SPECK_REPAIR_PLANES", 0)
+    cut = facet.build_facets(segmentation)
+    assert len(facet._sagging_points(cut, segmentation)[0]) > 0
+    assert metrics.hausdorff(part, to_shape(cut), samples=2000) > 1.5 * pitch

@@ -263,12 +263,66 @@ def build_facets(
         return _facets_of(segmentation, group, kept, grid, shift, boxes, max_cells, genus, extra)
 
     model, roots = _without_sags(segmentation, group, roots, (boxes, shift), model, build)
+    if len(roots) <= SPECK_REPAIR_PLANES:
+        model, roots = _with_specks_near_sags(segmentation, group, roots, model, build)
     if boxes is None:
         return model
     model, standing = _with_extra_planes(
         segmentation, shift, model, lambda extra: build(roots, extra)
     )
     return _with_cavity_walls(segmentation, model, standing)
+
+
+#: A model of at most this many planes gets the speck repair (`_with_specks_near_sags`:
+#: it checks a lattice on every face: 0.11 s on the 20-face part at 256, 276 000 surfels).
+SPECK_REPAIR_PLANES = 128
+
+#: Specks within this many voxels of a point sagging into the voxels get their planes in
+#: the speck repair.
+SAG_SPECK_RADIUS = 3.0
+
+#: The speck repair looks at the points sagging this many voxels deeper than the sag
+#: check's `SAG_GAP` (a lost ledge's face runs 1.7-1.8 voxels from every surfel centre; a
+#: single point at the threshold on a bracket was not worth two more faces).
+SPECK_SAG_DEPTH = 0.25
+
+
+def _with_specks_near_sags(
+    segmentation: Segmentation,
+    group: np.ndarray,
+    roots: np.ndarray,
+    model: FacetModel,
+    build: Callable[[np.ndarray], FacetModel],
+) -> tuple[FacetModel, np.ndarray]:
+    """Give the specks near faces that sag into the voxels their planes; build again.
+
+    A ledge a voxel or two thick whose end is a face of a few surfels loses that
+    speck's plane (`supported_groups` leaves groups under `MIN_SEGMENT_SIZE` out): the
+    cell along the ledge then reaches past its end, where it is outside, and the ledge
+    is cut off by the plane it stands on, whose face runs through set voxels up to 2
+    voxels from every surfel (`_sagging_points`, over every face). Specks with a surfel
+    within `SAG_SPECK_RADIUS` voxels of such a point (at least `SPECK_SAG_DEPTH` deeper
+    than the sag check's threshold) are used too; the build is kept when it has fewer
+    such points, no more far vertices and the same shells and genus. Returns the model
+    kept and its groups' roots.
+    """
+    points, _ = _sagging_points(model, segmentation, depth=SPECK_SAG_DEPTH)
+    if len(points) == 0:
+        return model, roots
+    radius = SAG_SPECK_RADIUS * segmentation.surfels.grid.pitch
+    near = surfels_near(segmentation.surfels, points, radius)
+    specks = np.setdiff1d(group[segmentation.labels[near].astype(np.int64)], roots)
+    if len(specks) == 0:
+        return model, roots
+    kept = np.union1d(roots, specks)
+    again = build(kept)
+    if (
+        len(_sagging_points(again, segmentation, depth=SPECK_SAG_DEPTH)[0]) >= len(points)
+        or len(_far_vertices(again, segmentation)) > len(_far_vertices(model, segmentation))
+        or _shells_and_genus(again) != _shells_and_genus(model)
+    ):
+        return model, roots
+    return again, kept
 
 
 def voxel_genus(surface: Surfels) -> int:
@@ -319,11 +373,14 @@ SAG_ROUNDS = 3
 
 
 def _sagging_points(
-    model: FacetModel, segmentation: Segmentation, faces: np.ndarray | None = None
+    model: FacetModel,
+    segmentation: Segmentation,
+    faces: np.ndarray | None = None,
+    depth: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return the lattice points of `model`'s faces that sag into the voxels, and their faces.
 
-    A point of a face farther than `SAG_GAP` + t / 2 voxels from every surfel centre
+    A point of a face farther than `SAG_GAP` + t / 2 (+ `depth`) voxels from every surfel centre
     has no voxel boundary near it: the voxels around it are all set or all unset. All
     set, the face cuts through the part's voxels, which none of the part's surfaces
     explains. All unset is not a sag: a face reaching past the voxels to a sharp edge
@@ -339,7 +396,7 @@ def _sagging_points(
     sets = grid.is_set(np.floor((points - grid.origin) / grid.pitch).astype(np.int64))
     points, face = points[sets], face[sets]
     gaps, _ = nearest_surfels(segmentation.surfels, points)
-    far = gaps > (SAG_GAP + p / q / 2.0) * grid.pitch
+    far = gaps > (SAG_GAP + depth + p / q / 2.0) * grid.pitch
     return points[far], face[far]
 
 
