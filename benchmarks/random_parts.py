@@ -5,9 +5,11 @@ The issue's parts are tested on shapes the code has not seen; this draws such sh
 brackets (a plate with 1-3 rectangular holes, a wall, a chamfer), stepped blocks of 2-4
 steps, star prisms of 5-8 points and unions of 2-3 turned boxes, each turned at random,
 voxelised at 192 along its longest side. Each line is one part and the targets it misses
-(valid and closed; faces at most 1.25 times the planar faces, 1.5 for noisy scans;
-matched area at least 0.9 and every large face at least 0.8; Hausdorff distance at most
-1.5 pitch; volume within 1.5 %), then a count of misses per family. Draws are
+(valid and closed; faces at most 1.25 times the planar faces; matched area at least 0.9
+and every large face at least 0.8; Hausdorff distance at most 1.5 pitch; volume within
+1.5 %; for `--source noisy`, Gaussian vertex noise of 0.25 pitch simplified with thick
+planes, only validity and faces at most 1.5 times the planar ones, as the issue asks),
+then a count of misses per family. Draws are
 reproducible: part `k` of family `f` comes from seed ``1000 k + crc32(f) % 997``.
 
 Usage: python benchmarks/random_parts.py [--seeds 0 30] [--source brep|stl|noisy]
@@ -120,11 +122,14 @@ def misses(part: cq.Workplane, source: str, seed: int) -> tuple[list[str], str]:
     checks = {
         "valid": report["valid"] and report["closed"],
         "faces": report["faces"] <= ratio * planar,
-        "area": share >= 0.9,
-        "large face": worst >= 0.8,
-        "Hausdorff": distance <= 1.5,
-        "volume": abs(report["volume_error"]) <= 0.015,
     }
+    if source != "noisy":  # the issue asks only for the face count of noisy scans
+        checks |= {
+            "area": share >= 0.9,
+            "large face": worst >= 0.8,
+            "Hausdorff": distance <= 1.5,
+            "volume": abs(report["volume_error"]) <= 0.015,
+        }
     line = (
         f"planar {planar}, faces {report['faces']}, area {share:.3f}, worst {worst:.3f}, "
         f"Hausdorff {distance:.2f} pitch, volume {100 * report['volume_error']:.3f} %, "
