@@ -222,7 +222,9 @@ def build_facets(
     spike_repair : bool
         Where a vertex lies far from every surfel centre, give the segments around it their
         own planes back and build again (kept when it has fewer such vertices); then drop
-        the planes of faces sagging into the voxels, and cut the vertices still standing
+        the planes of faces sagging into the voxels beyond their regions, give the specks
+        near faces sagging deeper anywhere their planes (`_with_specks_near_sags`, on
+        models of at most `SPECK_REPAIR_PLANES` planes), and cut the vertices still standing
         out off with chamfer planes while giving the cavities no shell stands for the
         planes of their voxels (`_with_extra_planes`), each kept when it does better;
         last, give each cavity still lost its voxel wall as a shell where that fits
@@ -380,8 +382,8 @@ def _sagging_points(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return the lattice points of `model`'s faces that sag into the voxels, and their faces.
 
-    A point of a face farther than `SAG_GAP` + t / 2 (+ `depth`) voxels from every surfel centre
-    has no voxel boundary near it: the voxels around it are all set or all unset. All
+    A point of a face farther than `SAG_GAP` + t / 2 (+ `depth`) voxels from every
+    surfel centre has no voxel boundary near it: the voxels around it are all set or all unset. All
     set, the face cuts through the part's voxels, which none of the part's surfaces
     explains. All unset is not a sag: a face reaching past the voxels to a sharp edge
     thinner than a voxel, as the part has it. Only the faces `faces` (default all) are
