@@ -119,8 +119,25 @@ def measure(
     noise: float = 0.25,
     thickness: str = "1",
 ) -> dict:
-    part = PARTS[name]()
-    rng = np.random.default_rng(1)
+    """The figures of the part `name` of `PARTS` (see `measure_part`)."""
+    return measure_part(PARTS[name](), name, resolution, samples, kind, noise, thickness)
+
+
+def measure_part(
+    part: cq.Workplane,
+    name: str,
+    resolution: int,
+    samples: int,
+    kind: str = "brep",
+    noise: float = 0.25,
+    thickness: str = "1",
+    seed: int = 1,
+) -> dict:
+    """A table row of `part` simplified at `resolution` along its longest side from the
+    source `kind` (noise drawn from `seed`): faces, matched area, Hausdorff distance in
+    pitches, volume error, validity and seconds; ``error`` where `simplify` refuses it.
+    """
+    rng = np.random.default_rng(seed)
     planar = len(metrics.planar_faces(part))
     box = part.val().BoundingBox()
     pitch = max(box.xlen, box.ylen, box.zlen) / resolution

@@ -19,15 +19,12 @@ Usage: python benchmarks/random_parts.py [--seeds 0 30] [--source brep|stl|noisy
 from __future__ import annotations
 
 import argparse
-import time
 import zlib
 from collections import Counter
 
 import cadquery as cq
 import numpy as np
-from fidelity import source_of, tilt
-
-from facetize import FacetizeError, metrics, simplify
+from fidelity import measure_part, tilt
 
 
 def bracket(rng: np.random.Generator) -> cq.Workplane:
@@ -103,37 +100,26 @@ def draw(family: str, seed: int) -> cq.Workplane:
 
 def misses(part: cq.Workplane, source: str, seed: int) -> tuple[list[str], str]:
     """The targets `part` misses, and a line of its figures."""
-    planar = len(metrics.planar_faces(part))
-    box = part.val().BoundingBox()
-    pitch = max(box.xlen, box.ylen, box.zlen) / 192
-    given = source_of(part, source, pitch, 0.25, np.random.default_rng(seed))
-    start = time.perf_counter()
-    try:
-        result = simplify(
-            given, pitch=pitch, thickness="2" if source == "noisy" else "1", progress=False
-        )
-    except FacetizeError as err:
-        return ["error"], f"error: {err}"
-    seconds = time.perf_counter() - start
-    report = result.report
-    share, worst = metrics.matched_area(part, result.facets, report["pitch"], 4000)
-    distance = metrics.hausdorff(part, result.shape, 4000) / report["pitch"]
-    ratio = 1.5 if source == "noisy" else 1.25
+    thickness = "2" if source == "noisy" else "1"
+    row = measure_part(part, "", 192, 4000, source, 0.25, thickness, seed)
+    if "error" in row:
+        return ["error"], f"error: {row['error']}"
     checks = {
-        "valid": report["valid"] and report["closed"],
-        "faces": report["faces"] <= ratio * planar,
+        "valid": row["valid"],
+        "faces": row["ratio"] <= (1.5 if source == "noisy" else 1.25),
     }
     if source != "noisy":  # the issue asks only for the face count of noisy scans
         checks |= {
-            "area": share >= 0.9,
-            "large face": worst >= 0.8,
-            "Hausdorff": distance <= 1.5,
-            "volume": abs(report["volume_error"]) <= 0.015,
+            "area": row["area matched"] >= 0.9,
+            "large face": row["worst large face"] >= 0.8,
+            "Hausdorff": row["Hausdorff / pitch"] <= 1.5,
+            "volume": abs(row["volume error %"]) <= 1.5,
         }
     line = (
-        f"planar {planar}, faces {report['faces']}, area {share:.3f}, worst {worst:.3f}, "
-        f"Hausdorff {distance:.2f} pitch, volume {100 * report['volume_error']:.3f} %, "
-        f"{seconds:.1f} s"
+        f"planar {row['planar faces']}, faces {row['faces out']}, "
+        f"area {row['area matched']:.3f}, worst {row['worst large face']:.3f}, "
+        f"Hausdorff {row['Hausdorff / pitch']:.2f} pitch, "
+        f"volume {row['volume error %']:.3f} %, {row['seconds']:.1f} s"
     )
     return [name for name, ok in checks.items() if not ok], line
 
