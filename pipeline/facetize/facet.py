@@ -311,9 +311,7 @@ def _with_specks_near_sags(
     points, _ = _sagging_points(model, segmentation, depth=SPECK_SAG_DEPTH)
     if len(points) == 0:
         return model, roots
-    radius = SAG_SPECK_RADIUS * segmentation.surfels.grid.pitch
-    near = surfels_near(segmentation.surfels, points, radius)
-    specks = np.setdiff1d(group[segmentation.labels[near].astype(np.int64)], roots)
+    specks = np.setdiff1d(group[_segments_near(segmentation, points, SAG_SPECK_RADIUS)], roots)
     if len(specks) == 0:
         return model, roots
     kept = np.union1d(roots, specks)
@@ -383,10 +381,10 @@ def _sagging_points(
     """Return the lattice points of `model`'s faces that sag into the voxels, and their faces.
 
     A point of a face farther than `SAG_GAP` + t / 2 (+ `depth`) voxels from every
-    surfel centre has no voxel boundary near it: the voxels around it are all set or all unset. All
-    set, the face cuts through the part's voxels, which none of the part's surfaces
-    explains. All unset is not a sag: a face reaching past the voxels to a sharp edge
-    thinner than a voxel, as the part has it. Only the faces `faces` (default all) are
+    surfel centre has no voxel boundary near it: the voxels around it are all set or all
+    unset. All set, the face cuts through the part's voxels, which none of the part's
+    surfaces explains. All unset is not a sag: a face reaching past the voxels to a
+    sharp edge thinner than a voxel, as the part has it. Only the faces `faces` (default all) are
     looked at.
     """
     if len(model) == 0:
@@ -736,11 +734,15 @@ def _ungrouped_near(
     group = group.copy()
     split = np.isin(group, sorted(roots))
     group[split] = np.flatnonzero(split)
-    radius = REPAIR_RADIUS * segmentation.surfels.grid.pitch
-    near = surfels_near(segmentation.surfels, model.vertices[far], radius)
-    keep = np.unique(segmentation.labels[near].astype(np.int64))
+    keep = _segments_near(segmentation, model.vertices[far], REPAIR_RADIUS)
     group[keep] = keep
     return group, keep
+
+
+def _segments_near(segmentation: Segmentation, points: np.ndarray, radius: float) -> np.ndarray:
+    """Return the segments with a surfel within `radius` voxels of any of `points`, increasing."""
+    near = surfels_near(segmentation.surfels, points, radius * segmentation.surfels.grid.pitch)
+    return np.unique(segmentation.labels[near].astype(np.int64))
 
 
 def _facets_of(
