@@ -111,18 +111,6 @@ def source_of(part, kind: str, pitch: float, noise: float, rng):
     return scan_of(part, pitch, noise, rng)
 
 
-def measure(
-    name: str,
-    resolution: int,
-    samples: int,
-    kind: str = "brep",
-    noise: float = 0.25,
-    thickness: str = "1",
-) -> dict:
-    """The figures of the part `name` of `PARTS` (see `measure_part`)."""
-    return measure_part(PARTS[name](), name, resolution, samples, kind, noise, thickness)
-
-
 def measure_part(
     part: cq.Workplane,
     name: str,
@@ -196,7 +184,10 @@ def main() -> None:
     print(" | ".join(columns))
     print("|".join("---" for _ in columns))
     for name in args.parts:
-        row = measure(name, args.resolution, args.samples, args.source, args.noise, thickness)
+        part = PARTS[name]()
+        row = measure_part(
+            part, name, args.resolution, args.samples, args.source, args.noise, thickness
+        )
         if "error" in row:
             print(f"{name} | {row['planar faces']} | error: {row['error']}")
             continue
