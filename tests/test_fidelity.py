@@ -79,8 +79,22 @@ def ledged_boxes() -> cq.Workplane:
     return turned_boxes(boxes, (33.471, 19.862, 50.984))
 
 
+def cornered_boxes() -> cq.Workplane:
+    """Three turned boxes whose corners meet where four or more planes pass near one
+    point: the exact arrangement leaves slivers there (43 faces for 34 before the sliver
+    repair). (Another random draw.)
+    """
+    boxes = [
+        ((18.497, 24.683, 35.698), (38.821, 29.388, 36.593), (7.088, 2.515, 6.612)),
+        ((30.031, 35.355, 15.299), (4.936, 29.999, 6.019), (4.563, 1.244, -0.367)),
+        ((28.708, 15.148, 29.212), (39.086, 36.444, 32.615), (1.656, 0.318, 7.149)),
+    ]
+    return turned_boxes(boxes, (83.061, 15.902, 13.506))
+
+
 PARTS = {
     "three boxes": three_boxes,
+    "cornered boxes": cornered_boxes,
     "ledged boxes": ledged_boxes,
     "slotted block": slotted_block,
     "wedge and post": wedge_and_post,

@@ -8,13 +8,15 @@
 //! Submodules: `exact` (integer kernel and vertex table), `arrangement` (cells, labels),
 //! `overlay` (facet pieces), `boundary` (faces, merging, watertightness, genus), `repair`
 //! (label flips that keep the voxels' genus and join limbs the labels cut off,
-//! [`build_facets_keeping`]).
+//! [`build_facets_keeping`]), `slivers` (flips of small cells that remove sliver faces
+//! where several planes meet near a point, in [`build_facets_keeping`] too).
 
 mod arrangement;
 mod boundary;
 mod exact;
 mod overlay;
 mod repair;
+mod slivers;
 #[cfg(test)]
 mod tests;
 
@@ -119,7 +121,10 @@ pub fn build_facets_limited(
 /// from its body (a thin limb whose cells the labels put outside) is joined back by a
 /// path of outside cells that hold inside voxel centres, when that lowers the shells
 /// without adding a non-manifold edge or pinch and leaves the genus no farther
-/// (`repair::reconnect`).
+/// (`repair::reconnect`). Last, small cells next to sliver faces (under four voxel faces
+/// in area, where several planes meet near a point) are flipped when no voxel centre
+/// they hold votes against it and the model gets fewer faces, no more slivers and keeps
+/// its shells, genus and pinches (`slivers::repair_slivers`).
 pub fn build_facets_keeping(
     grid: &VoxelGrid,
     planes: &[[i64; 4]],
@@ -572,6 +577,7 @@ fn build(
     if let Some(genus) = genus {
         repair::repair_topology(&complex, genus, &mut labelling)?;
         repair::reconnect(&complex, genus, &mut labelling)?;
+        slivers::repair_slivers(&complex, &mut labelling)?;
     }
     let Labelling {
         inside, mut faces, ..

@@ -425,16 +425,16 @@ fn changed_near(
 
 /// What the repairs' trials are judged against: the shells of the labels kept so far,
 /// their total genus and their pinches.
-struct Kept {
-    shells: usize,
-    genus: i64,
-    pinches: usize,
+pub(super) struct Kept {
+    pub shells: usize,
+    pub genus: i64,
+    pub pinches: usize,
 }
 
 /// The bookkeeping of a repair's trials: how many it may make and has made, the flips a
 /// trial rejected with the round of that trial, and the last round that flipped each
 /// cell (rounds count from 1).
-struct Trials {
+pub(super) struct Trials {
     budget: usize,
     used: usize,
     rejected: HashMap<Vec<usize>, u32>,
@@ -442,7 +442,7 @@ struct Trials {
 }
 
 impl Trials {
-    fn new(budget: usize, cells: usize) -> Trials {
+    pub(super) fn new(budget: usize, cells: usize) -> Trials {
         Trials {
             budget,
             used: 0,
@@ -451,13 +451,13 @@ impl Trials {
         }
     }
 
-    fn spent(&self) -> bool {
+    pub(super) fn spent(&self) -> bool {
         self.used == self.budget
     }
 
     /// Whether flip `k` is worth a trial: no trial rejected it, or a flip changed a cell
     /// of it or next to it since (its trial would give what it gave).
-    fn worth(&self, k: &[usize], pieces_of: &[Vec<u32>], pieces: &[Piece]) -> bool {
+    pub(super) fn worth(&self, k: &[usize], pieces_of: &[Vec<u32>], pieces: &[Piece]) -> bool {
         self.rejected
             .get(k)
             .is_none_or(|&r| changed_near(k, r, &self.changed, pieces_of, pieces))
@@ -466,15 +466,15 @@ impl Trials {
 
 /// Try the flips `flips` (each a group of cells whose labels are reversed) in order while
 /// the budget lasts, and keep the first one whose result, after the non-manifold repair,
-/// has no non-manifold edge, stays inside the box, `accept`s (given its shells, its total
-/// genus and `kept`) and has no more pinches than `kept`: `labelling.inside`,
+/// has no non-manifold edge, stays inside the box, `accept`s (given its faces, its
+/// shells, its total genus and `kept`) and has no more pinches than `kept`: `labelling.inside`,
 /// `labelling.faces` and `kept` then hold its labels, faces and figures. Whether one was
 /// kept; `labelling.surface` holds the labels of the last trial.
-fn keep_first(
+pub(super) fn keep_first(
     complex: &Complex,
     labelling: &mut Labelling,
     flips: impl IntoIterator<Item = Vec<usize>>,
-    accept: impl Fn(usize, i64, &Kept) -> bool,
+    accept: impl Fn(&[Face], usize, i64, &Kept) -> bool,
     round: u32,
     trials: &mut Trials,
     kept: &mut Kept,
@@ -493,7 +493,7 @@ fn keep_first(
             continue;
         };
         let sum: i64 = genera.iter().sum();
-        if !accept(genera.len(), sum, kept) {
+        if !accept(&got, genera.len(), sum, kept) {
             trials.rejected.insert(k, round);
             continue;
         }
@@ -586,7 +586,7 @@ pub(super) fn repair_topology(
             &mut volumes,
         )?;
         candidates.retain(|(_, _, _, k)| trials.worth(k, pieces_of, pieces));
-        let closer = |shells: usize, sum: i64, kept: &Kept| {
+        let closer = |_: &[Face], shells: usize, sum: i64, kept: &Kept| {
             shells <= kept.shells && (sum - genus).abs() < (kept.genus - genus).abs()
         };
         let flips = candidates.into_iter().map(|(_, _, _, k)| k);
@@ -766,7 +766,7 @@ pub(super) fn reconnect(
         let mut paths = joins(&regions, &labelling.inside, counts, pieces_of, pieces);
         paths.retain(|k| trials.worth(k, pieces_of, pieces));
         // The path's cells are all outside: the flip turns them inside.
-        let joined = |shells: usize, sum: i64, kept: &Kept| {
+        let joined = |_: &[Face], shells: usize, sum: i64, kept: &Kept| {
             shells < kept.shells && (sum - genus).abs() <= (kept.genus - genus).abs()
         };
         if !keep_first(

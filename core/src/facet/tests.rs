@@ -1129,3 +1129,75 @@ fn a_limb_cut_off_by_the_labels_is_joined_back() {
     assert_eq!(shells(&b.facets), 1);
     assert_eq!(model_genus(&b.facets), 0);
 }
+
+/// A cube whose corner a seventh plane cuts 0.75 voxel deep: the corner cell holds no voxel
+/// centre and its neighbours' area puts it outside, so the plain labels leave a sliver
+/// triangle on that plane; the sliver repair fills the corner back.
+fn cube_with_a_cut_corner(depth: i64) -> (VoxelGrid, Vec<[i64; 4]>) {
+    let mut rows = box_planes([4, 4, 4], [16, 16, 16]);
+    // X + Y + Z = 96 - depth / 2 (doubled units) through the corner (32, 32, 32).
+    rows.push([2, 2, 2, depth - 192]);
+    (voxelise_planes([20, 20, 20], &rows), rows)
+}
+
+#[test]
+fn a_sliver_at_a_corner_is_flipped_away() {
+    let (grid, rows) = cube_with_a_cut_corner(3);
+    // No voxel centre lies beyond the cut: the grid is the whole cube.
+    assert_eq!(grid.count(), 12 * 12 * 12);
+    let plain = build_facets(&grid, &rows).unwrap();
+    assert_eq!(plain.faces.len(), 7);
+    assert!(plain.face_plane.contains(&6), "the corner is cut");
+    let b = build(&grid, &rows, None, MAX_CELLS, Some(0)).unwrap();
+    check(&b, &rows);
+    assert_eq!(b.facets.faces.len(), 6);
+    assert!(!b.facets.face_plane.contains(&6));
+    assert!((volume(&b.facets) - 24f64.powi(3)).abs() < 1e-6);
+}
+
+#[test]
+fn a_corner_cut_the_voxels_hold_is_kept() {
+    // 1 voxel deep: one unset centre beyond the cut votes against filling the corner
+    // (the face is under the sliver area); 2.5 voxels deep: 20 unset centres, a face
+    // larger than a sliver.
+    for (depth, cut) in [(8, 1), (20, 20)] {
+        let (grid, rows) = cube_with_a_cut_corner(depth);
+        assert_eq!(grid.count(), 12 * 12 * 12 - cut);
+        let kept = build_facets_keeping(&grid, &rows, None, MAX_CELLS, 0).unwrap();
+        assert_eq!(kept.faces.len(), 7);
+        assert_eq!(kept, build_facets(&grid, &rows).unwrap());
+    }
+}
+
+#[test]
+fn sliver_area_is_the_face_area() {
+    let (grid, rows) = cube_with_a_cut_corner(3);
+    let set = PlaneSet::new(grid.shape, &rows).unwrap();
+    let (regions, order) = regions_and_order(&set, None).unwrap();
+    let mut vt = Vertices::default();
+    let cells =
+        arrangement::build_cells(&set.planes, &regions, &order, MAX_CELLS, &mut vt).unwrap();
+    let counts = arrangement::count_centres(&cells, &set.planes, &grid).unwrap();
+    let pieces = overlay::pieces(&cells, &set.planes, &mut vt).unwrap();
+    let inside = arrangement::labels(&cells, &counts, &pieces, &set.planes, &vt, &grid);
+    let surface = boundary::Boundary::new(&pieces, cells.len(), &inside, &set.planes, &vt).unwrap();
+    let areas: Vec<f64> = surface
+        .faces()
+        .iter()
+        .map(|f| slivers::face_area(f, &set.planes, &vt))
+        .collect();
+    // The triangle's legs are 1.5 long: sides 1.5 sqrt 2, area sqrt 3 / 4 * 4.5; each
+    // cube face loses half a leg squared.
+    let triangle = 3f64.sqrt() / 4.0 * 4.5;
+    let mut sorted = areas.clone();
+    sorted.sort_by(f64::total_cmp);
+    assert!((sorted[0] - triangle).abs() < 1e-9, "{sorted:?}");
+    assert!(sorted[0] < slivers::SLIVER_AREA);
+    assert!(sorted[1..4]
+        .iter()
+        .all(|a| (a - (576.0 - 1.125)).abs() < 1e-9));
+    assert!(
+        sorted[4..].iter().all(|a| (a - 576.0).abs() < 1e-9),
+        "{sorted:?}"
+    );
+}

@@ -1,0 +1,146 @@
+//! Sliver repair: small faces where several planes meet near one point, removed by
+//! flipping a small cell next to them.
+//!
+//! Where three or more fitted planes pass near one point, the exact arrangement splits
+//! that point into a few vertices, and a plane whose segment lies elsewhere can bound a
+//! cell a fraction of a voxel across there: its face is a sliver, often a triangle under
+//! a voxel face in area, that stands for nothing in the part. Flipping a cell next to
+//! it (the corner cut off, or the notch filled) removes it; the flip is kept only when
+//! the cell holds few voxel centres (so the surface moves by about a voxel at most), the
+//! model then has fewer faces and no more slivers, and after the non-manifold repair its
+//! shells, total genus and pinches are what they were.
+
+use crate::error::CoreResult;
+
+use super::boundary::Face;
+use super::exact::{normal, Vertices};
+use super::repair::{keep_first, Kept, Trials};
+use super::{boundary, cells_at, Complex, Labelling};
+
+/// Faces smaller than this (doubled grid units squared: four voxel faces) are slivers.
+pub(super) const SLIVER_AREA: f64 = 16.0;
+/// A cell is flipped only when it holds at most this many voxel centres, none of them
+/// against the flip (a set centre in a cell flipped outside, or an unset one inside).
+const SLIVER_CELL_CENTRES: u64 = 4;
+/// The most flips tried in all (a count, so the result is deterministic).
+const SLIVER_TRIALS: usize = 64;
+
+/// The area of `face` (doubled grid units squared; holes subtracted), rounded.
+pub(super) fn face_area(face: &Face, planes: &[[i64; 4]], vt: &Vertices) -> f64 {
+    let m = normal(&planes[face.plane]).map(|x| (x * face.orient as i128) as f64);
+    let len = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+    let mut twice = 0.0;
+    for lp in &face.loops {
+        let p0 = vt.approx[lp[0] as usize];
+        for w in lp[1..].windows(2) {
+            let (a, b) = (vt.approx[w[0] as usize], vt.approx[w[1] as usize]);
+            let u = [a[0] - p0[0], a[1] - p0[1], a[2] - p0[2]];
+            let v = [b[0] - p0[0], b[1] - p0[1], b[2] - p0[2]];
+            twice += (u[1] * v[2] - u[2] * v[1]) * m[0]
+                + (u[2] * v[0] - u[0] * v[2]) * m[1]
+                + (u[0] * v[1] - u[1] * v[0]) * m[2];
+        }
+    }
+    twice / (2.0 * len)
+}
+
+/// The faces of `faces` smaller than [`SLIVER_AREA`], smallest first.
+fn slivers(faces: &[Face], planes: &[[i64; 4]], vt: &Vertices) -> Vec<usize> {
+    let mut out: Vec<(f64, usize)> = faces
+        .iter()
+        .enumerate()
+        .map(|(f, face)| (face_area(face, planes, vt), f))
+        .filter(|&(a, _)| a < SLIVER_AREA)
+        .collect();
+    out.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    out.into_iter().map(|(_, f)| f).collect()
+}
+
+/// The cells that may carry a piece of `face`: those with a facet on its plane whose
+/// closure holds one of its vertices, small enough to flip (see [`SLIVER_CELL_CENTRES`]),
+/// fewest centres first.
+fn cells_beside(face: &Face, complex: &Complex, inside: &[bool]) -> CoreResult<Vec<(u64, usize)>> {
+    let Complex {
+        cells,
+        index,
+        counts,
+        vt,
+        ..
+    } = *complex;
+    let planes = &complex.set.planes;
+    let mut out = Vec::new();
+    for &v in &face.loops[0] {
+        for c in cells_at(cells, index, &[v], planes, vt)? {
+            if cells[c]
+                .planes
+                .binary_search_by_key(&(face.plane as u32), |&(q, _)| q)
+                .is_err()
+            {
+                continue;
+            }
+            let (set, unset) = counts[c];
+            let against = if inside[c] { set } else { unset };
+            if against == 0 && set + unset <= SLIVER_CELL_CENTRES {
+                out.push((set + unset, c));
+            }
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    Ok(out)
+}
+
+/// Flip small cells next to sliver faces (see the module documentation) while a flip
+/// gives fewer faces, no more slivers and the same shells, genus and pinches, within
+/// [`SLIVER_TRIALS`] trials. `labelling.faces` are the faces of `labelling.inside` on
+/// entry; on return they are the kept labels' faces, and `labelling.surface` holds the
+/// labels of its last trial.
+pub(super) fn repair_slivers(complex: &Complex, labelling: &mut Labelling) -> CoreResult<()> {
+    let planes = &complex.set.planes;
+    let vt = complex.vt;
+    let Some(genera) = boundary::shell_genera(&labelling.faces) else {
+        return Ok(());
+    };
+    let mut kept = Kept {
+        shells: genera.len(),
+        genus: genera.iter().sum(),
+        pinches: boundary::pinched_vertices(&labelling.faces).len(),
+    };
+    let mut trials = Trials::new(SLIVER_TRIALS, complex.cells.len());
+    for round in 1u32.. {
+        let small = slivers(&labelling.faces, planes, vt);
+        if small.is_empty() || trials.spent() {
+            break;
+        }
+        let mut flips = Vec::new();
+        for &f in &small {
+            for (_, c) in cells_beside(&labelling.faces[f], complex, &labelling.inside)? {
+                if !flips.contains(&vec![c]) {
+                    flips.push(vec![c]);
+                }
+            }
+        }
+        let pieces_of = labelling.surface.pieces_of();
+        flips.retain(|k| trials.worth(k, pieces_of, complex.pieces));
+        let (faces, count) = (labelling.faces.len(), small.len());
+        let fewer = |got: &[Face], shells: usize, sum: i64, kept: &Kept| {
+            shells == kept.shells
+                && sum == kept.genus
+                && got.len() < faces
+                && slivers(got, planes, vt).len() <= count
+        };
+        if !keep_first(
+            complex,
+            labelling,
+            flips,
+            fewer,
+            round,
+            &mut trials,
+            &mut kept,
+        )? {
+            break;
+        }
+    }
+    // The last trial may have been rejected: the surface back to the labels kept.
+    labelling.surface.update(&labelling.inside)
+}
