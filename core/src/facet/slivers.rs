@@ -10,6 +10,8 @@
 //! model then has fewer faces and no more slivers, and after the non-manifold repair its
 //! shells, total genus and pinches are what they were.
 
+use std::collections::HashSet;
+
 use crate::error::CoreResult;
 
 use super::boundary::Face;
@@ -112,10 +114,11 @@ pub(super) fn repair_slivers(complex: &Complex, labelling: &mut Labelling) -> Co
         if small.is_empty() || trials.spent() {
             break;
         }
-        let mut flips = Vec::new();
+        // The cells beside the smallest sliver first, each once.
+        let (mut flips, mut seen) = (Vec::new(), HashSet::new());
         for &f in &small {
             for (_, c) in cells_beside(&labelling.faces[f], complex, &labelling.inside)? {
-                if !flips.contains(&vec![c]) {
+                if seen.insert(c) {
                     flips.push(vec![c]);
                 }
             }
