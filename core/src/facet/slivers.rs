@@ -7,12 +7,14 @@
 //! a voxel face in area, that stands for nothing in the part. Flipping a cell next to
 //! it (the corner cut off, or the notch filled) removes it; the flip is kept only when
 //! the cell holds few voxel centres (so the surface moves by about a voxel at most), the
-//! model then has fewer faces and no more slivers, and after the non-manifold repair its
-//! shells, total genus and pinches are what they were.
+//! model then has fewer faces, no more slivers and no new vertex more than 1.25 voxels
+//! from every surfel centre, and after the non-manifold repair its shells, total genus
+//! and pinches are what they were.
 
 use std::collections::HashSet;
 
 use crate::error::CoreResult;
+use crate::grid::VoxelGrid;
 
 use super::boundary::Face;
 use super::exact::{normal, Vertices};
@@ -26,6 +28,10 @@ pub(super) const SLIVER_AREA: f64 = 16.0;
 const SLIVER_CELL_CENTRES: u64 = 4;
 /// The most flips tried in all (a count, so the result is deterministic).
 const SLIVER_TRIALS: usize = 64;
+/// A flip may not make a vertex farther than this from every surfel centre (doubled grid
+/// units: 1.25 voxels, the chamfers' bound for naive planes, within the spike repair's
+/// 1.5): filling a sliver's corner can leave its planes meeting out beyond the voxels.
+pub(super) const SLIVER_VERTEX_GAP: f64 = 2.5;
 
 /// The area of `face` (doubled grid units squared; holes subtracted), rounded.
 pub(super) fn face_area(face: &Face, planes: &[[i64; 4]], vt: &Vertices) -> f64 {
@@ -44,6 +50,51 @@ pub(super) fn face_area(face: &Face, planes: &[[i64; 4]], vt: &Vertices) -> f64 
         }
     }
     twice / (2.0 * len)
+}
+
+/// Whether point `x` (doubled grid units) lies within `gap` of the centre of a surfel of
+/// `grid` (a face between a set voxel and an unset one).
+pub(super) fn near_surfels(grid: &VoxelGrid, x: &[f64; 3], gap: f64) -> bool {
+    // Voxel `i`'s surfel centres lie within 1 of its centre `2 i + 1` along each axis.
+    let range = |a: usize| {
+        let lo = ((x[a] - gap - 2.0) / 2.0).floor() as i64;
+        let hi = ((x[a] + gap) / 2.0).ceil() as i64;
+        lo..=hi
+    };
+    for k in range(2) {
+        for j in range(1) {
+            for i in range(0) {
+                if !grid.get(i, j, k) {
+                    continue;
+                }
+                let centre = [2 * i + 1, 2 * j + 1, 2 * k + 1].map(|c| c as f64);
+                for axis in 0..3 {
+                    for step in [-1i64, 1] {
+                        let mut n = [i, j, k];
+                        n[axis] += step;
+                        if grid.get(n[0], n[1], n[2]) {
+                            continue;
+                        }
+                        let mut c = centre;
+                        c[axis] += step as f64;
+                        let d2: f64 = (0..3).map(|a| (c[a] - x[a]).powi(2)).sum();
+                        if d2 <= gap * gap {
+                            return true;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    false
+}
+
+/// The vertices of `faces`.
+fn vertices_of(faces: &[Face]) -> HashSet<u32> {
+    faces
+        .iter()
+        .flat_map(|f| f.loops.iter().flatten().copied())
+        .collect()
 }
 
 /// The faces of `faces` smaller than [`SLIVER_AREA`], smallest first.
@@ -126,11 +177,16 @@ pub(super) fn repair_slivers(complex: &Complex, labelling: &mut Labelling) -> Co
         let pieces_of = labelling.surface.pieces_of();
         flips.retain(|k| trials.worth(k, pieces_of, complex.pieces));
         let (faces, count) = (labelling.faces.len(), small.len());
+        let before = vertices_of(&labelling.faces);
         let fewer = |got: &[Face], shells: usize, sum: i64, kept: &Kept| {
             shells == kept.shells
                 && sum == kept.genus
                 && got.len() < faces
                 && slivers(got, planes, vt).len() <= count
+                && vertices_of(got).iter().all(|v| {
+                    before.contains(v)
+                        || near_surfels(complex.grid, &vt.approx[*v as usize], SLIVER_VERTEX_GAP)
+                })
         };
         if !keep_first(
             complex,

@@ -1170,6 +1170,80 @@ fn a_corner_cut_the_voxels_hold_is_kept() {
 }
 
 #[test]
+fn a_sliver_whose_flip_would_leave_a_corner_out_beyond_the_voxels_is_kept() {
+    // The cube without the 2 x 2 x 2 voxels at the cut corner: filling the corner cell
+    // would put the vertex (32, 32, 32) 2.1 voxels from every surfel centre.
+    let (cube, rows) = cube_with_a_cut_corner(3);
+    let mut grid = cube.clone();
+    for (i, j, k) in
+        (14..16).flat_map(|i| (14..16).flat_map(move |j| (14..16).map(move |k| (i, j, k))))
+    {
+        grid.set(i, j, k, false);
+    }
+    assert!(!slivers::near_surfels(
+        &grid,
+        &[32.0, 32.0, 32.0],
+        slivers::SLIVER_VERTEX_GAP
+    ));
+    let plain = build_facets(&grid, &rows).unwrap();
+    assert_eq!(plain.faces.len(), 7);
+    let kept = build_facets_keeping(&grid, &rows, None, MAX_CELLS, 0).unwrap();
+    assert_eq!(kept, plain);
+    // With the corner voxels set the same sliver is flipped away.
+    assert!(slivers::near_surfels(
+        &cube,
+        &[32.0, 32.0, 32.0],
+        slivers::SLIVER_VERTEX_GAP
+    ));
+    assert_eq!(
+        build_facets_keeping(&cube, &rows, None, MAX_CELLS, 0)
+            .unwrap()
+            .faces
+            .len(),
+        6
+    );
+}
+
+#[test]
+fn near_surfels_is_a_search_of_every_surfel() {
+    let mut rng = Rng(11);
+    for _ in 0..20 {
+        let mut grid = VoxelGrid::new([5, 5, 5]);
+        for k in 0..5 {
+            for j in 0..5 {
+                for i in 0..5 {
+                    grid.set(i, j, k, rng.range(0, 2) == 0);
+                }
+            }
+        }
+        let mut centres = Vec::new();
+        for k in -1..6i64 {
+            for j in -1..6i64 {
+                for i in -1..6i64 {
+                    for axis in 0..3 {
+                        let mut n = [i, j, k];
+                        n[axis] += 1;
+                        if grid.get(i, j, k) != grid.get(n[0], n[1], n[2]) {
+                            let mut c = [2 * i + 1, 2 * j + 1, 2 * k + 1].map(|c| c as f64);
+                            c[axis] += 1.0;
+                            centres.push(c);
+                        }
+                    }
+                }
+            }
+        }
+        for _ in 0..200 {
+            let x = [0, 1, 2].map(|_| rng.range(-4, 14) as f64 + 0.25 * rng.range(0, 4) as f64);
+            let gap = 0.5 * rng.range(0, 8) as f64;
+            let brute = centres
+                .iter()
+                .any(|c| (0..3).map(|a| (c[a] - x[a]).powi(2)).sum::<f64>() <= gap * gap);
+            assert_eq!(slivers::near_surfels(&grid, &x, gap), brute, "{x:?} {gap}");
+        }
+    }
+}
+
+#[test]
 fn sliver_area_is_the_face_area() {
     let (grid, rows) = cube_with_a_cut_corner(3);
     let set = PlaneSet::new(grid.shape, &rows).unwrap();
