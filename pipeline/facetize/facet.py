@@ -218,7 +218,9 @@ def build_facets(
         the genus closer without adding shells, non-manifold edges or pinches. Then join
         back the solids the labels cut off (a limb a voxel or two thick whose cells hold
         its voxels as a minority) by paths of cells holding set voxel centres, while the
-        solids outnumber the voxels' bodies.
+        solids outnumber the voxels' bodies. Last, flip small cells beside sliver faces
+        (under four voxel faces, where several planes meet near one point) when no voxel
+        centre in them objects, the faces get fewer and the topology stays.
     spike_repair : bool
         Where a vertex lies far from every surfel centre, give the segments around it their
         own planes back and build again (kept when it has fewer such vertices); then drop
