@@ -318,11 +318,8 @@ def _with_specks_near_sags(
         return model, roots
     kept = np.union1d(roots, specks)
     again = build(kept)
-    if (
-        len(_sagging_points(again, segmentation, depth=SPECK_SAG_DEPTH)[0]) >= len(points)
-        or len(_far_vertices(again, segmentation)) > len(_far_vertices(model, segmentation))
-        or _shells_and_genus(again) != _shells_and_genus(model)
-    ):
+    sags_again = len(_sagging_points(again, segmentation, depth=SPECK_SAG_DEPTH)[0])
+    if not _sags_less(again, sags_again, model, len(points), segmentation):
         return model, roots
     return again, kept
 
@@ -510,26 +507,35 @@ def _without_sags(
         return _beyond_regions(points, face, segmentation, faces_regions, shift)
 
     sagging = sagging_faces(model)
-    if len(sagging) == 0:
-        return model, roots
-    far = len(_far_vertices(model, segmentation))
-    topology = _shells_and_genus(model)
     for _ in range(SAG_ROUNDS):
+        if len(sagging) == 0:
+            break
         dropped = np.unique(model.segments[sagging])
         kept = roots[~np.isin(roots, dropped)]
-        if len(sagging) == 0 or len(kept) in (0, len(roots)):
+        if len(kept) in (0, len(roots)):
             break
         again = build(kept)
         sagging_again = sagging_faces(again)
-        far_again = len(_far_vertices(again, segmentation))
-        if (
-            len(sagging_again) >= len(sagging)
-            or far_again > far
-            or _shells_and_genus(again) != topology
-        ):
+        if not _sags_less(again, len(sagging_again), model, len(sagging), segmentation):
             break
-        model, roots, sagging, far = again, kept, sagging_again, far_again
+        model, roots, sagging = again, kept, sagging_again
     return model, roots
+
+
+def _sags_less(
+    again: FacetModel, sags_again: int, model: FacetModel, sags: int, segmentation: Segmentation
+) -> bool:
+    """Whether the sag and speck repairs keep the rebuilt model `again` over `model`.
+
+    It must have fewer sagging points (`sags_again` against `sags`), no more far vertices
+    and the same shells and genus (a changed plane must not open a tunnel or seal a
+    cavity off).
+    """
+    return (
+        sags_again < sags
+        and len(_far_vertices(again, segmentation)) <= len(_far_vertices(model, segmentation))
+        and _shells_and_genus(again) == _shells_and_genus(model)
+    )
 
 
 #: The segment of the faces on a chamfer's or a lost cavity's plane (off the segments).
