@@ -455,6 +455,11 @@ impl Trials {
         self.used == self.budget
     }
 
+    /// The trials the budget has left.
+    pub(super) fn left(&self) -> usize {
+        self.budget - self.used
+    }
+
     /// Whether flip `k` is worth a trial: no trial rejected it, or a flip changed a cell
     /// of it or next to it since (its trial would give what it gave).
     pub(super) fn worth(&self, k: &[usize], pieces_of: &[Vec<u32>], pieces: &[Piece]) -> bool {

@@ -11,7 +11,8 @@
 //! from every surfel centre, and after the non-manifold repair its shells, total genus
 //! and pinches are what they were.
 
-use std::collections::HashSet;
+use std::collections::hash_map::Entry;
+use std::collections::{HashMap, HashSet};
 
 use crate::error::CoreResult;
 use crate::grid::VoxelGrid;
@@ -111,27 +112,36 @@ fn slivers(faces: &[Face], planes: &[[i64; 4]], vt: &Vertices) -> Vec<usize> {
 
 /// The cells that may carry a piece of `face`: those with a facet on its plane whose
 /// closure holds one of its vertices, small enough to flip (see [`SLIVER_CELL_CENTRES`]),
-/// fewest centres first.
-fn cells_beside(face: &Face, complex: &Complex, inside: &[bool]) -> CoreResult<Vec<(u64, usize)>> {
-    let Complex {
-        cells,
-        index,
-        counts,
-        vt,
-        ..
-    } = *complex;
+/// fewest centres first. `at` keeps the cells at each vertex (geometry only, so valid
+/// from round to round; a scan's tens of thousands of slivers made the search a cost).
+fn cells_beside(
+    face: &Face,
+    complex: &Complex,
+    inside: &[bool],
+    at: &mut HashMap<u32, Vec<usize>>,
+) -> CoreResult<Vec<(u64, usize)>> {
     let planes = &complex.set.planes;
     let mut out = Vec::new();
     for &v in &face.loops[0] {
-        for c in cells_at(cells, index, &[v], planes, vt)? {
-            if cells[c]
+        let cells = match at.entry(v) {
+            Entry::Occupied(e) => e.into_mut(),
+            Entry::Vacant(e) => e.insert(cells_at(
+                complex.cells,
+                complex.index,
+                &[v],
+                planes,
+                complex.vt,
+            )?),
+        };
+        for &c in cells.iter() {
+            if complex.cells[c]
                 .planes
                 .binary_search_by_key(&(face.plane as u32), |&(q, _)| q)
                 .is_err()
             {
                 continue;
             }
-            let (set, unset) = counts[c];
+            let (set, unset) = complex.counts[c];
             let against = if inside[c] { set } else { unset };
             if against == 0 && set + unset <= SLIVER_CELL_CENTRES {
                 out.push((set + unset, c));
@@ -160,22 +170,27 @@ pub(super) fn repair_slivers(complex: &Complex, labelling: &mut Labelling) -> Co
         pinches: boundary::pinched_vertices(&labelling.faces).len(),
     };
     let mut trials = Trials::new(SLIVER_TRIALS, complex.cells.len());
+    let mut at = HashMap::new();
     for round in 1u32.. {
         let small = slivers(&labelling.faces, planes, vt);
         if small.is_empty() || trials.spent() {
             break;
         }
-        // The cells beside the smallest sliver first, each once.
+        // The cells beside the smallest slivers first, each once, worth a trial, no more
+        // than the trials left.
+        let pieces_of = labelling.surface.pieces_of();
         let (mut flips, mut seen) = (Vec::new(), HashSet::new());
-        for &f in &small {
-            for (_, c) in cells_beside(&labelling.faces[f], complex, &labelling.inside)? {
-                if seen.insert(c) {
+        'slivers: for &f in &small {
+            let face = &labelling.faces[f];
+            for (_, c) in cells_beside(face, complex, &labelling.inside, &mut at)? {
+                if seen.insert(c) && trials.worth(&[c], pieces_of, complex.pieces) {
                     flips.push(vec![c]);
+                    if flips.len() == trials.left() {
+                        break 'slivers;
+                    }
                 }
             }
         }
-        let pieces_of = labelling.surface.pieces_of();
-        flips.retain(|k| trials.worth(k, pieces_of, complex.pieces));
         let (faces, count) = (labelling.faces.len(), small.len());
         let before = vertices_of(&labelling.faces);
         let fewer = |got: &[Face], shells: usize, sum: i64, kept: &Kept| {
