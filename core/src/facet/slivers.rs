@@ -27,8 +27,17 @@ pub(super) const SLIVER_AREA: f64 = 16.0;
 /// A cell is flipped only when it holds at most this many voxel centres, none of them
 /// against the flip (a set centre in a cell flipped outside, or an unset one inside).
 const SLIVER_CELL_CENTRES: u64 = 4;
-/// The most flips tried in all (a count, so the result is deterministic).
+/// The most flips tried in all, and the face-trials a model may spend: a trial costs a
+/// pass over the faces (a quarter of a second on the lobster's 40 000), so a model of
+/// `f` faces gets `SLIVER_FACE_TRIALS / f` trials, between 1 and [`SLIVER_TRIALS`] (counts,
+/// so the result is deterministic).
 const SLIVER_TRIALS: usize = 64;
+const SLIVER_FACE_TRIALS: usize = 320_000;
+
+/// The trials a model of `faces` faces gets.
+pub(super) fn trial_budget(faces: usize) -> usize {
+    (SLIVER_FACE_TRIALS / faces.max(1)).clamp(1, SLIVER_TRIALS)
+}
 /// A flip may not make a vertex farther than this from every surfel centre (doubled grid
 /// units: 1.25 voxels, the chamfers' bound for naive planes, within the spike repair's
 /// 1.5): filling a sliver's corner can leave its planes meeting out beyond the voxels.
@@ -155,7 +164,7 @@ fn cells_beside(
 
 /// Flip small cells next to sliver faces (see the module documentation) while a flip
 /// gives fewer faces, no more slivers and the same shells, genus and pinches, within
-/// [`SLIVER_TRIALS`] trials. `labelling.faces` are the faces of `labelling.inside` on
+/// [`trial_budget`] trials. `labelling.faces` are the faces of `labelling.inside` on
 /// entry; on return they are the kept labels' faces, and `labelling.surface` holds the
 /// labels of its last trial.
 pub(super) fn repair_slivers(complex: &Complex, labelling: &mut Labelling) -> CoreResult<()> {
@@ -169,7 +178,8 @@ pub(super) fn repair_slivers(complex: &Complex, labelling: &mut Labelling) -> Co
         genus: genera.iter().sum(),
         pinches: boundary::pinched_vertices(&labelling.faces).len(),
     };
-    let mut trials = Trials::new(SLIVER_TRIALS, complex.cells.len());
+    let budget = trial_budget(labelling.faces.len());
+    let mut trials = Trials::new(budget, complex.cells.len());
     let mut at = HashMap::new();
     for round in 1u32.. {
         let small = slivers(&labelling.faces, planes, vt);

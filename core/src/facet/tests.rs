@@ -1275,3 +1275,11 @@ fn sliver_area_is_the_face_area() {
         "{sorted:?}"
     );
 }
+
+#[test]
+fn the_sliver_budget_shrinks_with_the_faces_but_never_to_none() {
+    assert_eq!(slivers::trial_budget(0), 64);
+    assert_eq!(slivers::trial_budget(1_650), 64);
+    assert_eq!(slivers::trial_budget(40_000), 8);
+    assert_eq!(slivers::trial_budget(10_000_000), 1);
+}
