@@ -229,7 +229,9 @@ fn merge_group(
     Ok(faces)
 }
 
-fn signed_area(lp: &[u32], vt: &Vertices, m: &Vec3) -> f64 {
+/// Twice the area of loop `lp` times `|m|`, positive when it winds counter-clockwise seen
+/// from `m` (rounded: it only orders loops and weighs faces).
+pub(super) fn signed_area(lp: &[u32], vt: &Vertices, m: &Vec3) -> f64 {
     let mf = m.map(|x| x as f64);
     let p0 = vt.approx[lp[0] as usize];
     let mut s = 0.0;

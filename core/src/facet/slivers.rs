@@ -43,22 +43,21 @@ pub(super) fn trial_budget(faces: usize) -> usize {
 /// 1.5): filling a sliver's corner can leave its planes meeting out beyond the voxels.
 pub(super) const SLIVER_VERTEX_GAP: f64 = 2.5;
 
-/// The area of `face` (doubled grid units squared; holes subtracted), rounded.
+/// The area of `face` (doubled grid units squared; holes, wound the other way,
+/// subtracted), rounded.
 pub(super) fn face_area(face: &Face, planes: &[[i64; 4]], vt: &Vertices) -> f64 {
-    let m = normal(&planes[face.plane]).map(|x| (x * face.orient as i128) as f64);
-    let len = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
-    let mut twice = 0.0;
-    for lp in &face.loops {
-        let p0 = vt.approx[lp[0] as usize];
-        for w in lp[1..].windows(2) {
-            let (a, b) = (vt.approx[w[0] as usize], vt.approx[w[1] as usize]);
-            let u = [a[0] - p0[0], a[1] - p0[1], a[2] - p0[2]];
-            let v = [b[0] - p0[0], b[1] - p0[1], b[2] - p0[2]];
-            twice += (u[1] * v[2] - u[2] * v[1]) * m[0]
-                + (u[2] * v[0] - u[0] * v[2]) * m[1]
-                + (u[0] * v[1] - u[1] * v[0]) * m[2];
-        }
-    }
+    let m = normal(&planes[face.plane]).map(|x| x * face.orient as i128);
+    let len = m
+        .map(|x| x as f64)
+        .iter()
+        .map(|x| x * x)
+        .sum::<f64>()
+        .sqrt();
+    let twice: f64 = face
+        .loops
+        .iter()
+        .map(|lp| boundary::signed_area(lp, vt, &m))
+        .sum();
     twice / (2.0 * len)
 }
 
