@@ -92,9 +92,40 @@ def cornered_boxes() -> cq.Workplane:
     return turned_boxes(boxes, (83.061, 15.902, 13.506))
 
 
+def poked_boxes() -> cq.Workplane:
+    """Two turned boxes, a corner of one poking two pitches out of the other's face: its
+    three small faces (7-31 pitches squared) had no plane of their own and the face
+    below ran across them (Hausdorff 2.05 pitch before the uncovered-surfel repair).
+    (Another random draw.)
+    """
+    boxes = [
+        ((38.327, 23.474, 20.282), (0.537, 14.397, 7.515), (-5.135, 6.536, 5.291)),
+        ((45.208, 35.433, 42.351), (38.951, 23.393, 38.918), (-0.299, -3.564, -1.947)),
+    ]
+    return turned_boxes(boxes, (7.424, 86.786, 76.516))
+
+
+def narrow_topped_wall() -> cq.Workplane:
+    """A plate with a hole and a wall whose two top edges are chamfered, leaving a top
+    face under 3 pitches wide: its large neighbours take its edge surfels and cut the
+    rest into pieces tilted up to 11 degrees apart (20 faces for 14 before the pieces
+    were joined under one refitted plane). (A random draw.)
+    """
+    length, width, thick = 58.911, 33.506, 11.251
+    plate = cq.Workplane("XY").box(length, width, thick)
+    plate = plate.faces(">Z").workplane().center(-3.443, 0.964).rect(6.842, 6.225).cutThruAll()
+    wall_thick, height = 7.183, 23.527
+    wall = cq.Workplane("XY").box(wall_thick, width, height)
+    wall = wall.translate((-length / 2 + wall_thick / 2, 0, height / 2 + thick / 2))
+    part = plate.union(wall).edges("|Y").edges(">Z").chamfer(3.045)
+    return tilted(part, (31.478, 36.085, 60.195))
+
+
 PARTS = {
     "three boxes": three_boxes,
+    "narrow-topped wall": narrow_topped_wall,
     "cornered boxes": cornered_boxes,
+    "poked boxes": poked_boxes,
     "ledged boxes": ledged_boxes,
     "slotted block": slotted_block,
     "wedge and post": wedge_and_post,
@@ -180,6 +211,47 @@ def test_hausdorff_finds_a_thin_spike_at_its_tip() -> None:
     needle = cq.Workplane("XY").add(cq.Solid.makeCone(0.05, 0.0, 8.0)).translate((0, 0, 0))
     spiked = box.union(needle)
     assert metrics.hausdorff(box, spiked, samples=500) == pytest.approx(3.0, abs=1e-6)
+
+
+# A face of a simplified random bracket (an outer loop with a notch, one hole) and a
+# point on it that OpenCascade's face classifier puts outside the face: the plain
+# distance comes out as the distance to an edge, 2.8 (7 voxels) for a point 3e-4 off the
+# face's plane.
+MISCLASSIFIED_FACE = [
+    [
+        [-21.105018565, -19.53015924, 16.475525499],
+        [3.575569704, -19.118397734, -32.593650405],
+        [29.348629865, 14.331330396, -19.384615105],
+        [4.654044162, 13.919335363, 29.712390061],
+        [-8.176290941, -2.741528013, 23.119238367],
+        [-4.651563979, -2.682722815, 16.111486143],
+        [-9.150004385, -8.521051972, 13.805975747],
+        [-12.67228823, -8.57981641, 20.808870641],
+    ],
+    [
+        [2.493825916, -5.147169306, -3.137717836],
+        [-2.002177095, -10.982335074, -5.441979034],
+        [-5.492263884, -11.040562348, 1.496902677],
+        [-0.996260873, -5.20539658, 3.801163875],
+    ],
+]
+MISCLASSIFIED_POINT = [-7.626197823, -8.165112979, 11.420573377]
+
+
+def test_largest_distance_is_not_fooled_by_a_misclassified_point() -> None:
+    outer, hole = (
+        cq.Wire.makePolygon([cq.Vector(*p) for p in loop], close=True)
+        for loop in MISCLASSIFIED_FACE
+    )
+    face = cq.Face.makeFromWires(outer, [hole])
+    point = np.array([MISCLASSIFIED_POINT])
+    normal = np.array(face.normalAt().toTuple())
+    off_plane = abs((point[0] - np.array(MISCLASSIFIED_FACE[0][0])) @ normal)
+    # The fixture's premise: the plain distance is the edge's (if OpenCascade's
+    # classifier is mended, this fixture no longer tests anything and must be replaced).
+    assert ocp.distances_to_shape(point, face.wrapped)[0] > 2.0
+    confirmed = metrics.largest_distance(point, face, 1e-4, np.random.default_rng(0))
+    assert off_plane <= confirmed <= off_plane + 2e-4
 
 
 def domed_cylinder() -> cq.Workplane:

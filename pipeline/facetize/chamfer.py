@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .surface import nearest_surfels, surfels_near_each
-from .types import DIRECTIONS, FacetModel, Segmentation
+from .types import DIRECTIONS, FacetModel, Segmentation, integer_plane, principal_plane
 
 #: A convex or concave vertex farther than this (voxels, beyond the half-thickness) from
 #: every surfel centre gets a chamfer. The input passes within half a voxel of every
@@ -125,14 +125,14 @@ def chamfer_planes(
         if kind == 0:
             continue
         around = found[starts[n] : starts[n + 1]]
-        normal, point = _principal_plane(centres[around], DIRECTIONS[surfels.direction[around]])
+        normal, point = principal_plane(centres[around], DIRECTIONS[surfels.direction[around]])
         apex = model.vertices[v]
         if kind * (normal @ (apex - point)) <= 0.0 or not _mislabelled_beyond(
             grid, apex, kind * planes, kind * normal, point + kind * depth * normal, kind > 0
         ):
             continue
         fitted.update(around.tolist())
-        rows.append(_integer_plane(normal, grid.to_doubled(point[None])[0]))
+        rows.append(integer_plane(normal, grid.to_doubled(point[None])[0], NORMAL_SCALE))
         corner = np.floor(grid.to_doubled(apex[None])[0]).astype(np.int64) + 2 * shift
         regions.append(np.concatenate([corner - 2 * CHAMFER_REACH, corner + 2 * CHAMFER_REACH]))
     return _rows(rows, regions)
@@ -190,18 +190,6 @@ def _vertex_kind(neighbours: np.ndarray, planes: np.ndarray, pitch: float) -> in
     return 0
 
 
-def _principal_plane(centres: np.ndarray, outward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return the unit normal and a point of the plane fitted to surfel `centres`.
-
-    The normal is the direction of least spread of the centres, turned along the sum of
-    the surfels' `outward` directions; the point is their mean.
-    """
-    mean = centres.mean(axis=0)
-    _, vectors = np.linalg.eigh(np.cov((centres - mean).T))
-    normal = vectors[:, 0]
-    return (normal if normal @ outward.sum(axis=0) >= 0 else -normal), mean
-
-
 def _mislabelled_beyond(
     grid,
     apex: np.ndarray,
@@ -230,10 +218,3 @@ def _mislabelled_beyond(
     candidates = between & beyond
     contradicts = grid.is_set(index[candidates]) != convex
     return bool(contradicts.any())
-
-
-def _integer_plane(normal: np.ndarray, point: np.ndarray) -> np.ndarray:
-    """Return the integer row ``(a, b, c, d)`` of the plane through `point` (doubled coords)."""
-    rounded = np.round(normal * NORMAL_SCALE).astype(np.int64)
-    rounded //= max(int(np.gcd.reduce(np.abs(rounded))), 1)
-    return np.append(rounded, -int(np.round(rounded @ point)))

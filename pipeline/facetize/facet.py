@@ -12,7 +12,13 @@ from . import _core
 from .cavity_walls import cavity_wall, hollow_voxels, joined
 from .chamfer import CHAMFER_GAP, chamfer_planes, far_vertices, vertex_gaps
 from .errors import FacetizeWarning, InputError
-from .regularise import MIN_SEGMENT_SIZE, grouped, regularise_planes, share_planes
+from .regularise import (
+    MIN_SEGMENT_SIZE,
+    grouped,
+    join_small_groups,
+    regularise_planes,
+    share_planes,
+)
 from .shells import match_shells, shell_components, unmatched_components
 from .surface import nearest_surfels, solid_components, surface_components, surfels_near
 from .types import (
@@ -22,8 +28,10 @@ from .types import (
     Surfels,
     VoxelGrid,
     area_vector,
+    inside_loops,
     model_planes,
     outer_area_vectors,
+    plane_basis,
 )
 
 #: How far (in voxels) beyond its segment's box a segment's plane cuts the cells.
@@ -225,7 +233,9 @@ def build_facets(
         Where a vertex lies far from every surfel centre, give the segments around it their
         own planes back and build again (kept when it has fewer such vertices); then drop
         the planes of faces sagging into the voxels beyond their regions, give the specks
-        near faces sagging deeper anywhere their planes (`_with_specks_near_sags`, on
+        near faces sagging deeper anywhere their planes (`_with_specks_near_sags`), the
+        segments near surfels far from every face theirs (`_covering_surfels`) and the
+        pieces of a narrow face one refitted plane (`_with_joined_pieces`, all three on
         models of at most `SPECK_REPAIR_PLANES` planes), and cut the vertices still standing
         out off with chamfer planes while giving the cavities no shell stands for the
         planes of their voxels (`_with_extra_planes`), each kept when it does better;
@@ -248,7 +258,13 @@ def build_facets(
     group = share_planes(segmentation)
     roots = supported_groups(segmentation, group)
     genus = voxel_genus(segmentation.surfels) if keep_topology else None
-    model = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells, genus)
+
+    def build_with(
+        planes: Segmentation, grouping: np.ndarray, kept: np.ndarray, extra: tuple | None = None
+    ) -> FacetModel:
+        return _facets_of(planes, grouping, kept, grid, shift, boxes, max_cells, genus, extra)
+
+    model = build_with(segmentation, group, roots)
     if not spike_repair:
         return model
     # Where shared planes or left-out specks meet at a spike far from the surface, give
@@ -257,18 +273,23 @@ def build_facets(
     if len(far):
         group_again, keep = _ungrouped_near(segmentation, group, model, far)
         roots_again = supported_groups(segmentation, group_again, keep)
-        again = _facets_of(
-            segmentation, group_again, roots_again, grid, shift, boxes, max_cells, genus
-        )
+        again = build_with(segmentation, group_again, roots_again)
         if len(_far_vertices(again, segmentation)) < len(far):
             model, group, roots = again, group_again, roots_again
 
+    def build_grouped(grouping: np.ndarray, kept: np.ndarray) -> FacetModel:
+        return build_with(segmentation, grouping, kept)
+
     def build(kept: np.ndarray, extra: tuple | None = None) -> FacetModel:
-        return _facets_of(segmentation, group, kept, grid, shift, boxes, max_cells, genus, extra)
+        return build_with(segmentation, group, kept, extra)
 
     model, roots = _without_sags(segmentation, group, roots, (boxes, shift), model, build)
     if len(roots) <= SPECK_REPAIR_PLANES:
         model, roots = _with_specks_near_sags(segmentation, group, roots, model, build)
+        model, group, roots = _covering_surfels(segmentation, group, roots, model, build_grouped)
+        model, group, roots, segmentation = _with_joined_pieces(
+            segmentation, group, roots, model, build_with
+        )
     if boxes is None:
         return model
     model, standing = _with_extra_planes(
@@ -319,9 +340,163 @@ def _with_specks_near_sags(
     kept = np.union1d(roots, specks)
     again = build(kept)
     sags_again = len(_sagging_points(again, segmentation, depth=SPECK_SAG_DEPTH)[0])
-    if not _sags_less(again, sags_again, model, len(points), segmentation):
+    if not _repair_kept(again, sags_again, model, len(points), segmentation):
         return model, roots
     return again, kept
+
+
+#: A surfel centre farther than this (voxels, beyond the half-thickness) from every face is
+#: uncovered: the model misses a feature there. The input passes within half a voxel of
+#: every surfel centre, so with naive planes an uncovered surfel may stand for a point of
+#: the input 1.75 voxels out; a box's corner poking two voxels out of another box's face
+#: left 16 (its three small faces' segments were specks or shared wrong planes).
+UNCOVERED_GAP = 0.75
+
+
+def _uncovered_surfels(
+    model: FacetModel, segmentation: Segmentation, group: np.ndarray
+) -> np.ndarray:
+    """Return the surfels farther than `UNCOVERED_GAP` + t / 2 voxels from every face.
+
+    Exact distances to the faces' polygons. Most surfels lie over a face of their own
+    group's plane (`group`) near enough, which settles them at one polygon test; the
+    rest are measured to every face whose box, grown by the gap, holds them.
+    """
+    surfels = segmentation.surfels
+    if len(model) == 0 or len(surfels) == 0:
+        return np.zeros(0, dtype=np.int64)
+    p, q = segmentation.thickness
+    limit = (UNCOVERED_GAP + p / q / 2.0) * surfels.grid.pitch
+    centres = surfels.centres()
+    order, starts = grouped(group[segmentation.labels], len(group))
+    covered = np.zeros(len(surfels), dtype=bool)
+    for f, root in enumerate(model.segments):
+        if root < 0:
+            continue
+        own = order[starts[root] : starts[root + 1]]
+        own = own[~covered[own]]
+        gaps, inside = _plane_gaps(model, f, centres[own])
+        covered[own[inside & (np.abs(gaps) <= limit)]] = True
+    rest = np.flatnonzero(~covered)
+    nearest = np.full(len(rest), np.inf)
+    low, high = model.face_boxes
+    for f in range(len(model)):
+        boxed = np.flatnonzero(
+            ((centres[rest] >= low[f] - limit) & (centres[rest] <= high[f] + limit)).all(axis=1)
+        )
+        # In chunks: a point costs a row of the face's edges in `_face_distances`.
+        for start in range(0, len(boxed), DISTANCE_CHUNK):
+            chunk = boxed[start : start + DISTANCE_CHUNK]
+            distances = _face_distances(model, f, centres[rest[chunk]])
+            nearest[chunk] = np.minimum(nearest[chunk], distances)
+    return rest[nearest > limit]
+
+
+#: Points measured to a face at once by `_uncovered_surfels`.
+DISTANCE_CHUNK = 4096
+
+
+def _plane_gaps(model: FacetModel, f: int, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the signed distances of `points` to face `f`'s plane and which lie over it."""
+    gaps, flat, loops = _in_plane(model, f, points)
+    return gaps, inside_loops(flat, loops)
+
+
+def _in_plane(
+    model: FacetModel, f: int, points: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Return `points`' signed distances to face `f`'s plane, and them and its loops in 2D.
+
+    The 2D coordinates are those of the plane's `plane_basis`.
+    """
+    plane = model.planes[f]
+    frame = plane_basis(plane[:3])
+    loops = [model.vertices[loop] @ frame.T for loop in model.faces[f]]
+    return points @ plane[:3] + plane[3], points @ frame.T, loops
+
+
+def _face_distances(model: FacetModel, f: int, points: np.ndarray) -> np.ndarray:
+    """Return the exact distance of each of `points` to face `f` (its polygon with holes)."""
+    gaps, flat, loops = _in_plane(model, f, points)
+    across = np.full(len(points), np.inf)
+    for a in loops:
+        b = np.roll(a, -1, axis=0)
+        edge = b - a
+        t = ((flat[:, None, :] - a) * edge).sum(axis=2) / (edge * edge).sum(axis=1)
+        foot = a + np.clip(t, 0.0, 1.0)[:, :, None] * edge
+        across = np.minimum(across, np.linalg.norm(flat[:, None, :] - foot, axis=2).min(axis=1))
+    across[inside_loops(flat, loops)] = 0.0
+    return np.hypot(gaps, across)
+
+
+def _covering_surfels(
+    segmentation: Segmentation,
+    group: np.ndarray,
+    roots: np.ndarray,
+    model: FacetModel,
+    build: Callable[[np.ndarray, np.ndarray], FacetModel],
+) -> tuple[FacetModel, np.ndarray, np.ndarray]:
+    """Give the segments near uncovered surfels their own planes; build again.
+
+    A small feature (a box's corner poking a voxel or two out of another's face) whose
+    faces' segments are specks, or share the plane of a larger segment they only nearly
+    fit, has no cell of its own: the face below runs across it and its surfels are left
+    uncovered (`_uncovered_surfels`). Every segment with a surfel within
+    `REPAIR_RADIUS` voxels of one takes its own plane, specks included with naive
+    planes (`build` takes the grouping and the roots); the build is kept when it leaves
+    fewer uncovered surfels, no more far vertices and the same shells and genus. Thick
+    planes are for noisy input, whose specks are the noise's: their planes took a
+    noisy union of boxes from 26 faces to 62 for 23 planar ones. Returns the model, the
+    grouping and the roots kept.
+    """
+    uncovered = _uncovered_surfels(model, segmentation, group)
+    if len(uncovered) == 0:
+        return model, group, roots
+    p, q = segmentation.thickness
+    # Thick planes are for noisy input, whose specks are the noise's.
+    split, near = _own_planes_near(
+        segmentation, group, segmentation.surfels.centres()[uncovered], specks=p <= q
+    )
+    kept = supported_groups(segmentation, split, near)
+    again = build(split, kept)
+    left = len(_uncovered_surfels(again, segmentation, split))
+    if not _repair_kept(again, left, model, len(uncovered), segmentation):
+        return model, group, roots
+    return again, split, kept
+
+
+def _with_joined_pieces(
+    segmentation: Segmentation,
+    group: np.ndarray,
+    roots: np.ndarray,
+    model: FacetModel,
+    build: Callable[[Segmentation, np.ndarray, np.ndarray], FacetModel],
+) -> tuple[FacetModel, np.ndarray, np.ndarray, Segmentation]:
+    """Join the small pieces of a narrow face under one refitted plane; build again.
+
+    `join_small_groups` gives the groups and their planes (`build` takes both and the
+    roots); the build is kept when it has fewer faces and no more sagging points, far
+    vertices or uncovered surfels, with the same shells and genus: a refitted plane cuts
+    every cell of its group's region, and on a fillet such a plane left a slit 3
+    pitches deep. Returns the model, the groups, the roots and the segmentation (with
+    the refitted planes) kept.
+    """
+    joined, refitted = join_small_groups(segmentation, group)
+    if np.array_equal(joined, group):
+        return model, group, roots, segmentation
+    kept = np.unique(joined[roots])
+    again = build(refitted, joined, kept)
+    if len(again) >= len(model) or _shells_and_genus(again) != _shells_and_genus(model):
+        return model, group, roots, segmentation
+    worse = (
+        len(_sagging_points(again, refitted)[0]) > len(_sagging_points(model, segmentation)[0])
+        or len(_far_vertices(again, refitted)) > len(_far_vertices(model, segmentation))
+        or len(_uncovered_surfels(again, refitted, joined))
+        > len(_uncovered_surfels(model, segmentation, group))
+    )
+    if worse:
+        return model, group, roots, segmentation
+    return again, joined, kept, refitted
 
 
 def voxel_genus(surface: Surfels) -> int:
@@ -516,20 +691,20 @@ def _without_sags(
             break
         again = build(kept)
         sagging_again = sagging_faces(again)
-        if not _sags_less(again, len(sagging_again), model, len(sagging), segmentation):
+        if not _repair_kept(again, len(sagging_again), model, len(sagging), segmentation):
             break
         model, roots, sagging = again, kept, sagging_again
     return model, roots
 
 
-def _sags_less(
+def _repair_kept(
     again: FacetModel, sags_again: int, model: FacetModel, sags: int, segmentation: Segmentation
 ) -> bool:
-    """Whether the sag and speck repairs keep the rebuilt model `again` over `model`.
+    """Whether a repair keeps the rebuilt model `again` over `model`.
 
-    It must have fewer sagging points (`sags_again` against `sags`), no more far vertices
-    and the same shells and genus (a changed plane must not open a tunnel or seal a
-    cavity off).
+    It must have fewer of the points the repair mends (sagging points, uncovered
+    surfels: `sags_again` against `sags`), no more far vertices and the same shells and
+    genus (a changed plane must not open a tunnel or seal a cavity off).
     """
     return (
         sags_again < sags
@@ -742,9 +917,23 @@ def _ungrouped_near(
     group = group.copy()
     split = np.isin(group, sorted(roots))
     group[split] = np.flatnonzero(split)
-    keep = _segments_near(segmentation, model.vertices[far], REPAIR_RADIUS)
-    group[keep] = keep
-    return group, keep
+    return _own_planes_near(segmentation, group, model.vertices[far])
+
+
+def _own_planes_near(
+    segmentation: Segmentation, group: np.ndarray, points: np.ndarray, specks: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """Give the segments near `points` their own planes: return the groups and them.
+
+    The segments are those with a surfel within `REPAIR_RADIUS` voxels of any of
+    `points` (specks among them unless not `specks`), to keep whatever their size.
+    """
+    near = _segments_near(segmentation, points, REPAIR_RADIUS)
+    if not specks:
+        near = near[segmentation.sizes[near] >= MIN_SEGMENT_SIZE]
+    group = group.copy()
+    group[near] = near
+    return group, near
 
 
 def _segments_near(segmentation: Segmentation, points: np.ndarray, radius: float) -> np.ndarray:

@@ -6,7 +6,9 @@ the two-sided Hausdorff distance. Both sample the surfaces at random (seeded) an
 each sample exactly: a sample of an original face is matched when it lies inside the
 polygon (outer loop less its holes) of an output face whose normal is within
 `max_angle` degrees of the face's and whose plane passes within `max_offset` of the
-sample; distances are OpenCascade's (``BRepExtrema_DistShapeShape``).
+sample; distances are OpenCascade's (``BRepExtrema_DistShapeShape``), the farthest
+confirmed at nudged copies of its point (`largest_distance`: OpenCascade's face
+classifier misplaces rare points).
 
 Needs OpenCascade (OCP); importing this module loads it.
 """
@@ -20,7 +22,14 @@ import numpy as np
 from .backends import ocp
 from .types import FacetModel, inside_loops, plane_basis
 
-__all__ = ["hausdorff", "inside_loops", "matched_area", "planar_faces", "sample_triangles"]
+__all__ = [
+    "hausdorff",
+    "inside_loops",
+    "largest_distance",
+    "matched_area",
+    "planar_faces",
+    "sample_triangles",
+]
 
 #: Matching tolerances of the segmentation issue: normal within 2 degrees, plane within
 #: 1.5 pitch of the sample.
@@ -147,9 +156,10 @@ def matched_area(
 def hausdorff(original: object, result: object, samples: int = 1000, seed: int = 1) -> float:
     """Two-sided Hausdorff distance between two shapes' surfaces, from samples.
 
-    The points measured are random samples of each surface and the vertices of the
-    result's mesh: a polyhedron's corners are where it stands farthest from a curved
-    surface it approximates, and a random sample almost never falls on one.
+    The points measured are random samples of each surface and the vertices of both
+    meshes: a polyhedron's corners are where it stands farthest from a curved surface it
+    approximates, the original's corners where a small feature the result misses stands
+    farthest from it, and a random sample almost never falls on one.
 
     Parameters
     ----------
@@ -167,9 +177,64 @@ def hausdorff(original: object, result: object, samples: int = 1000, seed: int =
     """
     rng = np.random.default_rng(seed)
     there, back = ocp.mesh_of(original), ocp.mesh_of(result)
-    to_result = ocp.distances_to_shape(
-        sample_triangles(there.vertices, there.triangles, samples, rng), result
-    )
+    on_original = sample_triangles(there.vertices, there.triangles, samples, rng)
     on_result = sample_triangles(back.vertices, back.triangles, samples, rng)
-    to_original = ocp.distances_to_shape(np.vstack([on_result, back.vertices]), original)
-    return float(max(to_result.max(), to_original.max()))
+    corners = np.vstack([there.vertices, back.vertices])
+    nudge = NUDGE_SHARE * float(np.linalg.norm(corners.max(axis=0) - corners.min(axis=0)))
+    return max(
+        largest_distance(np.vstack([on_original, there.vertices]), result, nudge, rng),
+        largest_distance(np.vstack([on_result, back.vertices]), original, nudge, rng),
+    )
+
+
+#: Radius, as a share of the shapes' bounding box diagonal, of the nudged copies of a
+#: point that `largest_distance` measures again (`hausdorff`).
+NUDGE_SHARE = 1e-5
+
+#: Nudged copies measured per point, and most points measured again.
+NUDGES = 4
+MOST_RECHECKS = 64
+
+
+def largest_distance(
+    points: np.ndarray, shape: object, nudge: float, rng: np.random.Generator
+) -> float:
+    """Return the largest distance from `points` to the surface of `shape`, confirmed.
+
+    OpenCascade's face classifier can put the projection of a point inside a planar face
+    outside it (seen on a face with a notched outer loop and a hole): the distance then
+    comes out as the distance to an edge, several voxels for a point on the face. Such a
+    point sits in a band far thinner than a voxel, so the farthest point is measured
+    again at `NUDGES` copies moved by ``r`` = `nudge`: the distance is 1-Lipschitz, so
+    ``min(d, d_copy + r)`` is still an upper bound of the true distance. The farthest
+    point is rechecked until it holds its distance (at most `MOST_RECHECKS` times).
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+        Points, in model units.
+    shape : cadquery.Workplane, cadquery.Shape, build123d.Shape or TopoDS_Shape
+        The target.
+    nudge : float
+        How far the copies of a point are moved, in model units (far below the
+        distances that matter, far above the classifier's tolerance).
+    rng : numpy.random.Generator
+        Source of the nudge directions.
+
+    Returns
+    -------
+    float
+        The largest distance, in model units (0 without points).
+    """
+    distances = ocp.distances_to_shape(points, shape)
+    if len(distances) == 0:
+        return 0.0
+    for _ in range(MOST_RECHECKS):
+        far = int(distances.argmax())
+        steps = rng.normal(size=(NUDGES, 3))
+        copies = points[far] + nudge * steps / np.linalg.norm(steps, axis=1)[:, None]
+        bound = ocp.distances_to_shape(copies, shape).min() + nudge
+        if bound >= distances[far]:
+            break
+        distances[far] = bound
+    return float(distances.max())

@@ -12,6 +12,7 @@ so the distance bound of the result does not grow.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator
 from fractions import Fraction
@@ -19,7 +20,7 @@ from fractions import Fraction
 import numpy as np
 
 from . import _core
-from .types import DIRECTIONS, Segmentation
+from .types import DIRECTIONS, Segmentation, integer_plane, principal_plane
 
 #: Segments smaller than this (the core's smallest segment size) may join a plane they
 #: face away from: on a scan they are the undersides of one-voxel overhangs.
@@ -422,3 +423,130 @@ def _refit(
     if np.abs(after - before).max() > 2.0 * shift:  # doubled units
         return None
     return np.array([*normal, offset], dtype=np.int64)
+
+
+#: Groups whose first segment has fewer surfels than this have a poorly held plane (a
+#: narrow face cut into pieces by its neighbours): `join_small_groups` may refit them.
+JOIN_SIZE = 64
+
+#: Small groups join only when their boxes are this close (voxels) and their planes this
+#: close to parallel (degrees).
+JOIN_GAP = 2
+JOIN_ANGLE = 15.0
+
+#: A joined group's integer normal is its unit normal times this, rounded.
+JOIN_NORMAL_SCALE = 1024
+
+
+def join_small_groups(
+    segmentation: Segmentation, group: np.ndarray, tolerance: float | None = None
+) -> tuple[np.ndarray, Segmentation]:
+    """Join small groups that one refitted plane explains; return the groups and planes.
+
+    A face a few voxels wide between two large faces (the top of a bracket's wall past
+    its chamfer) loses its edge surfels to them, and what is left is cut into pieces of
+    10-30 surfels that touch only the large faces, each with a plane tilted by up to 10
+    degrees across the face: none is within the tolerance of another's plane, so
+    `share_planes` leaves each its own face. Here groups whose first segment has fewer
+    than `JOIN_SIZE` surfels (and is no speck), visited largest first, take in the
+    small groups whose
+    boxes come within `JOIN_GAP` voxels of theirs and whose planes are within
+    `JOIN_ANGLE` degrees of parallel, when their inner voxels are one digital plane of
+    the segments' thickness (as one segment's are: only the adjacency kept them apart)
+    and the least-squares plane of all their surfel centres holds every one within
+    `tolerance` voxels, and they face its side. The joined group's plane is that fit
+    (its normal rounded at `JOIN_NORMAL_SCALE`). The facet stage keeps the result only
+    where it builds better (`facet._with_joined_pieces`).
+
+    Parameters
+    ----------
+    segmentation : Segmentation
+        The segments and their planes.
+    group : (s,) int64
+        First segment of each segment's group (:func:`share_planes`).
+    tolerance : float, optional
+        In voxels; default :func:`sharing_tolerance`.
+
+    Returns
+    -------
+    group : (s,) int64
+        The groups, the joined ones under the first segment of the largest.
+    segmentation : Segmentation
+        `segmentation` with the refitted planes on those first segments.
+    """
+    if tolerance is None:
+        tolerance = sharing_tolerance(segmentation)
+    sizes = segmentation.sizes
+    small = (sizes >= MIN_SEGMENT_SIZE) & (sizes < JOIN_SIZE)  # specks get no plane anyway
+    roots = np.flatnonzero((group == np.arange(len(group))) & small)
+    if len(roots) < 2:
+        return group, segmentation
+    labels = segmentation.labels.astype(np.int64)
+    centres = segmentation.surfels.doubled_centres().astype(np.float64)
+    voxels = segmentation.surfels.voxel.astype(np.int64)
+    steps = DIRECTIONS[segmentation.surfels.direction].astype(np.float64)
+    p, q = segmentation.thickness
+    order, starts = grouped(group[labels], len(group))
+    members = [order[starts[r] : starts[r + 1]] for r in roots]
+    low = np.array([centres[m].min(axis=0) for m in members])
+    high = np.array([centres[m].max(axis=0) for m in members])
+    normals = segmentation.normals[roots].astype(np.float64)
+    units = normals / np.linalg.norm(normals, axis=1)[:, None]
+    alive = np.ones(len(roots), dtype=bool)
+    cos_join = math.cos(math.radians(JOIN_ANGLE))
+    gap = 2.0 * (JOIN_GAP + 1)  # doubled units, box to box (centres are half a voxel in)
+    group = group.copy()
+    fitted: dict[int, np.ndarray] = {}
+    for i in range(len(roots)):
+        if not alive[i]:
+            continue
+        tried = np.zeros(len(roots), dtype=bool)
+        while True:
+            near = (
+                alive
+                & ~tried
+                & (np.arange(len(roots)) > i)
+                & (units @ units[i] >= cos_join)
+                & (low - gap <= high[i]).all(axis=1)
+                & (low[i] - gap <= high).all(axis=1)
+            )
+            if not near.any():
+                break
+            j = int(np.flatnonzero(near)[0])
+            tried[j] = True
+            union = np.concatenate([members[i], members[j]])
+            plane = _fit_within(centres[union], steps[union], units[i], 2.0 * tolerance)
+            if plane is None or not _core.is_digital_plane(
+                np.unique(voxels[union], axis=0), "naive", None, p, q
+            ):
+                continue
+            group[group == roots[j]] = roots[i]
+            members[i], alive[j] = union, False
+            low[i], high[i] = np.minimum(low[i], low[j]), np.maximum(high[i], high[j])
+            units[i] = plane[:3] / np.linalg.norm(plane[:3])
+            fitted[int(roots[i])] = plane
+            tried[:] = False  # the grown box and the new plane may reach others
+    if not fitted:
+        return group, segmentation
+    new_normals = segmentation.normals.copy()
+    new_offsets = segmentation.offsets.copy()
+    for a, plane in fitted.items():
+        new_normals[a], new_offsets[a] = plane[:3], plane[3]
+    return group, dataclasses.replace(segmentation, normals=new_normals, offsets=new_offsets)
+
+
+def _fit_within(
+    points: np.ndarray, steps: np.ndarray, facing: np.ndarray, limit: float
+) -> np.ndarray | None:
+    """Return the integer least-squares plane of `points` when it holds them all.
+
+    The plane (doubled coordinates, ``normal . X + offset == 0``, gcd-reduced, turned
+    along the surfels' directions `steps`) must face the way of `facing` and keep every
+    point within `limit`. None otherwise.
+    """
+    unit, centre = principal_plane(points, steps)
+    if unit @ facing <= 0:
+        return None
+    plane = integer_plane(unit, centre, JOIN_NORMAL_SCALE)
+    gaps = np.abs(points @ plane[:3] + plane[3]) / np.linalg.norm(plane[:3])
+    return plane if gaps.max() <= limit else None

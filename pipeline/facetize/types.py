@@ -433,6 +433,29 @@ def plane_basis(normal: np.ndarray) -> np.ndarray:
     return plane_bases(np.asarray(normal, dtype=np.float64)[None])[0]
 
 
+def principal_plane(points: np.ndarray, outward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the unit normal and a point of the least-squares plane of `points`.
+
+    The normal is the direction of least spread of the points, turned along the sum of
+    the `outward` vectors (the surfels' directions); the point is their mean.
+    """
+    mean = points.mean(axis=0)
+    _, vectors = np.linalg.eigh(np.cov((points - mean).T))
+    normal = vectors[:, 0]
+    return (normal if normal @ outward.sum(axis=0) >= 0 else -normal), mean
+
+
+def integer_plane(normal: np.ndarray, point: np.ndarray, scale: int) -> np.ndarray:
+    """Return the integer row ``(a, b, c, d)`` of the plane through `point`.
+
+    The normal is `normal` (a unit vector) times `scale`, rounded and gcd-reduced; ``d``
+    is rounded too, so the plane passes within half a unit of `point`.
+    """
+    rounded = np.round(normal * scale).astype(np.int64)
+    rounded //= max(int(np.gcd.reduce(np.abs(rounded))), 1)
+    return np.append(rounded, -int(np.round(rounded @ point)))
+
+
 def plane_bases(normals: np.ndarray) -> np.ndarray:
     """Return the (n, 2, 3) float64 `plane_basis` of each of the (n, 3) unit `normals`."""
     helper = np.eye(3)[np.argmin(np.abs(normals), axis=1)]

@@ -57,7 +57,7 @@ use crate::grid::VoxelGrid;
 use super::arrangement;
 use super::boundary::{self, Boundary, Face};
 use super::overlay::{Piece, OUTSIDE};
-use super::{defects, flip_smallest_cell_around, Complex, Labelling, MANIFOLD_REPAIRS};
+use super::{flip_smallest_cell_around, Complex, Labelling, MANIFOLD_REPAIRS};
 
 /// The trial budget: [`TRIALS`], plus [`TRIALS_PER_HANDLE`] for each handle the labels
 /// miss (or have too many) when the repair starts, at most [`MAX_TRIALS`] in all. An
@@ -431,6 +431,19 @@ pub(super) struct Kept {
     pub pinches: usize,
 }
 
+impl Kept {
+    /// The figures of `faces`, whose shells have the genera `genera`: with shell genera no
+    /// directed edge is used twice, so no edge is non-manifold and the pinches are all of
+    /// the model's defects.
+    pub(super) fn of(faces: &[Face], genera: &[i64]) -> Self {
+        Kept {
+            shells: genera.len(),
+            genus: genera.iter().sum(),
+            pinches: boundary::pinched_vertices(faces).len(),
+        }
+    }
+}
+
 /// The bookkeeping of a repair's trials: how many it may make and has made, the flips a
 /// trial rejected with the round of that trial, and the last round that flipped each
 /// cell (rounds count from 1).
@@ -502,18 +515,12 @@ pub(super) fn keep_first(
             trials.rejected.insert(k, round);
             continue;
         }
-        // With shell genera, no directed edge is used twice: no non-manifold edge, so the
-        // defects are the pinches alone.
-        let pinches = boundary::pinched_vertices(&got).len();
-        if pinches > kept.pinches {
+        let figures = Kept::of(&got, &genera);
+        if figures.pinches > kept.pinches {
             trials.rejected.insert(k, round);
             continue;
         }
-        *kept = Kept {
-            shells: genera.len(),
-            genus: sum,
-            pinches,
-        };
+        *kept = figures;
         for c in (0..trial.len()).filter(|&c| trial[c] != labelling.inside[c]) {
             trials.changed[c] = round;
         }
@@ -561,13 +568,7 @@ pub(super) fn repair_topology(
     let mut volumes = HashMap::new();
     let mut trials = Trials::new(budget, cells.len());
     let mut direction = None;
-    // The model's defects; with shell genera, no directed edge is used twice, so they are
-    // its pinches alone, as after each accepted flip.
-    let mut kept = Kept {
-        shells: genera.len(),
-        genus: found,
-        pinches: defects(&labelling.faces),
-    };
+    let mut kept = Kept::of(&labelling.faces, &genera);
     for round in 1u32.. {
         if kept.genus == genus || trials.spent() {
             break;
@@ -758,11 +759,7 @@ pub(super) fn reconnect(
     let bodies = voxel_bodies(grid);
     let budget = trial_budget(regions.len().saturating_sub(bodies));
     let mut trials = Trials::new(budget, cells.len());
-    let mut kept = Kept {
-        shells: genera.len(),
-        genus: genera.iter().sum(),
-        pinches: boundary::pinched_vertices(&labelling.faces).len(),
-    };
+    let mut kept = Kept::of(&labelling.faces, &genera);
     for round in 1u32.. {
         if regions.len() <= bodies || trials.spent() {
             break;

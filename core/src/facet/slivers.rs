@@ -172,11 +172,7 @@ pub(super) fn repair_slivers(complex: &Complex, labelling: &mut Labelling) -> Co
     let Some(genera) = boundary::shell_genera(&labelling.faces) else {
         return Ok(());
     };
-    let mut kept = Kept {
-        shells: genera.len(),
-        genus: genera.iter().sum(),
-        pinches: boundary::pinched_vertices(&labelling.faces).len(),
-    };
+    let mut kept = Kept::of(&labelling.faces, &genera);
     let budget = trial_budget(labelling.faces.len());
     let mut trials = Trials::new(budget, complex.cells.len());
     let mut at = HashMap::new();
@@ -224,6 +220,5 @@ pub(super) fn repair_slivers(complex: &Complex, labelling: &mut Labelling) -> Co
             break;
         }
     }
-    // The last trial may have been rejected: the surface back to the labels kept.
-    labelling.surface.update(&labelling.inside)
+    Ok(())
 }
