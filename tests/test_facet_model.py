@@ -11,10 +11,12 @@ from test_fidelity import cuboid_facets
 
 from facetize import simplify
 from facetize.backends import ocp
+from facetize.errors import InputError
 from facetize.types import (
     FacetModel,
     area_vector,
     component_roots,
+    inside_loops,
     outer_area_vectors,
     plane_bases,
 )
@@ -197,3 +199,43 @@ def test_shell_genera_count_fans_like_the_corner_by_corner_oracle(holed_part) ->
     assert sum(torus.shell_genera()) == 1
     assert pinched.shell_genera() == [0]
     assert sum(model.shell_genera()) == 1  # the through hole
+
+
+def _even_odd(points: np.ndarray, loops: list[np.ndarray]) -> np.ndarray:
+    """The even-odd test in numpy, the same arithmetic as the core's: the oracle."""
+    inside = np.zeros(len(points), dtype=bool)
+    x, y = points[:, 0:1], points[:, 1:2]
+    for loop in loops:
+        a, b = loop, np.roll(loop, -1, axis=0)
+        crosses = (a[:, 1] > y) != (b[:, 1] > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+        inside ^= (crosses & (x < at)).sum(axis=1) % 2 == 1
+    return inside
+
+
+def test_inside_loops_agrees_with_numpy_even_odd_on_every_point() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        # A random star-shaped outer loop and a hole, with points on a lattice through
+        # the loops' own vertices (ties on edges and vertices must go the same way).
+        count = int(rng.integers(3, 12))
+        angles = np.sort(rng.uniform(0, 2 * np.pi, count))
+        outer = np.column_stack([np.cos(angles), np.sin(angles)]) * rng.uniform(2, 4, (count, 1))
+        outer = np.round(outer * 4) / 4
+        hole = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])[
+            :: rng.choice([1, -1])
+        ]
+        axis = np.arange(-4.5, 4.5, 0.25)
+        points = np.column_stack([np.repeat(axis, len(axis)), np.tile(axis, len(axis))])
+        points = np.vstack([points, rng.uniform(-4, 4, (500, 2))])
+        for loops in ([outer], [outer, hole]):
+            np.testing.assert_array_equal(inside_loops(points, loops), _even_odd(points, loops))
+
+
+def test_inside_loops_refuses_loop_starts_that_do_not_fit() -> None:
+    from facetize import _core
+
+    xy = np.zeros((4, 2))
+    with pytest.raises(InputError, match="loop starts"):
+        _core.inside_loops(np.zeros((1, 2)), xy, np.array([0, 3], dtype=np.int64))

@@ -76,6 +76,26 @@ def test_bad_direction_is_refused(blob):
     direction = blob.direction.copy()
     direction[0] = 9
     with pytest.raises(InputError, match="direction 9"):
-        _core.nearest_surfels(blob.voxel, direction, np.zeros((1, 3)))
+        _core.SurfelCentres(blob.voxel, direction)
     with pytest.raises(InputError, match="differ in length"):
-        _core.surfels_within_each(blob.voxel, direction[:-1], np.zeros((1, 3)), 1.0)
+        _core.SurfelCentres(blob.voxel, direction[:-1])
+
+
+def test_index_is_built_once_and_answers_like_a_fresh_one(blob):
+    from facetize import _core
+
+    rng = np.random.default_rng(3)
+    queries = blob.grid.to_doubled(
+        blob.centres()[rng.choice(len(blob), 50)] + rng.normal(size=(50, 3))
+    )
+    assert blob.centre_index is blob.centre_index
+    assert len(blob.centre_index) == len(blob)
+    cached = blob.centre_index.nearest(np.ascontiguousarray(queries))
+    fresh = _core.SurfelCentres(blob.voxel, blob.direction).nearest(np.ascontiguousarray(queries))
+    np.testing.assert_array_equal(cached[0], fresh[0])
+    np.testing.assert_array_equal(cached[1], fresh[1])
+
+
+def test_centres_are_read_only(blob):
+    with pytest.raises(ValueError):
+        blob.centres()[0, 0] = 1.0

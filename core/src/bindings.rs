@@ -323,45 +323,90 @@ fn centre_index(
 }
 
 type NearestArrays<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<u32>>);
+type WithinArrays<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<u32>>);
 
-/// nearest_surfels(voxel, dir, points (q, 3) float64 in doubled grid coordinates) ->
-/// (distance (q,) float64 in doubled units, surfel (q,) uint32) of the nearest surfel
-/// centre to each point (ties: the smallest surfel index).
-#[pyfunction]
-fn nearest_surfels<'py>(
-    py: Python<'py>,
-    voxel: PyReadonlyArray2<'py, i32>,
-    dir: PyReadonlyArray1<'py, u8>,
-    points: PyReadonlyArray2<'py, f64>,
-) -> PyResult<NearestArrays<'py>> {
-    let index = centre_index(&voxel, &dir)?;
-    let points = rows::<3, f64>(&points)?;
-    let (distance, nearest) = py.detach(|| index.nearest_all(&points));
-    Ok((
-        Array1::from_vec(distance).into_pyarray(py),
-        Array1::from_vec(nearest).into_pyarray(py),
-    ))
+/// SurfelCentres(voxel, dir): the bucket index of the surfel centres (doubled grid
+/// coordinates), built once per surface: the facet stage queries it a dozen times per
+/// model, and building it costs as much as a query of the surface's own size.
+#[pyclass(name = "SurfelCentres", module = "facetize._core", frozen)]
+struct PySurfelCentres {
+    index: crate::nearest::PointIndex,
 }
 
-/// surfels_within_each(voxel, dir, points (q, 3) float64 doubled, radius doubled) ->
-/// (starts (q + 1,) int64, found (k,) uint32): the surfels whose centre is within
-/// `radius` of point `i` are `found[starts[i]:starts[i + 1]]`, increasing.
+#[pymethods]
+impl PySurfelCentres {
+    #[new]
+    fn new(voxel: PyReadonlyArray2<'_, i32>, dir: PyReadonlyArray1<'_, u8>) -> PyResult<Self> {
+        Ok(PySurfelCentres {
+            index: centre_index(&voxel, &dir)?,
+        })
+    }
+
+    /// nearest(points (q, 3) float64 in doubled grid coordinates) -> (distance (q,)
+    /// float64 in doubled units, surfel (q,) uint32) of the nearest surfel centre to each
+    /// point (ties: the smallest surfel index).
+    fn nearest<'py>(
+        &self,
+        py: Python<'py>,
+        points: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<NearestArrays<'py>> {
+        let points = rows::<3, f64>(&points)?;
+        let index = &self.index;
+        let (distance, nearest) = py.detach(|| index.nearest_all(&points));
+        Ok((
+            Array1::from_vec(distance).into_pyarray(py),
+            Array1::from_vec(nearest).into_pyarray(py),
+        ))
+    }
+
+    /// within_each(points (q, 3) float64 doubled, radius doubled) -> (starts (q + 1,)
+    /// int64, found (k,) uint32): the surfels whose centre is within `radius` of point
+    /// `i` are `found[starts[i]:starts[i + 1]]`, increasing.
+    fn within_each<'py>(
+        &self,
+        py: Python<'py>,
+        points: PyReadonlyArray2<'py, f64>,
+        radius: f64,
+    ) -> PyResult<WithinArrays<'py>> {
+        let points = rows::<3, f64>(&points)?;
+        let index = &self.index;
+        let (starts, found) = py.detach(|| index.within_each(&points, radius));
+        let starts: Vec<i64> = starts.into_iter().map(|s| s as i64).collect();
+        Ok((
+            Array1::from_vec(starts).into_pyarray(py),
+            Array1::from_vec(found).into_pyarray(py),
+        ))
+    }
+
+    fn __len__(&self) -> usize {
+        self.index.len()
+    }
+}
+
+/// inside_loops(points (n, 2) float64, xy (m, 2) float64, starts (k + 1,) int64) ->
+/// (n,) bool: whether each point is inside the polygon with holes whose loops are
+/// `xy[starts[i]:starts[i + 1]]` (even-odd rule, the arithmetic of
+/// `facetize.types.inside_loops`).
 #[pyfunction]
-fn surfels_within_each<'py>(
+fn inside_loops<'py>(
     py: Python<'py>,
-    voxel: PyReadonlyArray2<'py, i32>,
-    dir: PyReadonlyArray1<'py, u8>,
     points: PyReadonlyArray2<'py, f64>,
-    radius: f64,
-) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<u32>>)> {
-    let index = centre_index(&voxel, &dir)?;
-    let points = rows::<3, f64>(&points)?;
-    let (starts, found) = py.detach(|| index.within_each(&points, radius));
-    let starts: Vec<i64> = starts.into_iter().map(|s| s as i64).collect();
-    Ok((
-        Array1::from_vec(starts).into_pyarray(py),
-        Array1::from_vec(found).into_pyarray(py),
-    ))
+    xy: PyReadonlyArray2<'py, f64>,
+    starts: PyReadonlyArray1<'py, i64>,
+) -> PyResult<Bound<'py, PyArray1<bool>>> {
+    let points = rows::<2, f64>(&points)?;
+    let xy = rows::<2, f64>(&xy)?;
+    let starts = starts.as_slice()?;
+    let monotone = starts.windows(2).all(|w| w[0] <= w[1]);
+    if starts.first() != Some(&0) || !monotone || *starts.last().unwrap() as usize != xy.len() {
+        return Err(CoreError::InvalidInput(
+            "loop starts must rise from 0 to the number of loop vertices".into(),
+        )
+        .into());
+    }
+    let starts: Vec<usize> = starts.iter().map(|&s| s as usize).collect();
+    let inside = py.detach(|| crate::polygon2d::inside_loops(&points, &xy, &starts));
+    Ok(Array1::from_vec(inside).into_pyarray(py))
 }
 
 #[pymodule]
@@ -376,8 +421,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(surface_components, m)?)?;
     m.add_function(wrap_pyfunction!(segment_planes, m)?)?;
     m.add_function(wrap_pyfunction!(build_facets, m)?)?;
-    m.add_function(wrap_pyfunction!(nearest_surfels, m)?)?;
-    m.add_function(wrap_pyfunction!(surfels_within_each, m)?)?;
+    m.add_class::<PySurfelCentres>()?;
+    m.add_function(wrap_pyfunction!(inside_loops, m)?)?;
     m.add_class::<PyPlaneRecognizer>()?;
     m.add_function(wrap_pyfunction!(is_digital_plane, m)?)?;
     m.add_function(wrap_pyfunction!(best_rational, m)?)?;

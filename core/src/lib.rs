@@ -14,6 +14,7 @@ pub mod facet;
 pub mod grid;
 mod hash;
 pub mod plane;
+pub mod polygon2d;
 mod queue;
 pub mod segment;
 pub mod surface;

@@ -87,6 +87,16 @@ impl PointIndex {
         index
     }
 
+    /// The number of points indexed.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether no point is indexed.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
     /// Counting sort of the points into their buckets.
     fn fill(&mut self) {
         let buckets = self.dims.iter().product::<usize>();

@@ -70,14 +70,18 @@ def surface_components(
     dir: npt.NDArray[np.uint8],
     neighbours: npt.NDArray[np.uint32],
 ) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.int64]]: ...
-def nearest_surfels(
-    voxel: npt.NDArray[np.int32],
-    dir: npt.NDArray[np.uint8],
+def inside_loops(
     points: npt.NDArray[np.float64],
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32]]: ...
-def surfels_within_each(
-    voxel: npt.NDArray[np.int32],
-    dir: npt.NDArray[np.uint8],
-    points: npt.NDArray[np.float64],
-    radius: float,
-) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint32]]: ...
+    xy: npt.NDArray[np.float64],
+    starts: npt.NDArray[np.int64],
+) -> npt.NDArray[np.bool_]: ...
+
+class SurfelCentres:
+    def __init__(self, voxel: npt.NDArray[np.int32], dir: npt.NDArray[np.uint8]) -> None: ...
+    def nearest(
+        self, points: npt.NDArray[np.float64]
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32]]: ...
+    def within_each(
+        self, points: npt.NDArray[np.float64], radius: float
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint32]]: ...
+    def __len__(self) -> int: ...

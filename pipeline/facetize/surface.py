@@ -139,9 +139,7 @@ def surfels_near_each(
     found : (k,) int64
         Surfel indices, increasing for each point.
     """
-    starts, found = _core.surfels_within_each(
-        surface.voxel,
-        surface.direction,
+    starts, found = surface.centre_index.within_each(
         _doubled(surface, points),
         float(radius) * 2.0 / surface.grid.pitch,
     )
@@ -157,7 +155,7 @@ def nearest_surfels(surface: Surfels, points: np.ndarray) -> tuple[np.ndarray, n
     """Return the distance to the nearest surfel centre of each point, and that surfel.
 
     Exact nearest-point search over the surfel centres (a bucket grid in the core, built
-    per call in linear time), for the few thousand vertices of a model.
+    once per surface: `Surfels.centre_index`).
 
     Parameters
     ----------
@@ -183,9 +181,7 @@ def nearest_surfels(surface: Surfels, points: np.ndarray) -> tuple[np.ndarray, n
     >>> float(distance[0])  # the +z face's centre is at (1.5, 1.5, 2)
     2.0
     """
-    distance, nearest = _core.nearest_surfels(
-        surface.voxel, surface.direction, _doubled(surface, points)
-    )
+    distance, nearest = surface.centre_index.nearest(_doubled(surface, points))
     index = nearest.astype(np.int64)
     index[nearest == np.iinfo(np.uint32).max] = -1
     return distance * (surface.grid.pitch / 2.0), index

@@ -331,8 +331,22 @@ class Surfels:
         return 2 * self.voxel.astype(np.int64) + 1 + DIRECTIONS[self.direction]
 
     def centres(self) -> np.ndarray:
-        """Return the (n, 3) float64 surfel centres in model space."""
-        return self.grid.to_model(self.doubled_centres())
+        """Return the (n, 3) float64 surfel centres in model space (read-only, computed once)."""
+        return self._centres
+
+    @cached_property
+    def _centres(self) -> np.ndarray:
+        centres = self.grid.to_model(self.doubled_centres())
+        centres.setflags(write=False)
+        return centres
+
+    @cached_property
+    def centre_index(self) -> _core.SurfelCentres:
+        """The core's bucket index of the surfel centres, for nearest and radius queries.
+
+        Built once: the facet stage and the report query it a dozen times per model.
+        """
+        return _core.SurfelCentres(self.voxel, self.direction)
 
     def normals(self) -> np.ndarray:
         """Return the (n, 3) float64 outward unit normals of the surfels."""
@@ -723,13 +737,7 @@ class FacetModel:
             u = np.arange(low[0] + spacing / 2, high[0], spacing)
             v = np.arange(low[1] + spacing / 2, high[1], spacing)
             grid = np.column_stack([np.repeat(u, len(v)), np.tile(v, len(u))])
-            # In chunks: the even-odd test takes points x loop vertices of memory.
-            if len(grid) > 4096:
-                chunks = np.array_split(grid, 1 + len(grid) // 4096)
-                inside = np.concatenate([inside_loops(chunk, polygon) for chunk in chunks])
-            else:
-                inside = inside_loops(grid, polygon)
-            grid = grid[inside]
+            grid = grid[inside_loops(grid, polygon)]
             points.append(origins[index] + grid @ frame)
             owners.append(np.full(len(grid), index, dtype=np.int64))
         return np.concatenate(points), np.concatenate(owners)
@@ -759,12 +767,9 @@ def inside_loops(points: np.ndarray, loops: list[np.ndarray]) -> np.ndarray:
     (n,) bool
         Inside the outer loop and outside every hole (points on an edge go either way).
     """
-    inside = np.zeros(len(points), dtype=bool)
-    x, y = points[:, 0:1], points[:, 1:2]
-    for loop in loops:
-        a, b = loop, np.concatenate([loop[1:], loop[:1]])
-        crosses = (a[:, 1] > y) != (b[:, 1] > y)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
-        inside ^= (crosses & (x < at)).sum(axis=1) % 2 == 1
-    return inside
+    points = np.ascontiguousarray(np.reshape(points, (-1, 2)), dtype=np.float64)
+    if len(loops) == 0:
+        return np.zeros(len(points), dtype=bool)
+    xy = np.ascontiguousarray(np.concatenate(loops), dtype=np.float64)
+    starts = np.concatenate([[0], np.cumsum([len(loop) for loop in loops])]).astype(np.int64)
+    return _core.inside_loops(points, xy, starts)
