@@ -104,3 +104,17 @@ def test_mirror_table_leaves_out_mirrors_too_long_for_the_exact_kernel() -> None
     axis = np.array([901, -77, 1000], dtype=np.int64)
     assert max(abs(int(v)) for v in mirror(normal, axis)) > MAX_NORMAL
     assert len(mirror_table(np.array([axis, normal]))) == 0
+
+
+@pytest.mark.parametrize("count", [5, 70_000])
+def test_grouped_lists_each_keys_items_in_order(count: int) -> None:
+    from facetize.regularise import grouped
+
+    rng = np.random.default_rng(count)
+    keys = rng.integers(-1, count, 50_000)
+    order, starts = grouped(keys, count)
+    assert len(starts) == count + 1
+    for k in rng.choice(count, 5):
+        np.testing.assert_array_equal(order[starts[k] : starts[k + 1]], np.flatnonzero(keys == k))
+    # The -1s ("none") fall outside every range, before the first.
+    assert starts[0] == np.count_nonzero(keys == -1)

@@ -125,8 +125,18 @@ def grouped(keys: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
 
     Keys outside ``0 .. count - 1`` (a -1 for "none") fall outside every range.
     """
-    order = np.argsort(keys, kind="stable")
+    keys = np.asarray(keys)
+    if count < RADIX_KEYS and len(keys) and keys.min() >= -1 and keys.max() < count:
+        # numpy's stable sort is a radix sort on 16-bit keys (2-3 times faster here);
+        # the shift by one keeps the -1s first, the order the same.
+        order = np.argsort((keys + 1).astype(np.uint16), kind="stable")
+    else:
+        order = np.argsort(keys, kind="stable")
     return order, np.searchsorted(keys[order], np.arange(count + 1))
+
+
+#: `grouped` sorts keys of fewer than this many values as 16-bit integers.
+RADIX_KEYS = (1 << 16) - 1
 
 
 def _adjacent_segments(labels: np.ndarray, neighbours: np.ndarray, count: int) -> list[np.ndarray]:

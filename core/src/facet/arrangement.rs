@@ -1,5 +1,7 @@
 //! The arrangement of the planes inside the grid box: exact convex cells and their labels.
 
+use rayon::prelude::*;
+
 use crate::error::{CoreError, CoreResult};
 use crate::grid::VoxelGrid;
 
@@ -324,19 +326,6 @@ pub(super) fn build_cells(
     Ok(cells)
 }
 
-fn floor_div(n: i128, d: i128) -> i128 {
-    let q = n / d;
-    if (n % d != 0) && ((n < 0) != (d < 0)) {
-        q - 1
-    } else {
-        q
-    }
-}
-
-fn ceil_div(n: i128, d: i128) -> i128 {
-    -floor_div(-n, d)
-}
-
 /// Set bits of `words` in bit range `lo..hi`.
 fn count_range(words: &[u64], lo: usize, hi: usize) -> u64 {
     if lo >= hi {
@@ -357,70 +346,163 @@ fn count_range(words: &[u64], lo: usize, hi: usize) -> u64 {
     c
 }
 
-/// Per cell, `(set, unset)`: the voxel centres `(2i+1, 2j+1, 2k+1)` in the cell.
-///
-/// A centre on a plane counts for the cell on the positive side of the plane's canonical
-/// form (first non-zero of `a, b, c` positive): that is the centre moved by
-/// `(e, e^2, e^3)` for an infinitesimal `e`, a point on no plane, so every centre is
-/// counted in exactly one cell. Per cell, every row `(j, k)` of its bounding box gets its
-/// exact run of `i` from the cell's planes, then a popcount: `O(rows * planes)`.
-pub(super) fn count_centres(
-    cells: &[Cell],
+/// Integer arithmetic the centre count runs in: `i64` where a cell's planes provably fit,
+/// `i128` otherwise (software division, several times slower).
+trait RowInt:
+    Copy
+    + Ord
+    + From<i64>
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Rem<Output = Self>
+    + std::ops::Neg<Output = Self>
+{
+    fn to_i64(self) -> i64;
+}
+
+impl RowInt for i64 {
+    fn to_i64(self) -> i64 {
+        self
+    }
+}
+
+impl RowInt for i128 {
+    fn to_i64(self) -> i64 {
+        // The runs are clamped to the grid's index range before this is called.
+        self as i64
+    }
+}
+
+fn floor_div<T: RowInt>(n: T, d: T) -> T {
+    let zero = T::from(0);
+    let q = n / d;
+    if (n % d != zero) && ((n < zero) != (d < zero)) {
+        q - T::from(1)
+    } else {
+        q
+    }
+}
+
+fn ceil_div<T: RowInt>(n: T, d: T) -> T {
+    -floor_div(-n, d)
+}
+
+/// Whether `plane`'s value and its constraint arithmetic at any doubled point with
+/// coordinates in `-limit..=limit` stay within `i64` (with room for the sign flip and the
+/// tie offset).
+fn fits_i64(plane: &[i64; 4], limit: i64) -> bool {
+    let bound: i128 = plane[..3]
+        .iter()
+        .map(|&c| (c as i128).abs() * limit as i128)
+        .sum::<i128>()
+        + (plane[3] as i128).abs()
+        + 2;
+    bound < (1i128 << 62)
+}
+
+/// Set and total voxel centres of `cell` (see `count_centres`), in `T` arithmetic.
+fn count_cell<T: RowInt>(
+    cell: &Cell,
     planes: &[[i64; 4]],
-    grid: &VoxelGrid,
-) -> CoreResult<Vec<(u64, u64)>> {
-    let [nx, ny, nz] = grid.shape;
-    let words = grid.words();
+    words: &[u64],
+    shape: [usize; 3],
+) -> (u64, u64) {
+    let [nx, ny, nz] = shape;
     let span = |lo: f64, hi: f64, n: usize| -> (i64, i64) {
         // Centres 2i+1 in [lo, hi], widened by one voxel against rounding.
         let a = ((lo - 1.0) / 2.0).floor() as i64 - 1;
         let b = ((hi - 1.0) / 2.0).ceil() as i64 + 1;
         (a.max(0), b.min(n as i64 - 1))
     };
-    let mut out = Vec::with_capacity(cells.len());
-    for cell in cells {
-        let (lo, hi) = (cell.lo, cell.hi);
-        let (i0, i1) = span(lo[0], hi[0], nx);
-        let (j0, j1) = span(lo[1], hi[1], ny);
-        let (k0, k1) = span(lo[2], hi[2], nz);
-        // Constraint per plane: A X + B Y + C Z + D >= delta.
-        let mut cons = Vec::with_capacity(cell.planes.len());
-        for &(p, s) in &cell.planes {
-            let s = s as i128;
-            let q = planes[p as usize].map(|x| x as i128 * s);
-            cons.push((q, if s > 0 { 0i128 } else { 1 }));
-        }
-        let (mut set, mut total) = (0u64, 0u64);
-        for k in k0..=k1 {
-            let z = 2 * k as i128 + 1;
-            for j in j0..=j1 {
-                let y = 2 * j as i128 + 1;
-                let (mut a, mut b) = (i0 as i128, i1 as i128);
-                for (q, delta) in &cons {
-                    // q0 X >= need, X = 2 i + 1.
-                    let need = delta - q[1] * y - q[2] * z - q[3];
-                    if q[0] > 0 {
-                        a = a.max(ceil_div(ceil_div(need, q[0]) - 1, 2));
-                    } else if q[0] < 0 {
-                        b = b.min(floor_div(floor_div(need, q[0]) - 1, 2));
-                    } else if need > 0 {
-                        b = a - 1;
-                    }
-                    if a > b {
-                        break;
-                    }
+    let (lo, hi) = (cell.lo, cell.hi);
+    let (i0, i1) = span(lo[0], hi[0], nx);
+    let (j0, j1) = span(lo[1], hi[1], ny);
+    let (k0, k1) = span(lo[2], hi[2], nz);
+    let (zero, one, two) = (T::from(0), T::from(1), T::from(2));
+    // Constraint per plane: A X + B Y + C Z + D >= delta.
+    let cons: Vec<([T; 4], T)> = cell
+        .planes
+        .iter()
+        .map(|&(p, s)| {
+            let s = s as i64;
+            let q = planes[p as usize].map(|x| T::from(x * s));
+            (q, if s > 0 { zero } else { one })
+        })
+        .collect();
+    let (mut set, mut total) = (0u64, 0u64);
+    for k in k0..=k1 {
+        let z = T::from(2 * k + 1);
+        for j in j0..=j1 {
+            let y = T::from(2 * j + 1);
+            let (mut a, mut b) = (T::from(i0), T::from(i1));
+            for &(q, delta) in &cons {
+                // q0 X >= need, X = 2 i + 1.
+                let need = delta - q[1] * y - q[2] * z - q[3];
+                if q[0] > zero {
+                    a = a.max(ceil_div(ceil_div(need, q[0]) - one, two));
+                } else if q[0] < zero {
+                    b = b.min(floor_div(floor_div(need, q[0]) - one, two));
+                } else if need > zero {
+                    b = a - one;
                 }
                 if a > b {
-                    continue;
+                    break;
                 }
-                let base = nx * (j as usize + ny * k as usize);
-                set += count_range(words, base + a as usize, base + b as usize + 1);
-                total += (b - a + 1) as u64;
             }
+            if a > b {
+                continue;
+            }
+            let (a, b) = (a.to_i64(), b.to_i64());
+            let base = nx * (j as usize + ny * k as usize);
+            set += count_range(words, base + a as usize, base + b as usize + 1);
+            total += (b - a + 1) as u64;
         }
-        out.push((set, total - set));
     }
-    Ok(out)
+    (set, total - set)
+}
+
+/// Per cell, `(set, unset)`: the voxel centres `(2i+1, 2j+1, 2k+1)` in the cell.
+///
+/// A centre on a plane counts for the cell on the positive side of the plane's canonical
+/// form (first non-zero of `a, b, c` positive): that is the centre moved by
+/// `(e, e^2, e^3)` for an infinitesimal `e`, a point on no plane, so every centre is
+/// counted in exactly one cell. Per cell, every row `(j, k)` of its bounding box gets its
+/// exact run of `i` from the cell's planes, then a popcount: `O(rows * planes)`, in `i64`
+/// where the cell's planes fit (`fits_i64`), the cells in parallel.
+pub(super) fn count_centres(
+    cells: &[Cell],
+    planes: &[[i64; 4]],
+    grid: &VoxelGrid,
+) -> CoreResult<Vec<(u64, u64)>> {
+    let words = grid.words();
+    let limit = 2 * *grid.shape.iter().max().unwrap_or(&0) as i64 + 1;
+    let small: Vec<bool> = planes.iter().map(|p| fits_i64(p, limit)).collect();
+    Ok(cells
+        .par_iter()
+        .map(|cell| {
+            if cell.planes.iter().all(|&(p, _)| small[p as usize]) {
+                count_cell::<i64>(cell, planes, words, grid.shape)
+            } else {
+                count_cell::<i128>(cell, planes, words, grid.shape)
+            }
+        })
+        .collect())
+}
+
+/// `count_centres` with every cell in `i128` (the reference the tests compare with).
+#[cfg(test)]
+pub(super) fn count_centres_wide(
+    cells: &[Cell],
+    planes: &[[i64; 4]],
+    grid: &VoxelGrid,
+) -> Vec<(u64, u64)> {
+    let words = grid.words();
+    cells
+        .iter()
+        .map(|cell| count_cell::<i128>(cell, planes, words, grid.shape))
+        .collect()
 }
 
 pub(super) fn facet_area(lp: &[(u32, u32)], vt: &Vertices) -> f64 {
@@ -591,8 +673,14 @@ mod tests {
                 let c = (n as f64 / d as f64).ceil() as i128;
                 assert_eq!(floor_div(n, d), f, "{n}/{d}");
                 assert_eq!(ceil_div(n, d), c, "{n}/{d}");
+                assert_eq!(floor_div(n as i64, d as i64) as i128, f, "{n}/{d}");
+                assert_eq!(ceil_div(n as i64, d as i64) as i128, c, "{n}/{d}");
             }
         }
+        // The i64 path is taken only where the arithmetic provably fits.
+        assert!(fits_i64(&[1 << 20, 1 << 20, 1 << 20, 1 << 40], 1 << 14));
+        assert!(!fits_i64(&[1 << 50, 0, 0, 0], 1 << 12));
+        assert!(!fits_i64(&[0, 0, 1, i64::MAX], 1));
         let words = [u64::MAX, 0b1011, 1 << 63];
         for lo in 0..192 {
             for hi in lo..=192 {

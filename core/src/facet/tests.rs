@@ -600,6 +600,65 @@ fn arrangement_cells_tile_the_box() {
     assert_eq!(set_total, grid.count());
 }
 
+/// Each cell's voxel centres, counted row by row in `i64` and in `i128`, are those a
+/// brute-force side test of every centre puts in it (a centre on a plane goes to the
+/// plane's positive side), on planes through lattice points and voxel centres.
+#[test]
+fn centre_counts_match_a_brute_force_side_test() {
+    let shape = [14, 12, 11];
+    let rows: Vec<[i64; 4]> = vec![
+        [1, 0, 1, -25],
+        [3, -2, 5, -40],
+        [-7, 4, 1, 21],
+        [1, 1, 1, -33], // through voxel centres
+        [2, -1, 0, -13],
+        [0, 5, -3, -11],
+    ];
+    let set = PlaneSet::new(shape, &rows).unwrap();
+    let mut vt = Vertices::default();
+    let regions = vec![None; set.planes.len()];
+    let order: Vec<usize> = (6..set.planes.len()).collect();
+    let cells = build_cells(&set.planes, &regions, &order, MAX_CELLS, &mut vt).unwrap();
+    let grid = voxelise(shape, |x, y, z| (x * 7 + y * 3 + z) % 5 < 2);
+    let counts = count_centres(&cells, &set.planes, &grid).unwrap();
+    assert_eq!(
+        counts,
+        arrangement::count_centres_wide(&cells, &set.planes, &grid)
+    );
+    let mut on_a_plane = 0;
+    for (cell, &(set_count, unset_count)) in cells.iter().zip(&counts) {
+        let (mut brute_set, mut brute_unset) = (0, 0);
+        for k in 0..shape[2] as i64 {
+            for j in 0..shape[1] as i64 {
+                for i in 0..shape[0] as i64 {
+                    let x = [2 * i + 1, 2 * j + 1, 2 * k + 1, 1].map(|c| c as i128);
+                    let inside = cell.planes.iter().all(|&(p, s)| {
+                        let value: i128 = (0..4)
+                            .map(|a| set.planes[p as usize][a] as i128 * x[a])
+                            .sum();
+                        on_a_plane += (value == 0) as usize;
+                        if s > 0 {
+                            value >= 0
+                        } else {
+                            value < 0
+                        }
+                    });
+                    if inside && grid.get(i, j, k) {
+                        brute_set += 1;
+                    } else if inside {
+                        brute_unset += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!((set_count, unset_count), (brute_set, brute_unset));
+    }
+    assert!(
+        on_a_plane > 0,
+        "no centre on a plane: the tie rule is untested"
+    );
+}
+
 /// `n` planes tangent to the sphere of centre `c` and radius `r` (doubled coordinates) at
 /// Fibonacci directions turned by `twist`, normals rounded to integers of size `scale`.
 fn tangent_planes(n: usize, c: [f64; 3], r: f64, twist: f64, scale: f64) -> Vec<[i64; 4]> {
