@@ -7,7 +7,7 @@ import pytest
 
 from facetize import VoxelGrid, surfels
 from facetize.errors import InputError
-from facetize.surface import nearest_surfels, surfels_near, surfels_near_each
+from facetize.surface import near_surfels, nearest_surfels, surfels_near, surfels_near_each
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +47,19 @@ def test_surfels_near_matches_brute_force(blob):
         gaps = np.linalg.norm(queries[:, None, :] - centres[None, :, :], axis=2)
         want = np.flatnonzero((gaps <= radius).any(axis=0))
         np.testing.assert_array_equal(surfels_near(blob, queries, radius), want)
+
+
+def test_near_surfels_matches_brute_force(blob):
+    centres = blob.centres()
+    rng = np.random.default_rng(4)
+    queries = centres[rng.integers(0, len(centres), 400)] + rng.normal(0, 1.0, (400, 3))
+    gaps = np.linalg.norm(queries[:, None, :] - centres[None, :, :], axis=2).min(axis=1)
+    for radius in (0.2, 0.5, 1.0):
+        near = near_surfels(blob, queries, radius)
+        # Away from ties (a thousandth of the pitch), the answer is the brute force's.
+        clear = np.abs(gaps - radius) > 1e-3 * blob.grid.pitch
+        np.testing.assert_array_equal(near[clear], gaps[clear] <= radius)
+        assert near.any() and not near.all()
 
 
 def test_surfels_near_each_lists_each_point_s_surfels(blob):

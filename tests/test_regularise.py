@@ -118,3 +118,16 @@ def test_grouped_lists_each_keys_items_in_order(count: int) -> None:
         np.testing.assert_array_equal(order[starts[k] : starts[k + 1]], np.flatnonzero(keys == k))
     # The -1s ("none") fall outside every range, before the first.
     assert starts[0] == np.count_nonzero(keys == -1)
+
+
+def test_mirror_table_grown_one_normal_at_a_time_is_the_table_built_at_once() -> None:
+    from facetize.regularise import mirror_table
+
+    rng = np.random.default_rng(2)
+    normals = rng.integers(-6, 7, (9, 3))
+    normals[normals.sum(axis=1) == 0, 0] += 1  # no zero normal
+    known: dict = {}
+    for r in range(1, len(normals) + 1):
+        grown = mirror_table(normals[:r], known)
+        np.testing.assert_array_equal(grown, mirror_table(normals[:r]))
+    assert len(known) == len(normals) * (len(normals) - 1)

@@ -359,6 +359,20 @@ impl PySurfelCentres {
         ))
     }
 
+    /// any_within(points (q, 3) float64 doubled, radius doubled) -> (q,) bool: whether
+    /// some surfel centre lies within `radius` of each point (inclusive).
+    fn any_within<'py>(
+        &self,
+        py: Python<'py>,
+        points: PyReadonlyArray2<'py, f64>,
+        radius: f64,
+    ) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        let points = rows::<3, f64>(&points)?;
+        let index = &self.index;
+        let near = py.detach(|| index.any_within_all(&points, radius));
+        Ok(Array1::from_vec(near).into_pyarray(py))
+    }
+
     /// within_each(points (q, 3) float64 doubled, radius doubled) -> (starts (q + 1,)
     /// int64, found (k,) uint32): the surfels whose centre is within `radius` of point
     /// `i` are `found[starts[i]:starts[i + 1]]`, increasing.

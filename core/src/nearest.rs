@@ -218,6 +218,40 @@ impl PointIndex {
         found
     }
 
+    /// Whether some point lies within distance `radius` of `q` (inclusive, measured as
+    /// `nearest` measures: the square root of the squared distance).
+    pub fn any_within(&self, q: [f64; 3], radius: f64) -> bool {
+        if self.points.is_empty() || radius.is_nan() || radius < 0.0 {
+            return false;
+        }
+        // The buckets meeting the box of the ball around `q`.
+        let low = self.bucket_of(q.map(|c| c - radius));
+        let high = self.bucket_of(q.map(|c| c + radius));
+        for z in low[2]..=high[2] {
+            for y in low[1]..=high[1] {
+                for x in low[0]..=high[0] {
+                    let b = self.linear([x, y, z]);
+                    let members = &self.order[self.starts[b] as usize..self.starts[b + 1] as usize];
+                    if members
+                        .iter()
+                        .any(|&i| squared(self.points[i as usize], q).sqrt() <= radius)
+                    {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    /// `any_within` for many queries, in parallel.
+    pub fn any_within_all(&self, queries: &[[f64; 3]], radius: f64) -> Vec<bool> {
+        queries
+            .par_iter()
+            .map(|&q| self.any_within(q, radius))
+            .collect()
+    }
+
     /// `nearest` for many queries, in parallel: (distances, indices).
     pub fn nearest_all(&self, queries: &[[f64; 3]]) -> (Vec<f64>, Vec<u32>) {
         queries
@@ -283,6 +317,37 @@ mod tests {
                 p
             })
             .collect()
+    }
+
+    #[test]
+    fn any_within_matches_brute_force() {
+        let mut next = generator(0x2545_f491_4f6c_dd1d);
+        let points = surface_points(&mut next, 3000);
+        let index = PointIndex::new(points.clone());
+        let (mut near, mut far) = (0, 0);
+        for k in 0..2000 {
+            // Half the queries near a point (as lattice points of a face are), half anywhere.
+            let q: [f64; 3] = if k % 2 == 0 {
+                let p = points[(next() % points.len() as u64) as usize];
+                std::array::from_fn(|a| p[a] as f64 + (next() % 1600) as f64 / 100.0 - 8.0)
+            } else {
+                std::array::from_fn(|_| (next() % 40_000) as f64 / 100.0 - 150.0)
+            };
+            let radius = (next() % 1200) as f64 / 100.0;
+            let brute = points.iter().any(|&p| squared(p, q).sqrt() <= radius);
+            assert_eq!(
+                index.any_within(q, radius),
+                brute,
+                "query {q:?} radius {radius}"
+            );
+            near += brute as usize;
+            far += !brute as usize;
+        }
+        assert!(near > 100 && far > 100, "{near} near, {far} far");
+        // A point at exactly the radius counts.
+        let p = points[7].map(|c| c as f64);
+        assert!(index.any_within([p[0] + 3.0, p[1], p[2]], 3.0));
+        assert!(!PointIndex::new(Vec::new()).any_within([0.0; 3], 5.0));
     }
 
     #[test]

@@ -81,6 +81,9 @@ class SurfelCentres:
     def nearest(
         self, points: npt.NDArray[np.float64]
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32]]: ...
+    def any_within(
+        self, points: npt.NDArray[np.float64], radius: float
+    ) -> npt.NDArray[np.bool_]: ...
     def within_each(
         self, points: npt.NDArray[np.float64], radius: float
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint32]]: ...

@@ -20,7 +20,13 @@ from .regularise import (
     share_planes,
 )
 from .shells import match_shells, shell_components, unmatched_components
-from .surface import nearest_surfels, solid_components, surface_components, surfels_near
+from .surface import (
+    near_surfels,
+    nearest_surfels,
+    solid_components,
+    surface_components,
+    surfels_near,
+)
 from .types import (
     DIRECTIONS,
     FacetModel,
@@ -569,8 +575,7 @@ def _sagging_points(
     # The voxel test first: it is a bit lookup, and halves the nearest-surfel queries.
     sets = grid.is_set(np.floor((points - grid.origin) / grid.pitch).astype(np.int64))
     points, face = points[sets], face[sets]
-    gaps, _ = nearest_surfels(segmentation.surfels, points)
-    far = gaps > (SAG_GAP + depth + p / q / 2.0) * grid.pitch
+    far = ~near_surfels(segmentation.surfels, points, (SAG_GAP + depth + p / q / 2.0) * grid.pitch)
     return points[far], face[far]
 
 

@@ -210,11 +210,12 @@ def regularise_planes(
     sin_near = np.sin(np.radians(REGULARISE_ANGLE))
     units = rows[:, :3] / np.linalg.norm(rows[:, :3], axis=1)[:, None]
     mirrors = np.zeros((0, 3), dtype=np.int64)
+    turned: dict[tuple[int, int], np.ndarray | None] = {}
     for r in range(1, len(roots)):
         mine = centres[order[starts[r] : starts[r + 1]]]
         # Mirrors among the largest planes (final once visited: the table is kept).
         if r <= SYMMETRY_PLANES:
-            mirrors = mirror_table(rows[:r, :3])
+            mirrors = mirror_table(rows[:r, :3], turned)
         for candidate in _candidates(rows, units, r, mirrors, cos_near, sin_near):
             plane = _refit(candidate, rows[r], mine, tolerance / 2)
             if plane is not None:
@@ -295,7 +296,9 @@ def mirror(normal: np.ndarray, axis: np.ndarray) -> np.ndarray:
     return np.array([v // divisor for v in turned], dtype=object)
 
 
-def mirror_table(normals: np.ndarray) -> np.ndarray:
+def mirror_table(
+    normals: np.ndarray, known: dict[tuple[int, int], np.ndarray | None] | None = None
+) -> np.ndarray:
     """Return every exact mirror of one of `normals` about another, both orientations.
 
     Mirrors whose components exceed `MAX_NORMAL` are left out: on a part at a generic
@@ -306,20 +309,29 @@ def mirror_table(normals: np.ndarray) -> np.ndarray:
     ----------
     normals : (k, 3) int64
         Integer normals (the largest planes').
+    known : dict, optional
+        The mirrors of an earlier call on a prefix of the same `normals`, by ``(d, m)``
+        (``None`` for one too long); filled in, so that growing the table one normal at a
+        time turns each pair once.
 
     Returns
     -------
     (m, 3) int64
-        The mirrors ``+-mirror(normals[i], normals[j])``, ``i != j``.
+        The mirrors ``+-mirror(normals[m], normals[d])``, ``m != d``, by ``d`` then ``m``.
     """
+    known = {} if known is None else known
     table = []
     for d, axis in enumerate(normals):
         for m, normal in enumerate(normals):
             if m == d:
                 continue
-            turned = mirror(normal, axis)
-            if max(abs(int(v)) for v in turned) <= MAX_NORMAL:
-                table += [turned.astype(np.int64), -turned.astype(np.int64)]
+            if (d, m) not in known:
+                turned = mirror(normal, axis)
+                short = max(abs(int(v)) for v in turned) <= MAX_NORMAL
+                known[d, m] = turned.astype(np.int64) if short else None
+            turned = known[d, m]
+            if turned is not None:
+                table += [turned, -turned]
     return np.array(table, dtype=np.int64).reshape(-1, 3)
 
 

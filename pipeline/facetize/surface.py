@@ -118,6 +118,30 @@ def solid_components(surface: Surfels) -> list[SurfaceComponent]:
     return [c for c in components if abs(c.volume) >= SPECK_VOXELS]
 
 
+def near_surfels(surface: Surfels, points: np.ndarray, radius: float) -> np.ndarray:
+    """Return whether some surfel centre lies within `radius` of each point.
+
+    Cheaper than `nearest_surfels` where only the threshold matters: the search stops at
+    the first centre found.
+
+    Parameters
+    ----------
+    surface : Surfels
+        The surfels.
+    points : (q, 3) float64
+        Query points, in model space.
+    radius : float
+        Distance, in model units (inclusive).
+
+    Returns
+    -------
+    (q,) bool
+        Whether a centre lies within `radius`.
+    """
+    radius = float(radius) * 2.0 / surface.grid.pitch
+    return surface.centre_index.any_within(_doubled(surface, points), radius)
+
+
 def surfels_near_each(
     surface: Surfels, points: np.ndarray, radius: float
 ) -> tuple[np.ndarray, np.ndarray]:
