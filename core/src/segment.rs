@@ -1863,6 +1863,20 @@ mod tests {
                     (i - c).pow(2) + (j - c).pow(2) + (k - c).pow(2) <= 50 * 50
                 })
             }
+            // A grid saved elsewhere (`SEG_FILE`): three little-endian u64 dimensions,
+            // then one byte per voxel, x fastest (the STEP-to-STEP part, say).
+            "file" => {
+                let path = std::env::var("SEG_FILE").expect("SEG_FILE names the grid");
+                let bytes = std::fs::read(path).unwrap();
+                let dim = |a: usize| {
+                    u64::from_le_bytes(bytes[8 * a..8 * a + 8].try_into().unwrap()) as usize
+                };
+                let shape = [dim(0), dim(1), dim(2)];
+                let body = &bytes[24..];
+                grid_where(shape, |i, j, k| {
+                    body[i as usize + shape[0] * (j as usize + shape[1] * k as usize)] != 0
+                })
+            }
             _ => bracket(256),
         };
         let s = surfels(&g);

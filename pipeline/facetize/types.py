@@ -327,8 +327,15 @@ class Surfels:
 
         Voxel corner ``i`` is at ``2 i``, so a surfel centre ``2 voxel + 1 + direction``
         is an integer point (the coordinates the segments' planes are written in).
+        Read-only, computed once.
         """
-        return 2 * self.voxel.astype(np.int64) + 1 + DIRECTIONS[self.direction]
+        return self._doubled_centres
+
+    @cached_property
+    def _doubled_centres(self) -> np.ndarray:
+        centres = 2 * self.voxel.astype(np.int64) + 1 + DIRECTIONS[self.direction]
+        centres.setflags(write=False)
+        return centres
 
     def centres(self) -> np.ndarray:
         """Return the (n, 3) float64 surfel centres in model space (read-only, computed once)."""
