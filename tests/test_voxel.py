@@ -82,3 +82,19 @@ def test_mesh_rejects_nan_and_empty() -> None:
         Mesh(np.zeros((3, 3)), np.zeros((0, 3), dtype=int))
     with pytest.raises(InputError, match="does not exist"):
         Mesh(np.zeros((3, 3)), np.array([[0, 1, 3]]))
+
+
+def test_padded_grid_is_numpys_pad_of_the_occupancy() -> None:
+    rng = np.random.default_rng(11)
+    occupancy = rng.random((67, 5, 4)) < 0.4
+    grid = VoxelGrid(np.array([1.0, -2.0, 0.5]), 0.25, occupancy)
+    padded = grid.padded([2, 0, 3], [1, 4, 0])
+    want = np.pad(occupancy, [(2, 1), (0, 4), (3, 0)])
+    np.testing.assert_array_equal(padded.occupancy, want)
+    np.testing.assert_allclose(padded.origin, grid.origin - np.array([2, 0, 3]) * 0.25)
+    # The same points are inside: a voxel centre keeps its model-space place.
+    np.testing.assert_array_equal(
+        padded.is_set(np.array([[2, 0, 3], [68, 4, 6]])), [occupancy[0, 0, 0], occupancy[66, 4, 3]]
+    )
+    with pytest.raises(InputError, match="non-negative"):
+        grid.padded([0, -1, 0], [0, 0, 0])

@@ -139,6 +139,21 @@ fn count_set(words: PyReadonlyArray1<'_, u64>) -> PyResult<u64> {
         .sum())
 }
 
+/// pad_words(words, shape, before, after) -> words of the grid with `before[a]` empty
+/// layers before and `after[a]` after it on each axis.
+#[pyfunction]
+fn pad_words<'py>(
+    py: Python<'py>,
+    words: PyReadonlyArray1<'py, u64>,
+    shape: [usize; 3],
+    before: [usize; 3],
+    after: [usize; 3],
+) -> PyResult<Bound<'py, PyArray1<u64>>> {
+    let grid = grid_from(&words, shape)?;
+    let padded = py.detach(|| grid.padded(before, after));
+    Ok(Array1::from_vec(padded.into_words()).into_pyarray(py))
+}
+
 type SurfelArrays<'py> = (
     Bound<'py, PyArray2<i32>>,
     Bound<'py, PyArray1<u8>>,
@@ -429,6 +444,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MIN_SEGMENT_SIZE", crate::segment::MIN_SEGMENT_SIZE)?;
     m.add_function(wrap_pyfunction!(voxelise, m)?)?;
     m.add_function(wrap_pyfunction!(count_set, m)?)?;
+    m.add_function(wrap_pyfunction!(pad_words, m)?)?;
     m.add_function(wrap_pyfunction!(voxelise_winding, m)?)?;
     m.add_function(wrap_pyfunction!(mesh_is_closed, m)?)?;
     m.add_function(wrap_pyfunction!(surfels, m)?)?;

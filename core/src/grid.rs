@@ -100,6 +100,29 @@ impl VoxelGrid {
         self.words.iter().map(|w| w.count_ones() as u64).sum()
     }
 
+    /// This grid with `before[a]` empty layers added before index 0 and `after[a]`
+    /// after the last index on each axis `a` (voxel `(i, j, k)` moves to
+    /// `(i, j, k) + before`), copied row by row, 64 bits at a time.
+    pub fn padded(&self, before: [usize; 3], after: [usize; 3]) -> VoxelGrid {
+        let [nx, ny, nz] = self.shape;
+        let shape: [usize; 3] = std::array::from_fn(|a| before[a] + self.shape[a] + after[a]);
+        let mut out = VoxelGrid::new(shape);
+        for k in 0..nz {
+            for j in 0..ny {
+                let from = nx * (j + ny * k);
+                let to = before[0] + shape[0] * (j + before[1] + shape[1] * (k + before[2]));
+                let mut done = 0;
+                while done < nx {
+                    let len = (nx - done).min(64);
+                    let bits = read_bits(&self.words, from + done, len);
+                    write_bits(&mut out.words, to + done, bits, len);
+                    done += len;
+                }
+            }
+        }
+        out
+    }
+
     /// The raw words, bit `n` of the grid being bit `n % 64` of word `n / 64`.
     pub fn words(&self) -> &[u64] {
         &self.words
@@ -113,6 +136,28 @@ impl VoxelGrid {
     /// Mutable access to the raw words, for stages that fill whole runs at once.
     pub fn words_mut(&mut self) -> &mut [u64] {
         &mut self.words
+    }
+}
+
+/// The `len <= 64` bits of `words` from linear bit `start` on, as the low bits of a word.
+fn read_bits(words: &[u64], start: usize, len: usize) -> u64 {
+    let (w, shift) = (start / 64, start % 64);
+    let mut bits = words[w] >> shift;
+    if shift != 0 && shift + len > 64 {
+        bits |= words[w + 1] << (64 - shift);
+    }
+    if len < 64 {
+        bits &= (1u64 << len) - 1;
+    }
+    bits
+}
+
+/// OR the low `len <= 64` bits of `bits` (the rest clear) into `words` from bit `start` on.
+fn write_bits(words: &mut [u64], start: usize, bits: u64, len: usize) {
+    let (w, shift) = (start / 64, start % 64);
+    words[w] |= bits << shift;
+    if shift != 0 && shift + len > 64 {
+        words[w + 1] |= bits >> (64 - shift);
     }
 }
 
@@ -172,6 +217,35 @@ mod tests {
         assert_eq!(grid.get(1, 0, 0), values[1]);
         assert_eq!(grid.get(0, 1, 0), values[3]);
         assert_eq!(grid.get(0, 0, 1), values[12]);
+    }
+
+    #[test]
+    fn padding_moves_every_voxel_by_the_layers_before() {
+        // Rows longer than a word and of odd lengths, at offsets across word boundaries.
+        for (shape, before, after) in [
+            ([70, 3, 2], [1, 0, 2], [5, 1, 0]),
+            ([5, 7, 3], [3, 2, 1], [0, 0, 3]),
+            ([129, 2, 2], [63, 1, 1], [1, 1, 1]),
+        ] {
+            let values: Vec<bool> = (0..shape.iter().product::<usize>())
+                .map(|n| n % 3 == 0 || n % 7 == 2)
+                .collect();
+            let grid = VoxelGrid::from_bools(shape, &values);
+            let padded = grid.padded(before, after);
+            let big: [usize; 3] = std::array::from_fn(|a| before[a] + shape[a] + after[a]);
+            assert_eq!(padded.shape, big);
+            assert_eq!(padded.count(), grid.count());
+            for k in 0..shape[2] as i64 {
+                for j in 0..shape[1] as i64 {
+                    for i in 0..shape[0] as i64 {
+                        let [bi, bj, bk] = before.map(|b| b as i64);
+                        assert_eq!(padded.get(i + bi, j + bj, k + bk), grid.get(i, j, k));
+                    }
+                }
+            }
+            // Whole words: the bits past the last voxel stay clear.
+            assert!(VoxelGrid::from_words(big, padded.words().to_vec()).is_some());
+        }
     }
 
     #[test]

@@ -70,6 +70,12 @@ def surface_components(
     dir: npt.NDArray[np.uint8],
     neighbours: npt.NDArray[np.uint32],
 ) -> tuple[npt.NDArray[np.uint32], npt.NDArray[np.int64]]: ...
+def pad_words(
+    words: npt.NDArray[np.uint64],
+    shape: tuple[int, int, int],
+    before: list[int],
+    after: list[int],
+) -> npt.NDArray[np.uint64]: ...
 def inside_loops(
     points: npt.NDArray[np.float64],
     xy: npt.NDArray[np.float64],

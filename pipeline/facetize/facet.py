@@ -147,8 +147,7 @@ def padded_grid(segmentation: Segmentation) -> tuple[VoxelGrid, np.ndarray]:
     after = np.maximum(0, FACET_MARGIN - (shape - 1 - voxels.max(axis=0).astype(np.int64)))
     if not (before.any() or after.any()):
         return grid, np.zeros(3, dtype=np.int64)
-    occupancy = np.pad(grid.occupancy, list(zip(before.tolist(), after.tolist())))
-    return VoxelGrid(grid.origin - before * grid.pitch, grid.pitch, occupancy), before
+    return grid.padded(before, after), before
 
 
 def voxel_box_rows(voxels: np.ndarray) -> np.ndarray:

@@ -245,6 +245,28 @@ class VoxelGrid:
             self._occupancy = _unpack_bits(self._words, self.shape)
         return self._occupancy
 
+    def padded(self, before: ArrayLike, after: ArrayLike) -> VoxelGrid:
+        """Return this grid with empty layers added around it, the voxels where they were.
+
+        Parameters
+        ----------
+        before, after : (3,) int
+            Empty layers added before index 0 and after the last index on each axis
+            (voxel ``i`` becomes ``i + before``; the origin moves by ``-before`` pitches).
+
+        Returns
+        -------
+        VoxelGrid
+            The padded grid (bit-packed by the core, never unpacked).
+        """
+        before = np.asarray(before, dtype=np.int64).reshape(3)
+        after = np.asarray(after, dtype=np.int64).reshape(3)
+        if (before < 0).any() or (after < 0).any():
+            raise InputError(f"padding must be non-negative, got {before} and {after}")
+        shape = tuple(int(n) for n in np.asarray(self.shape) + before + after)
+        words = _core.pad_words(self._words, self.shape, before.tolist(), after.tolist())
+        return VoxelGrid.from_words(words, shape, self.origin - before * self.pitch, self.pitch)
+
     def is_set(self, index: np.ndarray) -> np.ndarray:
         """Return whether each voxel ``index`` (an (n, 3) integer array) is set.
 
