@@ -25,8 +25,12 @@ this machine sets PYTHONDONTWRITEBYTECODE, so the runs get a cache folder of the
 keeps the environment as it is, as in sessions 5 and 6: every run then compiles the
 modules whose cached bytecode is missing or stale (facetize's, in a fresh worktree all).
 
+``--against DIR`` times another facetize beside this one, runs alternated (this, that,
+this, ...) so that both see the same load: DIR is that checkout's ``pipeline`` folder,
+its core built in place (``pipeline/facetize/_core.abi3.so``), put first on PYTHONPATH.
+
 Usage: python benchmarks/step_to_step.py [--runs 5] [--resolution 256] [--normal-exit]
-                                         [--no-bytecode-cache]
+                                         [--no-bytecode-cache] [--against DIR]
 """
 
 from __future__ import annotations
@@ -103,6 +107,11 @@ def main() -> None:
         action="store_true",
         help="keep the environment's PYTHONDONTWRITEBYTECODE (as in sessions 5 and 6)",
     )
+    parser.add_argument(
+        "--against",
+        type=Path,
+        help="another checkout's pipeline folder (its core built), timed in alternation",
+    )
     args = parser.parse_args()
     ending = NORMAL_EXIT if args.normal_exit else FAST_EXIT
     import cadquery as cq
@@ -112,12 +121,31 @@ def main() -> None:
         step = here / "part.step"
         cq.exporters.export(twenty_face_part(), str(step))
         env = None if args.no_bytecode_cache else cached_bytecode(here / "pycache")
-        once = [step, here / "out.step", here / "report.json", args.resolution, ending, env]
+        builds = {"this": env}
+        if args.against is not None:
+            other = dict(os.environ if env is None else env)
+            other["PYTHONPATH"] = str(args.against.resolve())
+            if env is not None:
+                other["PYTHONPYCACHEPREFIX"] = str(here / "pycache-against")
+            builds[str(args.against)] = other
+        once = [step, here / "out.step", here / "report.json", args.resolution, ending]
         if env is not None:
-            run_once(*once)  # warm-up: fills the bytecode cache
+            for build_env in builds.values():
+                run_once(*once, build_env)  # warm-up: fills the bytecode cache
         load = os.getloadavg()[0]
-        runs = [run_once(*once) for _ in range(args.runs)]
+        runs: dict[str, list] = {name: [] for name in builds}
+        for _ in range(args.runs):
+            for name, build_env in builds.items():
+                runs[name].append(run_once(*once, build_env))
         load = (load, os.getloadavg()[0])
+    for name, results in runs.items():
+        if len(builds) > 1:
+            print(f"\n{name}:")
+        print_table(results, args, env is not None, load)
+
+
+def print_table(runs: list, args: argparse.Namespace, cached: bool, load: tuple) -> None:
+    """Print the medians of `runs` (rows and reports of `run_once`) as a markdown table."""
     rows = [row for row, _ in runs]
     report = runs[0][1]
     parts = [key for key in rows[0] if key != "wall"]
@@ -128,7 +156,7 @@ def main() -> None:
         f"{args.runs} runs, median wall "
         f"{median['wall']:.2f} s (min {min(r['wall'] for r in rows):.2f}, "
         f"max {max(r['wall'] for r in rows):.2f}); bytecode "
-        f"{'compiled each run' if env is None else 'cached'}; load (1 min) "
+        f"{'cached' if cached else 'compiled each run'}; load (1 min) "
         f"{load[0]:.2f} before, {load[1]:.2f} after"
     )
     print("| part | seconds | share |")

@@ -288,3 +288,19 @@ def test_the_help_lists_every_command(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["radiographs", "--help"])
     assert "VIEWS.json" in capsys.readouterr().out
+
+
+def test_opencascade_loads_with_the_collector_paused_and_left_on() -> None:
+    # OCP makes some 10^5 objects as it loads; the collector would run about 290 times
+    # over them (a tenth of the import). Counted in a fresh interpreter.
+    code = (
+        "import gc, numpy\n"
+        "starts = []\n"
+        "gc.callbacks.append(lambda phase, info: phase == 'start' and starts.append(1))\n"
+        "import facetize.backends.ocp\n"
+        "print(len(starts), gc.isenabled())\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    collections, enabled = done.stdout.split()
+    assert int(collections) < 30
+    assert enabled == "True"

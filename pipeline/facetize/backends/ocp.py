@@ -12,6 +12,10 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+
+from . import _opencascade  # noqa: F401  (loads OCP, the collector paused)
+
+# isort: split
 from OCP.Bnd import Bnd_Box
 from OCP.BRep import BRep_Builder, BRep_Tool
 from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Surface
