@@ -298,9 +298,12 @@ def test_opencascade_loads_with_the_collector_paused_and_left_on() -> None:
         "starts = []\n"
         "gc.callbacks.append(lambda phase, info: phase == 'start' and starts.append(1))\n"
         "import facetize.backends.ocp\n"
-        "print(len(starts), gc.isenabled())\n"
+        "young = len(gc.get_objects(0)) + len(gc.get_objects(1))\n"
+        "print(len(starts), gc.isenabled(), young, len(gc.get_objects(2)))\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    collections, enabled = done.stdout.split()
+    collections, enabled, young, old = done.stdout.split()
     assert int(collections) < 30
     assert enabled == "True"
+    # OCP's objects sit in the oldest generation, out of the young collections' way.
+    assert int(old) > 50_000 and int(young) < 5_000

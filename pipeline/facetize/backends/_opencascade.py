@@ -1,10 +1,12 @@
 """Load OpenCascade's extension module (OCP) with the cyclic garbage collector paused.
 
 OCP is one extension module that makes some 10^5 Python objects (classes, methods,
-enums) as it loads, and the collector runs over them again and again, freeing nothing:
-timed by `gc.callbacks`, 287 collections took 0.13-0.15 s of a 1.5-1.9 s import on a
-2-core VM (numpy and facetize imported first, as `facetize simplify` does).
-`facetize.backends.ocp` imports this module before its first OCP import.
+enums) as it loads, and the collector walks them again and again, freeing nothing:
+counted by `gc.callbacks` over a whole `facetize simplify` of the 20-face part, 295
+collections took 0.09 s (0.13-0.15 s of the import alone when timed on its own). With
+the collector paused during the import and what it made moved straight into the oldest
+generation (`gc.freeze` then `gc.unfreeze`), the same run makes 8 young collections,
+0.001 s in all. `facetize.backends.ocp` imports this module before its first OCP import.
 """
 
 from __future__ import annotations
@@ -19,6 +21,11 @@ def load() -> None:
     try:
         import OCP  # noqa: F401
     finally:
+        # Its objects live as long as the process: straight into the oldest generation
+        # (else the next young collections walk them all once more, about 0.09 s); not
+        # left frozen, so that the interpreter's teardown still finalises them.
+        gc.freeze()
+        gc.unfreeze()
         if enabled:
             gc.enable()
 
