@@ -304,7 +304,7 @@ def build_facets(
 
 
 #: A model of at most this many planes gets the speck repair (`_with_specks_near_sags`:
-#: it checks a lattice on every face: 0.11 s on the 20-face part at 256, 276 000 surfels).
+#: it checks a lattice on every face: 0.04 s on the 20-face part at 256, 276 000 surfels).
 SPECK_REPAIR_PLANES = 128
 
 #: Specks within this many voxels of a point sagging into the voxels get their planes in
