@@ -414,8 +414,7 @@ impl PySurfelCentres {
 
 /// inside_loops(points (n, 2) float64, xy (m, 2) float64, starts (k + 1,) int64) ->
 /// (n,) bool: whether each point is inside the polygon with holes whose loops are
-/// `xy[starts[i]:starts[i + 1]]` (even-odd rule, the arithmetic of
-/// `facetize.types.inside_loops`).
+/// `xy[starts[i]:starts[i + 1]]` (even-odd rule; `crate::polygon2d`).
 #[pyfunction]
 fn inside_loops<'py>(
     py: Python<'py>,

@@ -162,8 +162,13 @@ impl PointIndex {
         }
     }
 
+    /// The points of bucket `b`.
+    fn bucket(&self, b: usize) -> &[u32] {
+        &self.order[self.starts[b] as usize..self.starts[b + 1] as usize]
+    }
+
     fn visit_bucket(&self, b: usize, visit: &mut impl FnMut(u32)) {
-        for &i in &self.order[self.starts[b] as usize..self.starts[b + 1] as usize] {
+        for &i in self.bucket(b) {
             visit(i);
         }
     }
@@ -230,9 +235,8 @@ impl PointIndex {
         for z in low[2]..=high[2] {
             for y in low[1]..=high[1] {
                 for x in low[0]..=high[0] {
-                    let b = self.linear([x, y, z]);
-                    let members = &self.order[self.starts[b] as usize..self.starts[b + 1] as usize];
-                    if members
+                    if self
+                        .bucket(self.linear([x, y, z]))
                         .iter()
                         .any(|&i| squared(self.points[i as usize], q).sqrt() <= radius)
                     {

@@ -2,10 +2,11 @@
 //! lattice points of every face and for every surfel centre over its own face, whether
 //! the point lies inside the face's outer loop and outside its holes.
 //!
-//! The arithmetic is that of `facetize.types.inside_loops` (the crossing test
+//! The arithmetic is that of the numpy test it replaced (the crossing test
 //! `(a.y > y) != (b.y > y)`, then `x < a.x + (y - a.y) (b.x - a.x) / (b.y - a.y)`), in
 //! the same order of operations, so that both give the same answer on every point,
-//! points on an edge included.
+//! points on an edge included; the numpy version is the oracle of
+//! `tests/test_facet_model.py`.
 
 use rayon::prelude::*;
 

@@ -571,7 +571,7 @@ def _sagging_points(
     p, q = segmentation.thickness
     grid = segmentation.surfels.grid
     points, face = model.lattice_points(SAG_SPACING * grid.pitch, faces)
-    # The voxel test first: it is a bit lookup, and halves the nearest-surfel queries.
+    # The voxel test first: it is a bit lookup, and halves the surfel-centre queries.
     sets = grid.is_set(np.floor((points - grid.origin) / grid.pitch).astype(np.int64))
     points, face = points[sets], face[sets]
     far = ~near_surfels(segmentation.surfels, points, (SAG_GAP + depth + p / q / 2.0) * grid.pitch)

@@ -138,8 +138,9 @@ def near_surfels(surface: Surfels, points: np.ndarray, radius: float) -> np.ndar
     (q,) bool
         Whether a centre lies within `radius`.
     """
-    radius = float(radius) * 2.0 / surface.grid.pitch
-    return surface.centre_index.any_within(_doubled(surface, points), radius)
+    return surface.centre_index.any_within(
+        _doubled(surface, points), _doubled_length(surface, radius)
+    )
 
 
 def surfels_near_each(
@@ -164,8 +165,7 @@ def surfels_near_each(
         Surfel indices, increasing for each point.
     """
     starts, found = surface.centre_index.within_each(
-        _doubled(surface, points),
-        float(radius) * 2.0 / surface.grid.pitch,
+        _doubled(surface, points), _doubled_length(surface, radius)
     )
     return starts, found.astype(np.int64)
 
@@ -173,6 +173,11 @@ def surfels_near_each(
 def _doubled(surface: Surfels, points: np.ndarray) -> np.ndarray:
     """Model-space points in the surfels' doubled grid coordinates, as the core takes them."""
     return np.ascontiguousarray(surface.grid.to_doubled(np.reshape(points, (-1, 3))))
+
+
+def _doubled_length(surface: Surfels, length: float) -> float:
+    """Return a model-space length in the surfels' doubled grid units (a voxel is 2)."""
+    return float(length) * 2.0 / surface.grid.pitch
 
 
 def nearest_surfels(surface: Surfels, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

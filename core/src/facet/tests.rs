@@ -615,9 +615,8 @@ fn centre_counts_match_a_brute_force_side_test() {
         [0, 5, -3, -11],
     ];
     let set = PlaneSet::new(shape, &rows).unwrap();
+    let (regions, order) = regions_and_order(&set, None).unwrap();
     let mut vt = Vertices::default();
-    let regions = vec![None; set.planes.len()];
-    let order: Vec<usize> = (6..set.planes.len()).collect();
     let cells = build_cells(&set.planes, &regions, &order, MAX_CELLS, &mut vt).unwrap();
     let grid = voxelise(shape, |x, y, z| (x * 7 + y * 3 + z) % 5 < 2);
     let counts = count_centres(&cells, &set.planes, &grid).unwrap();
