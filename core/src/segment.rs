@@ -14,7 +14,10 @@
 //!    strips stay unlabelled for step 2. The frontier is offered in batches with
 //!    `extend_many` (up to a quarter of the region), falling back to single extends for a
 //!    batch that fails; a rejected surfel is not offered again to that region (its
-//!    preimage only shrinks, it would be rejected again).
+//!    preimage only shrinks, it would be rejected again). On more than one thread the
+//!    first growth grows faces in parallel: later seeds of other normals are grown
+//!    speculatively and labelled in seed order if what they took is still free, so the
+//!    result is the sequential one (see `State::grow_speculative`).
 //! 2. **Reassignment** (`REASSIGN_PASSES` times, each followed by steps 3 and 4). Every
 //!    segment with at least `CORE_MIN` surfels at bel distance `> CORE_DIST` (else `> 1`)
 //!    from other segments is rebuilt from that core; the cores then compete, best first,
@@ -44,6 +47,8 @@
 //! segmentation is the same as with exact recognisers throughout.
 
 use std::collections::{BTreeSet, VecDeque};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{mpsc, Mutex};
 
 use rayon::prelude::*;
 
@@ -131,6 +136,363 @@ const FIT_CORE_MIN: usize = 64;
 /// Otherwise its normal is the simplest one of the preimage within this angle of the
 /// least-squares normal.
 const NEAR_ANGLE: f64 = 0.05 * std::f64::consts::PI / 180.0;
+
+/// How far past the next seed (in seed order) the speculative first growth looks for
+/// seeds of other faces.
+const SPECULATION_WINDOW: usize = 1 << 15;
+
+/// Labels as region growth reads them: whether a surfel is still free.
+trait FreeLabels: Sync {
+    fn is_free(&self, s: u32) -> bool;
+}
+
+impl FreeLabels for [u32] {
+    fn is_free(&self, s: u32) -> bool {
+        self[s as usize] == NONE
+    }
+}
+
+/// Labels that another thread sets while a region grows (see
+/// [`State::grow_speculative`]: a label seen set stays set).
+impl FreeLabels for [AtomicU32] {
+    fn is_free(&self, s: u32) -> bool {
+        self[s as usize].load(Ordering::Relaxed) == NONE
+    }
+}
+
+/// A region grown by [`GrowInput::grow`], not yet labelled.
+struct Region {
+    rec: DeferredRecognizer,
+    /// Accepted surfels, the seed first, in the order they were accepted.
+    members: Vec<u32>,
+    /// Every surfel taken from the frontier, accepted or refused (when recorded).
+    popped: Vec<u32>,
+}
+
+/// Work buffers of region growth, kept from region to region (the frontier's 8 193
+/// buckets and a mark per surfel cost too much to make for every region).
+struct GrowScratch {
+    /// Tag of the last region that queued each surfel.
+    queued: Vec<u32>,
+    frontier: BucketQueue<u32>,
+    batch: Vec<u32>,
+    pts: Vec<([i64; 3], u8)>,
+    near: Vec<u32>,
+    near_nrm: Vec<[f64; 3]>,
+}
+
+impl GrowScratch {
+    fn new(n: usize) -> Self {
+        GrowScratch {
+            queued: vec![NONE; n],
+            frontier: BucketQueue::new(AGREEMENT_KEYS),
+            batch: Vec::new(),
+            pts: Vec::new(),
+            near: Vec::new(),
+            near_nrm: Vec::new(),
+        }
+    }
+}
+
+/// Growth buffers for the threads of [`State::grow_speculative`], made when first needed.
+struct ScratchPool {
+    surfels: usize,
+    spare: Mutex<Vec<GrowScratch>>,
+}
+
+impl ScratchPool {
+    fn new(surfels: usize) -> Self {
+        ScratchPool {
+            surfels,
+            spare: Mutex::new(Vec::new()),
+        }
+    }
+
+    fn take(&self) -> GrowScratch {
+        let spare = self.spare.lock().expect("scratch pool").pop();
+        spare.unwrap_or_else(|| GrowScratch::new(self.surfels))
+    }
+
+    fn give(&self, scratch: GrowScratch) {
+        self.spare.lock().expect("scratch pool").push(scratch);
+    }
+}
+
+/// What region growth reads besides the labels (the fields of a [`State`]); frontier
+/// keys above `stop` are never taken.
+struct GrowInput<'a> {
+    neighbours: &'a [[u32; 4]],
+    smooth: &'a [[f64; 3]],
+    points: &'a [([i64; 3], u8)],
+    num: u32,
+    den: u32,
+    stop: u32,
+}
+
+impl GrowInput<'_> {
+    /// Grow one region from `seed` over the free surfels of `labels` (only read), best
+    /// first (see the module documentation). `tag` must differ from every tag used
+    /// before with `scratch`.
+    fn grow<L: FreeLabels + ?Sized>(
+        &self,
+        labels: &L,
+        seed: u32,
+        tag: u32,
+        scratch: &mut GrowScratch,
+    ) -> CoreResult<Region> {
+        self.grow_region(labels, seed, tag, scratch, false)
+    }
+
+    /// [`Self::grow`], keeping every surfel taken from the frontier in `popped`.
+    fn grow_recorded<L: FreeLabels + ?Sized>(
+        &self,
+        labels: &L,
+        seed: u32,
+        tag: u32,
+        scratch: &mut GrowScratch,
+    ) -> CoreResult<Region> {
+        self.grow_region(labels, seed, tag, scratch, true)
+    }
+
+    fn grow_region<L: FreeLabels + ?Sized>(
+        &self,
+        labels: &L,
+        seed: u32,
+        tag: u32,
+        scratch: &mut GrowScratch,
+        record_popped: bool,
+    ) -> CoreResult<Region> {
+        let (nb, nrm, points) = (self.neighbours, self.smooth, self.points);
+        let GrowScratch {
+            queued,
+            frontier,
+            batch,
+            pts,
+            near,
+            near_nrm,
+        } = scratch;
+        let mut rec = DeferredRecognizer::new(self.num, self.den);
+        if !rec.extend_many(&[points[seed as usize]])? {
+            return Err(CoreError::Internal("a single surfel is not a plane".into()));
+        }
+        // Surfels queued by this region (its members among them: each was queued first).
+        queued[seed as usize] = tag;
+        frontier.clear();
+        let mut members: Vec<u32> = Vec::new();
+        let mut popped: Vec<u32> = Vec::new();
+        let mut sum = [0.0f64; 3];
+        // Take the surfels `ts` in order, each queueing its free neighbours by agreement
+        // with the region's normal sum as it stands after that surfel: the neighbour lists
+        // and normals of the whole run are read first (independent loads, so they overlap
+        // instead of one cache miss after another), then used in the same order as one
+        // surfel at a time.
+        let mut accept = |ts: &[u32], members: &mut Vec<u32>, frontier: &mut BucketQueue<u32>| {
+            near.clear();
+            near.extend(ts.iter().flat_map(|&t| nb[t as usize]));
+            near_nrm.clear();
+            near_nrm.extend(near.iter().map(|&u| nrm[u as usize]));
+            for (i, &t) in ts.iter().enumerate() {
+                members.push(t);
+                for a in 0..3 {
+                    sum[a] += nrm[t as usize][a];
+                }
+                let len = dot3(&sum, &sum).sqrt().max(1e-300);
+                for k in 4 * i..4 * i + 4 {
+                    let u = near[k];
+                    if labels.is_free(u) && queued[u as usize] != tag {
+                        queued[u as usize] = tag;
+                        frontier.push(bucket(dot3(&near_nrm[k], &sum) / len), u);
+                    }
+                }
+            }
+            members.len()
+        };
+        let mut size_now = accept(&[seed], &mut members, frontier);
+        let mut want = 1usize;
+        loop {
+            batch.clear();
+            while batch.len() < want {
+                match frontier.min_key() {
+                    Some(key) if key <= self.stop => {
+                        batch.push(frontier.pop().expect("occupied").1);
+                    }
+                    _ => break,
+                }
+            }
+            if batch.is_empty() {
+                break;
+            }
+            if record_popped {
+                popped.extend_from_slice(batch);
+            }
+            let cap = (size_now / BATCH_FRACTION).clamp(1, MAX_BATCH);
+            if batch.len() > 1 {
+                pts.clear();
+                pts.extend(batch.iter().map(|&t| points[t as usize]));
+                if rec.extend_many(pts)? {
+                    size_now = accept(batch, &mut members, frontier);
+                    want = (2 * want).min(cap);
+                    continue;
+                }
+                want = (want / 4).max(1);
+            }
+            // Singles, in priority order (a failed batch, or a batch of one).
+            for &t in batch.iter() {
+                if rec.extend_many(&[points[t as usize]])? {
+                    size_now = accept(&[t], &mut members, frontier);
+                    if batch.len() == 1 {
+                        want = (2 * want).min(cap);
+                    }
+                }
+            }
+        }
+        Ok(Region {
+            rec,
+            members,
+            popped,
+        })
+    }
+}
+
+/// Book-keeping of [`State::grow_speculative`] on the labelling thread.
+struct Speculation<'a> {
+    order: &'a [u32],
+    smooth: &'a [[f64; 3]],
+    free: FreeSeeds,
+    /// Speculative regions grown and not yet labelled or dropped.
+    waiting: Vec<Option<Region>>,
+    /// Index into `waiting` of the region seeded at each surfel, and of the region
+    /// that accepted it (a surfel another face will likely take is no seed to try).
+    waiting_at: Vec<u32>,
+    taken_by: Vec<u32>,
+    /// Seeds being grown by other threads.
+    in_flight: Vec<u32>,
+    /// Next growth tag (see [`GrowInput::grow`]).
+    tag: u32,
+}
+
+impl<'a> Speculation<'a> {
+    fn new(n: usize, order: &'a [u32], smooth: &'a [[f64; 3]]) -> Self {
+        Speculation {
+            order,
+            smooth,
+            free: FreeSeeds::new(order.len()),
+            waiting: Vec::new(),
+            waiting_at: vec![NONE; n],
+            taken_by: vec![NONE; n],
+            in_flight: Vec::new(),
+            tag: 0,
+        }
+    }
+
+    fn new_tag(&mut self) -> u32 {
+        self.tag += 1;
+        self.tag
+    }
+
+    /// The first seed in order that is still free.
+    fn next_seed(&mut self, is_free: impl Fn(u32) -> bool) -> Option<u32> {
+        let order = self.order;
+        let pos = self.free.next(0, |k| is_free(order[k]));
+        order.get(pos).copied()
+    }
+
+    /// A speculative region has been grown from `seed` (a failed one is not kept: the
+    /// sequential growth may never grow it, and grows it again, failing there, if it
+    /// does).
+    fn arrived(&mut self, seed: u32, region: CoreResult<Region>) {
+        self.in_flight.retain(|&s| s != seed);
+        if let Ok(region) = region {
+            let w = self.waiting.len() as u32;
+            self.waiting_at[seed as usize] = w;
+            for &t in &region.members {
+                self.taken_by[t as usize] = w;
+            }
+            self.waiting.push(Some(region));
+        }
+    }
+
+    /// The waiting region seeded at `seed`, if any, no longer waiting.
+    fn take_waiting(&mut self, seed: u32) -> Option<Region> {
+        let w = std::mem::replace(&mut self.waiting_at[seed as usize], NONE);
+        (w != NONE).then(|| self.waiting[w as usize].take().expect("waiting region"))
+    }
+
+    /// A free seed after `next` in order, not grown or being grown, outside the waiting
+    /// regions, whose smoothed normal differs from those of `next` and of the seeds
+    /// being grown.
+    fn pick(&mut self, next: u32, is_free: impl Fn(u32) -> bool) -> Option<u32> {
+        let order = self.order;
+        let nrm = self.smooth;
+        let start = self.free.next(0, |k| is_free(order[k]));
+        let end = order.len().min(start + 1 + SPECULATION_WINDOW);
+        let mut k = self.free.next(start + 1, |k| is_free(order[k]));
+        while k < end {
+            let s = order[k];
+            k = self.free.next(k + 1, |k| is_free(order[k]));
+            let t = self.taken_by[s as usize];
+            let claimed = t != NONE && self.waiting[t as usize].is_some();
+            if claimed || self.waiting_at[s as usize] != NONE {
+                continue;
+            }
+            let differs = |p: &u32| dot3(&nrm[s as usize], &nrm[*p as usize]) < GROW_AGREEMENT;
+            if differs(&next) && self.in_flight.iter().all(differs) {
+                return Some(s);
+            }
+        }
+        None
+    }
+}
+
+/// The next result of a speculative growth, helping the thread pool meanwhile when
+/// this thread is one of its workers (so that waiting cannot hold up the very task
+/// waited for).
+fn wait_for<T>(receiver: &mpsc::Receiver<T>) -> T {
+    loop {
+        match receiver.recv_timeout(std::time::Duration::from_micros(200)) {
+            Ok(item) => return item,
+            Err(mpsc::RecvTimeoutError::Timeout) => {
+                rayon::yield_now();
+            }
+            Err(mpsc::RecvTimeoutError::Disconnected) => {
+                unreachable!("a sender is kept by the caller")
+            }
+        }
+    }
+}
+
+/// The positions of a seed order whose seeds are still free, found by skipping runs of
+/// labelled ones (a union-find "next" structure with path halving: labels are only ever
+/// set, so a position found labelled is skipped for good).
+struct FreeSeeds {
+    /// `jump[k] == k` for a position not yet found labelled, else a later position.
+    jump: Vec<u32>,
+}
+
+impl FreeSeeds {
+    fn new(len: usize) -> Self {
+        FreeSeeds {
+            jump: (0..=len as u32).collect(),
+        }
+    }
+
+    /// The first position `>= k` whose seed `is_free`, or the order's length.
+    fn next(&mut self, mut k: usize, is_free: impl Fn(usize) -> bool) -> usize {
+        let end = self.jump.len() - 1;
+        loop {
+            while self.jump[k] as usize != k {
+                let up = self.jump[self.jump[k] as usize];
+                self.jump[k] = up;
+                k = up as usize;
+            }
+            if k == end || is_free(k) {
+                return k;
+            }
+            self.jump[k] = k as u32 + 1;
+            k += 1;
+        }
+    }
+}
 
 /// Integer normal of a core, its unit vector, and the estimated half-space `N . v <= c`.
 type CorePlane = ([i64; 3], [f64; 3], f64);
@@ -298,25 +660,7 @@ fn segment_timed(
     den: u32,
     lap: &mut dyn FnMut(&'static str),
 ) -> CoreResult<Segmentation> {
-    let n = surfels.len();
-    let points = (0..n)
-        .map(|s| (surfels.voxel[s].map(|c| c as i64), surfels.dir[s]))
-        .collect();
-    let smooth = smoothed_normals(surfels);
-    lap("smooth");
-    let flat = flatness(surfels, &smooth);
-    lap("flatness");
-    let mut st = State {
-        surfels,
-        points,
-        num,
-        den,
-        labels: vec![NONE; n],
-        recs: Vec::new(),
-        members: Vec::new(),
-        smooth,
-        flat,
-    };
+    let mut st = State::new(surfels, num, den, lap);
     st.grow(true, true)?;
     lap("grow1");
     st.grow(false, true)?;
@@ -334,7 +678,30 @@ fn segment_timed(
     out
 }
 
-impl State<'_> {
+impl<'a> State<'a> {
+    /// Nothing labelled yet; the smoothed normals and flatness computed (`lap` after each).
+    fn new(surfels: &'a Surfels, num: u32, den: u32, lap: &mut dyn FnMut(&'static str)) -> Self {
+        let n = surfels.len();
+        let points = (0..n)
+            .map(|s| (surfels.voxel[s].map(|c| c as i64), surfels.dir[s]))
+            .collect();
+        let smooth = smoothed_normals(surfels);
+        lap("smooth");
+        let flat = flatness(surfels, &smooth);
+        lap("flatness");
+        State {
+            surfels,
+            points,
+            num,
+            den,
+            labels: vec![NONE; n],
+            recs: Vec::new(),
+            members: Vec::new(),
+            smooth,
+            flat,
+        }
+    }
+
     fn new_rec(&self) -> DeferredRecognizer {
         DeferredRecognizer::new(self.num, self.den)
     }
@@ -376,9 +743,8 @@ impl State<'_> {
     }
 
     /// Step 1: seeded best-first region growth of the unlabelled surfels (see the module
-    /// documentation). New segments are appended.
+    /// documentation). New segments are appended, numbered in seed order.
     fn grow(&mut self, flat_seeds: bool, limited: bool) -> CoreResult<()> {
-        let n = self.labels.len();
         let order = self.seed_order(if flat_seeds {
             SEED_FLATNESS
         } else {
@@ -389,99 +755,135 @@ impl State<'_> {
         } else {
             u32::MAX
         };
-        let nb = &self.surfels.neighbours;
-        let nrm = &self.smooth;
-        let points = &self.points;
-        let labels = &mut self.labels;
-        // Region that queued each surfel (a surfel is offered at most once per region: its
-        // preimage only shrinks, a rejected surfel would be rejected again).
-        let mut queued = vec![NONE; n];
-        // Frontier by agreement bucket, first in first out among equals.
-        let mut frontier: BucketQueue<u32> = BucketQueue::new(AGREEMENT_KEYS);
-        let mut batch: Vec<u32> = Vec::new();
-        let mut pts: Vec<([i64; 3], u8)> = Vec::new();
-        let (mut near, mut near_nrm): (Vec<u32>, Vec<[f64; 3]>) = (Vec::new(), Vec::new());
-        for &seed in &order {
-            if labels[seed as usize] != NONE {
-                continue;
-            }
-            let r = self.recs.len() as u32;
-            let mut rec = DeferredRecognizer::new(self.num, self.den);
-            if !rec.extend_many(&[points[seed as usize]])? {
-                return Err(CoreError::Internal("a single surfel is not a plane".into()));
-            }
-            queued[seed as usize] = r;
-            frontier.clear();
-            let mut sum = [0.0f64; 3];
-            let mut size = 0usize;
-            // Label the surfels `ts` in order, each queueing its unlabelled neighbours by
-            // agreement with the region's normal sum as it stands after that surfel: the
-            // neighbour lists and normals of the whole run are read first (independent
-            // loads, so they overlap instead of one cache miss after another), then used
-            // in the same order as one surfel at a time.
-            let mut accept =
-                |ts: &[u32], labels: &mut Vec<u32>, frontier: &mut BucketQueue<u32>| {
-                    near.clear();
-                    near.extend(ts.iter().flat_map(|&t| nb[t as usize]));
-                    near_nrm.clear();
-                    near_nrm.extend(near.iter().map(|&u| nrm[u as usize]));
-                    for (i, &t) in ts.iter().enumerate() {
-                        labels[t as usize] = r;
-                        size += 1;
-                        for a in 0..3 {
-                            sum[a] += nrm[t as usize][a];
-                        }
-                        let len = dot3(&sum, &sum).sqrt().max(1e-300);
-                        for k in 4 * i..4 * i + 4 {
-                            let u = near[k];
-                            if labels[u as usize] == NONE && queued[u as usize] != r {
-                                queued[u as usize] = r;
-                                frontier.push(bucket(dot3(&near_nrm[k], &sum) / len), u);
-                            }
-                        }
+        // The first growth makes the faces, thousands of surfels each: worth growing in
+        // parallel. The later growths make many small regions along the edges.
+        if flat_seeds && rayon::current_num_threads() > 1 {
+            self.grow_speculative(&order, stop)?;
+        } else {
+            let input = GrowInput {
+                neighbours: &self.surfels.neighbours,
+                smooth: &self.smooth,
+                points: &self.points,
+                num: self.num,
+                den: self.den,
+                stop,
+            };
+            let mut scratch = GrowScratch::new(self.labels.len());
+            let mut regions = Vec::new();
+            for (tag, &seed) in order.iter().enumerate() {
+                if self.labels[seed as usize] == NONE {
+                    let region = input.grow(&self.labels[..], seed, tag as u32, &mut scratch)?;
+                    let r = (self.recs.len() + regions.len()) as u32;
+                    for &t in &region.members {
+                        self.labels[t as usize] = r;
                     }
-                    size
-                };
-            let mut size_now = accept(&[seed], labels, &mut frontier);
-            let mut want = 1usize;
-            loop {
-                batch.clear();
-                while batch.len() < want {
-                    match frontier.min_key() {
-                        Some(key) if key <= stop => {
-                            batch.push(frontier.pop().expect("occupied").1);
-                        }
-                        _ => break,
-                    }
-                }
-                if batch.is_empty() {
-                    break;
-                }
-                let cap = (size_now / BATCH_FRACTION).clamp(1, MAX_BATCH);
-                if batch.len() > 1 {
-                    pts.clear();
-                    pts.extend(batch.iter().map(|&t| points[t as usize]));
-                    if rec.extend_many(&pts)? {
-                        size_now = accept(&batch, labels, &mut frontier);
-                        want = (2 * want).min(cap);
-                        continue;
-                    }
-                    want = (want / 4).max(1);
-                }
-                // Singles, in priority order (a failed batch, or a batch of one).
-                for &t in &batch {
-                    if rec.extend_many(&[points[t as usize]])? {
-                        size_now = accept(&[t], labels, &mut frontier);
-                        if batch.len() == 1 {
-                            want = (2 * want).min(cap);
-                        }
-                    }
+                    regions.push(Some(region.rec));
                 }
             }
-            self.recs.push(Some(rec));
+            self.recs.extend(regions);
         }
         self.rebuild_members();
         Ok(())
+    }
+
+    /// The first growth with faces grown in parallel and labelled in seed order: the
+    /// same segmentation as growing one region after another.
+    ///
+    /// This thread labels the regions in seed order, growing the next seed itself when
+    /// no other thread has it. The other threads grow later seeds whose smoothed normals
+    /// differ from those of the seeds being grown (likely other faces), each against the
+    /// labels as it finds them. Such a speculative region is exactly the region the
+    /// sequential growth makes from its seed if none of the surfels it took from its
+    /// frontier (accepted or refused) is labelled when the order reaches that seed: a
+    /// surfel labelled meanwhile would not have been queued at all, and the frontier pops
+    /// everything else in the same order (first in, first out among equal keys). If one
+    /// is, the region is dropped and grown again.
+    ///
+    /// Returns how many speculative regions were dropped.
+    fn grow_speculative(&mut self, order: &[u32], stop: u32) -> CoreResult<usize> {
+        let n = self.labels.len();
+        let input = GrowInput {
+            neighbours: &self.surfels.neighbours,
+            smooth: &self.smooth,
+            points: &self.points,
+            num: self.num,
+            den: self.den,
+            stop,
+        };
+        let labels: Vec<AtomicU32> = self.labels.iter().map(|&l| AtomicU32::new(l)).collect();
+        let first_label = self.recs.len() as u32;
+        let helpers = rayon::current_num_threads() - 1;
+        let pool = ScratchPool::new(n);
+        let pool = &pool;
+        let (sender, receiver) = mpsc::channel::<(u32, CoreResult<Region>)>();
+        let mut spec = Speculation::new(n, order, input.smooth);
+        let mut recs: Vec<DeferredRecognizer> = Vec::new();
+        let mut dropped = 0usize;
+        let grown = rayon::in_place_scope(|scope| -> CoreResult<()> {
+            let labels = &labels[..];
+            let is_free = |s: u32| labels[s as usize].load(Ordering::Relaxed) == NONE;
+            let commit = |region: Region, recs: &mut Vec<DeferredRecognizer>| {
+                let r = first_label + recs.len() as u32;
+                for &t in &region.members {
+                    labels[t as usize].store(r, Ordering::Relaxed);
+                }
+                recs.push(region.rec);
+            };
+            loop {
+                while let Ok((seed, region)) = receiver.try_recv() {
+                    spec.arrived(seed, region);
+                }
+                let Some(seed) = spec.next_seed(is_free) else {
+                    break;
+                };
+                if let Some(region) = spec.take_waiting(seed) {
+                    if region.popped.iter().all(|&u| is_free(u)) {
+                        commit(region, &mut recs);
+                        continue;
+                    }
+                    dropped += 1;
+                }
+                let busy = spec.in_flight.contains(&seed);
+                while spec.in_flight.len() < helpers {
+                    let Some(s) = spec.pick(seed, is_free) else {
+                        break;
+                    };
+                    spec.in_flight.push(s);
+                    let (input, sender) = (&input, sender.clone());
+                    let tag = spec.new_tag();
+                    scope.spawn(move |_| {
+                        let mut buffers = pool.take();
+                        let region = input.grow_recorded(labels, s, tag, &mut buffers);
+                        pool.give(buffers);
+                        // The receiver outlives the scope: sending cannot fail.
+                        let _ = sender.send((s, region));
+                    });
+                }
+                if !busy {
+                    let mut buffers = pool.take();
+                    let region = input.grow(labels, seed, spec.new_tag(), &mut buffers);
+                    pool.give(buffers);
+                    commit(region?, &mut recs);
+                } else if let Some(s) = spec.pick(seed, is_free) {
+                    // The next seed is being grown elsewhere: grow a later one meanwhile.
+                    let mut buffers = pool.take();
+                    let region = input.grow_recorded(labels, s, spec.new_tag(), &mut buffers);
+                    pool.give(buffers);
+                    spec.in_flight.push(s);
+                    spec.arrived(s, region);
+                } else {
+                    let (s, region) = wait_for(&receiver);
+                    spec.arrived(s, region);
+                }
+            }
+            Ok(())
+        });
+        grown?;
+        for (label, atomic) in self.labels.iter_mut().zip(labels) {
+            *label = atomic.into_inner();
+        }
+        self.recs.extend(recs.into_iter().map(Some));
+        Ok(dropped)
     }
 
     /// The recogniser of the core of segment `g` and its [`CorePlane`].
@@ -1812,6 +2214,70 @@ mod tests {
         ("bracket128", 2, 1, 0x5a2e27f3db6a197a),
         ("bracket128", 3, 2, 0x6c5b2e240ba749b8),
     ];
+
+    #[test]
+    fn segmentation_does_not_depend_on_the_thread_count() {
+        // One thread grows the faces one after another; two and five grow them
+        // speculatively, five with more threads than this machine has cores (so that the
+        // growths interleave unpredictably). Each must give the sequential labels.
+        let pool = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+        };
+        let pools = [pool(1), pool(2), pool(5)];
+        for (name, g) in fixture_cases()
+            .into_iter()
+            .chain([("bracket".into(), bracket(96))])
+        {
+            let s = surfels(&g);
+            for (num, den) in [(1u32, 1u32), (2, 1)] {
+                let runs: Vec<Segmentation> = pools
+                    .iter()
+                    .map(|p| p.install(|| segment_planes(&s, num, den).unwrap()))
+                    .collect();
+                for (seg, threads) in runs.iter().zip([1, 2, 5]).skip(1) {
+                    assert_eq!(
+                        seg.labels, runs[0].labels,
+                        "{name} {num}/{den}, {threads} threads"
+                    );
+                    assert_eq!(
+                        seg.planes, runs[0].planes,
+                        "{name} {num}/{den}, {threads} threads"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn speculative_first_growth_drops_conflicts_and_matches_the_sequential_one() {
+        let pool = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+        };
+        let (one, two) = (pool(1), pool(2));
+        let mut dropped = 0;
+        for (name, g) in fixture_cases() {
+            let s = surfels(&g);
+            let mut sequential = State::new(&s, 1, 1, &mut |_| {});
+            one.install(|| sequential.grow(true, true)).unwrap();
+            let mut speculative = State::new(&s, 1, 1, &mut |_| {});
+            let order = speculative.seed_order(SEED_FLATNESS);
+            let stop = bucket(GROW_AGREEMENT);
+            dropped += two
+                .install(|| speculative.grow_speculative(&order, stop))
+                .unwrap();
+            assert_eq!(speculative.labels, sequential.labels, "{name}");
+            assert_eq!(speculative.recs.len(), sequential.recs.len(), "{name}");
+        }
+        // The fixtures' curved surfaces make regions that meet: some speculative regions
+        // must have been dropped, or the test shows nothing about dropping them.
+        assert!(dropped > 0);
+    }
 
     #[test]
     fn segmentation_matches_reference_digests() {
