@@ -1458,15 +1458,13 @@ impl<'a> State<'a> {
                         (b, a)
                     };
                 let pts = self.seg_points(small);
-                // The small segment's recogniser holds exactly `pts`: its reduced points
-                // are cached there for its other pairs.
-                let theirs = self.recs[small as usize]
-                    .as_mut()
-                    .expect("live segment")
-                    .reduced_points()
-                    .map(<[_]>::to_vec);
+                // The small segment's recogniser holds exactly `pts`: its reduced points,
+                // when needed, are cached there for its other pairs.
+                let mut owner = self.recs[small as usize].take().expect("live segment");
                 let rec = self.recs[big as usize].as_mut().expect("live segment");
-                if rec.extend_many_unlikely(&pts, theirs.as_deref())? {
+                let accepted = rec.extend_many_unlikely(&pts, Some(&mut owner));
+                self.recs[small as usize] = Some(owner);
+                if accepted? {
                     self.relabel(small, big);
                     touched[a as usize] = true;
                     touched[b as usize] = true;

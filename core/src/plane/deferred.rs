@@ -223,6 +223,80 @@ fn slice_hull(pts: &[[i64; 3]]) -> Vec<[i64; 3]> {
     hull
 }
 
+/// Linear forms whose extremes [`extreme_voxels`] keeps: the 13 directions of a voxel's
+/// 26 neighbours.
+const EXTREME_FORMS: [[i64; 3]; 13] = [
+    [1, 0, 0],
+    [0, 1, 0],
+    [0, 0, 1],
+    [1, 1, 0],
+    [1, -1, 0],
+    [1, 0, 1],
+    [1, 0, -1],
+    [0, 1, 1],
+    [0, 1, -1],
+    [1, 1, 1],
+    [1, 1, -1],
+    [1, -1, 1],
+    [1, -1, -1],
+];
+
+/// At most this many voxels are scanned for extremes (evenly spaced): any subset of a set
+/// serves [`DeferredRecognizer::extend_many_unlikely`]'s refusal, only less often.
+const EXTREME_SCAN: usize = 4096;
+
+/// For each of [`EXTREME_FORMS`], a voxel of `voxel(0..len)` (of an even sample of at
+/// most [`EXTREME_SCAN`]) where it is least and one where it is greatest, without
+/// repeats and without directions.
+fn extreme_voxels(len: usize, voxel: impl Fn(usize) -> [i64; 3]) -> Vec<([i64; 3], u8)> {
+    if len == 0 {
+        return Vec::new();
+    }
+    let first = voxel(0);
+    let value = |f: &[i64; 3], v: &[i64; 3]| f[0] * v[0] + f[1] * v[1] + f[2] * v[2];
+    let mut low = EXTREME_FORMS.map(|f| (value(&f, &first), first));
+    let mut high = low;
+    for i in (0..len).step_by(len.div_ceil(EXTREME_SCAN)) {
+        let v = voxel(i);
+        for (k, f) in EXTREME_FORMS.iter().enumerate() {
+            let x = value(f, &v);
+            if x < low[k].0 {
+                low[k] = (x, v);
+            }
+            if x > high[k].0 {
+                high[k] = (x, v);
+            }
+        }
+    }
+    let mut out: Vec<([i64; 3], u8)> = Vec::with_capacity(2 * EXTREME_FORMS.len() + 6);
+    for (_, v) in low.iter().chain(high.iter()) {
+        if !out.iter().any(|p| p.0 == *v) {
+            out.push((*v, NO_DIRECTION));
+        }
+    }
+    out
+}
+
+/// Append each direction of the mask `dirs` once, carried by `first` (the orientation
+/// constraints do not depend on which voxel carries a direction, see [`reduced`]).
+fn with_directions(out: &mut Vec<([i64; 3], u8)>, first: Option<[i64; 3]>, dirs: u8) {
+    if let Some(first) = first {
+        out.extend((0..6u8).filter(|d| dirs >> d & 1 == 1).map(|d| (first, d)));
+    }
+}
+
+/// [`extreme_voxels`] of `points` with their directions: as far as the preimages go, a
+/// subset of `points`.
+fn extreme_points(points: &[([i64; 3], u8)]) -> Vec<([i64; 3], u8)> {
+    let mut out = extreme_voxels(points.len(), |i| points[i].0);
+    let dirs = points
+        .iter()
+        .filter(|p| p.1 != NO_DIRECTION)
+        .fold(0u8, |m, p| m | 1 << p.1);
+    with_directions(&mut out, points.first().map(|p| p.0), dirs);
+    out
+}
+
 /// The [`reduced`] points of a batch of points with their own directions (`None` where
 /// [`reduced`] or the directions give none).
 fn stand_ins(points: &[([i64; 3], u8)]) -> Option<Vec<([i64; 3], u8)>> {
@@ -358,6 +432,9 @@ pub struct DeferredRecognizer {
     /// The [`reduced`] points of every accepted point, once computed (until the next
     /// accepted point).
     reduced: Option<Vec<([i64; 3], u8)>>,
+    /// [`extreme_points`] of every accepted point, once computed (until the next accepted
+    /// point).
+    extremes: Option<Vec<([i64; 3], u8)>>,
 }
 
 impl DeferredRecognizer {
@@ -375,6 +452,7 @@ impl DeferredRecognizer {
             held_at: 0,
             hull: None,
             reduced: None,
+            extremes: None,
         }
     }
 
@@ -421,7 +499,7 @@ impl DeferredRecognizer {
         }
         if let Some(next) = self.fitting(points).or_else(|| self.small_witness(points)) {
             self.held = Some(next);
-            (self.hull, self.reduced) = (None, None);
+            (self.hull, self.reduced, self.extremes) = (None, None, None);
             self.pending.extend_from_slice(points);
             self.pending_dirs |= mask_of(points).expect("checked by `fitting`");
             return Ok(true);
@@ -430,7 +508,7 @@ impl DeferredRecognizer {
         if !self.commit(points)? {
             return Ok(false);
         }
-        (self.hull, self.reduced) = (None, None);
+        (self.hull, self.reduced, self.extremes) = (None, None, None);
         if self.flushed_len >= self.held_at + (self.held_at / REHOLD_FRACTION).max(REHOLD_MIN) {
             self.hold();
         } else {
@@ -440,21 +518,28 @@ impl DeferredRecognizer {
     }
 
     /// [`Self::extend_many`] for offers that usually fail (a neighbouring segment's points,
-    /// in merging and absorbing): with many points pending, the question is first put to
-    /// the exact recogniser of the [`reduced`] union (its hull vertices are the union's:
-    /// the same preimages, so the same answer), so that a refusal costs no full preimage.
-    /// `theirs`: the [`Self::reduced_points`] of a recogniser holding exactly `points`,
-    /// when the caller has one (else they are reduced here).
+    /// in merging and absorbing). Where the held normal does not answer, the offer is
+    /// first put to the exact recogniser of a few far-apart points of each set (a subset
+    /// of a digital plane is one: a refusal there is final, and costs a few dozen points),
+    /// then to that of the [`reduced`] union (its hull vertices are the union's: the same
+    /// preimages, so the same answer), so that a refusal costs no full preimage. `owner`:
+    /// a recogniser holding exactly `points`, when the caller has one (its reduced points
+    /// are cached there).
     pub fn extend_many_unlikely(
         &mut self,
         points: &[([i64; 3], u8)],
-        theirs: Option<&[([i64; 3], u8)]>,
+        owner: Option<&mut DeferredRecognizer>,
     ) -> CoreResult<bool> {
         if self.fitting(points).is_none() && self.pending.len() >= REDUCE_MIN {
+            let mut probe = self.extreme_accepted().to_vec();
+            probe.extend(extreme_points(points));
+            if !SurfelPlaneRecognizer::new(self.num, self.den).extend_many(&probe)? {
+                return Ok(false);
+            }
             // The hull vertices of the union are among those of the two sets.
             let reduced_here;
-            let theirs = match theirs {
-                Some(t) => Some(t),
+            let theirs = match owner {
+                Some(owner) => owner.reduced_points(),
                 None if points.len() >= REDUCE_MIN => {
                     reduced_here = stand_ins(points);
                     reduced_here.as_deref()
@@ -482,6 +567,18 @@ impl DeferredRecognizer {
             self.reduced = reduced(&voxels, self.directions());
         }
         self.reduced.as_deref()
+    }
+
+    /// The [`extreme_points`] of every accepted point, cached until the next accepted one.
+    fn extreme_accepted(&mut self) -> &[([i64; 3], u8)] {
+        if self.extremes.is_none() {
+            let pending = &self.pending;
+            let mut out = extreme_voxels(pending.len(), |i| pending[i].0);
+            out.extend(extreme_voxels(self.flushed.len(), |i| self.flushed[i]));
+            with_directions(&mut out, self.voxels().next().copied(), self.directions());
+            self.extremes = Some(out);
+        }
+        self.extremes.as_deref().expect("just computed")
     }
 
     /// Add `(voxel, dir)` if the set stays a digital plane.
@@ -954,6 +1051,87 @@ mod tests {
         // The reduced path and refusals both occur.
         assert!(reduced_flushes > 100, "{reduced_flushes}");
         assert!(refusals > 20, "{refusals}");
+    }
+
+    /// Offers of a neighbouring piece, as merging makes them: from the same plane (the
+    /// union is one), from another plane, and from the same plane one voxel off. The
+    /// answer must be the exact recogniser's of the union, whichever test decides it.
+    #[test]
+    fn unlikely_offers_answer_as_the_exact_recogniser() {
+        let mut rng = Rng(0x0ff3_75ee);
+        let (mut accepted, mut refused) = (0, 0);
+        for case in 0..240 {
+            let (num, den) = [(1, 1), (3, 2), (2, 1)][case % 3];
+            let mut piece = plane_piece(&mut rng, 30, num, den);
+            let outward = piece.first().map_or(0, |p| p.1);
+            piece.retain(|p| p.1 == outward);
+            if piece.len() < 2 * REDUCE_MIN {
+                continue;
+            }
+            let split = piece.len() * (1 + case % 3) / 4;
+            let theirs: Vec<([i64; 3], u8)> = match case % 4 {
+                0 | 1 => piece[split..].to_vec(),
+                2 => plane_piece(&mut rng, 12, num, den),
+                _ => piece[split..]
+                    .iter()
+                    .map(|&(mut v, d)| {
+                        v[rng.range(0, 2) as usize] += 1;
+                        (v, d)
+                    })
+                    .collect(),
+            };
+            let mine = &piece[..split];
+            let mut whole = SurfelPlaneRecognizer::new(num, den);
+            if theirs.is_empty() || !whole.extend_many(mine).unwrap() {
+                continue;
+            }
+            let want = whole.extend_many(&theirs).unwrap();
+            // Pending behind a witness, as a segment's points are after reassignment.
+            let mut exact_mine = SurfelPlaneRecognizer::new(num, den);
+            assert!(exact_mine.extend_many(mine).unwrap());
+            let witness = exact_mine.simplest_normal();
+            let mut deferred = DeferredRecognizer::of_points(mine.to_vec(), num, den, witness)
+                .unwrap()
+                .unwrap();
+            let mut owner = DeferredRecognizer::of_points(theirs.clone(), num, den, None).unwrap();
+            let got = deferred
+                .extend_many_unlikely(&theirs, owner.as_mut())
+                .unwrap();
+            assert_eq!(got, want, "case {case}");
+            assert_eq!(
+                deferred.len(),
+                mine.len() + if want { theirs.len() } else { 0 }
+            );
+            (accepted, refused) = (accepted + usize::from(want), refused + usize::from(!want));
+        }
+        assert!(accepted > 20 && refused > 20, "{accepted} {refused}");
+    }
+
+    #[test]
+    fn extreme_points_are_points_of_the_set() {
+        let mut rng = Rng(0x0e87_4e4e);
+        for case in 0..200 {
+            let points = plane_piece(&mut rng, 4 + case % 60, 1, 1);
+            let probe = extreme_points(&points);
+            for &(v, d) in &probe {
+                assert!(points.iter().any(|p| p.0 == v), "case {case}");
+                assert!(d == NO_DIRECTION || points.iter().any(|p| p.1 == d));
+            }
+            // Every direction is carried, and no voxel twice without one.
+            for p in &points {
+                assert!(probe.iter().any(|q| q.1 == p.1));
+            }
+            let bare: Vec<[i64; 3]> = probe
+                .iter()
+                .filter(|q| q.1 == NO_DIRECTION)
+                .map(|q| q.0)
+                .collect();
+            let mut distinct = bare.clone();
+            distinct.sort_unstable();
+            distinct.dedup();
+            assert_eq!(distinct.len(), bare.len());
+            assert!(bare.len() <= 2 * EXTREME_FORMS.len());
+        }
     }
 
     #[test]
