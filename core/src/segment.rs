@@ -1457,12 +1457,22 @@ impl<'a> State<'a> {
                     } else {
                         (b, a)
                     };
-                let pts = self.seg_points(small);
-                // The small segment's recogniser holds exactly `pts`: its reduced points,
-                // when needed, are cached there for its other pairs.
+                // The small segment's recogniser holds exactly its points: what the tests
+                // need of them (extremes, reduced points) is cached there for its other
+                // pairs. Most pairs are refused on their extremes, before any copy.
                 let mut owner = self.recs[small as usize].take().expect("live segment");
                 let rec = self.recs[big as usize].as_mut().expect("live segment");
-                let accepted = rec.extend_many_unlikely(&pts, Some(&mut owner));
+                let accepted = match rec.refuses_union_quickly(&mut owner) {
+                    Ok(true) => Ok(false),
+                    Ok(false) => {
+                        let pts: Vec<([i64; 3], u8)> = self.members[small as usize]
+                            .iter()
+                            .map(|&s| self.points[s as usize])
+                            .collect();
+                        rec.extend_many_unlikely(&pts, Some(&mut owner))
+                    }
+                    Err(e) => Err(e),
+                };
                 self.recs[small as usize] = Some(owner);
                 if accepted? {
                     self.relabel(small, big);

@@ -528,12 +528,14 @@ impl DeferredRecognizer {
     pub fn extend_many_unlikely(
         &mut self,
         points: &[([i64; 3], u8)],
-        owner: Option<&mut DeferredRecognizer>,
+        mut owner: Option<&mut DeferredRecognizer>,
     ) -> CoreResult<bool> {
         if self.fitting(points).is_none() && self.pending.len() >= REDUCE_MIN {
-            let mut probe = self.extreme_accepted().to_vec();
-            probe.extend(extreme_points(points));
-            if !SurfelPlaneRecognizer::new(self.num, self.den).extend_many(&probe)? {
+            let theirs = match owner.as_deref_mut() {
+                Some(owner) => owner.extreme_accepted().to_vec(),
+                None => extreme_points(points),
+            };
+            if self.probe_refuses(&theirs)? {
                 return Ok(false);
             }
             // The hull vertices of the union are among those of the two sets.
@@ -567,6 +569,21 @@ impl DeferredRecognizer {
             self.reduced = reduced(&voxels, self.directions());
         }
         self.reduced.as_deref()
+    }
+
+    /// Whether a few far-apart points of this set and of `other`'s are already not one
+    /// digital plane together: then neither is the union of the two sets (a subset of a
+    /// digital plane is one). `false` decides nothing.
+    pub fn refuses_union_quickly(&mut self, other: &mut DeferredRecognizer) -> CoreResult<bool> {
+        let theirs = other.extreme_accepted().to_vec();
+        self.probe_refuses(&theirs)
+    }
+
+    /// Whether the [`Self::extreme_accepted`] points and `theirs` are not one digital plane.
+    fn probe_refuses(&mut self, theirs: &[([i64; 3], u8)]) -> CoreResult<bool> {
+        let mut probe = self.extreme_accepted().to_vec();
+        probe.extend_from_slice(theirs);
+        Ok(!SurfelPlaneRecognizer::new(self.num, self.den).extend_many(&probe)?)
     }
 
     /// The [`extreme_points`] of every accepted point, cached until the next accepted one.
@@ -1059,7 +1076,7 @@ mod tests {
     #[test]
     fn unlikely_offers_answer_as_the_exact_recogniser() {
         let mut rng = Rng(0x0ff3_75ee);
-        let (mut accepted, mut refused) = (0, 0);
+        let (mut accepted, mut refused, mut quick) = (0, 0, 0);
         for case in 0..240 {
             let (num, den) = [(1, 1), (3, 2), (2, 1)][case % 3];
             let mut piece = plane_piece(&mut rng, 30, num, den);
@@ -1071,7 +1088,11 @@ mod tests {
             let split = piece.len() * (1 + case % 3) / 4;
             let theirs: Vec<([i64; 3], u8)> = match case % 4 {
                 0 | 1 => piece[split..].to_vec(),
-                2 => plane_piece(&mut rng, 12, num, den),
+                2 => {
+                    let mut other = plane_piece(&mut rng, 12, num, den);
+                    other.retain(|p| p.1 == outward);
+                    other
+                }
                 _ => piece[split..]
                     .iter()
                     .map(|&(mut v, d)| {
@@ -1094,6 +1115,12 @@ mod tests {
                 .unwrap()
                 .unwrap();
             let mut owner = DeferredRecognizer::of_points(theirs.clone(), num, den, None).unwrap();
+            if let Some(owner) = owner.as_mut() {
+                if deferred.clone().refuses_union_quickly(owner).unwrap() {
+                    quick += 1;
+                    assert!(!want, "case {case}: a plane refused on its extremes");
+                }
+            }
             let got = deferred
                 .extend_many_unlikely(&theirs, owner.as_mut())
                 .unwrap();
@@ -1105,6 +1132,8 @@ mod tests {
             (accepted, refused) = (accepted + usize::from(want), refused + usize::from(!want));
         }
         assert!(accepted > 20 && refused > 20, "{accepted} {refused}");
+        // The quick refusal decides some of the refusals, not all.
+        assert!(quick > 10 && quick < refused, "{quick} of {refused}");
     }
 
     #[test]
