@@ -1206,12 +1206,22 @@ impl<'a> State<'a> {
         }
         for s in 0..labels.len() as u32 {
             let l = labels[s as usize];
+            if l == NONE {
+                continue;
+            }
+            // The root of `s`'s component so far (`s` itself until it is joined: no
+            // earlier surfel points to it, so joining it needs no search).
+            let mut root = s;
             for &t in &nb[s as usize] {
-                if t < s && l != NONE && labels[t as usize] == l {
-                    let (a, b) = (find(&mut parent, s), find(&mut parent, t));
-                    // The smaller index becomes the root, so `parent[x] <= x` throughout.
-                    let (lo, hi) = (a.min(b), a.max(b));
-                    parent[hi as usize] = lo;
+                if t < s && labels[t as usize] == l {
+                    let a = find(&mut parent, t);
+                    if a != root {
+                        // The smaller index becomes the root, so `parent[x] <= x`
+                        // throughout.
+                        let (lo, hi) = (a.min(root), a.max(root));
+                        parent[hi as usize] = lo;
+                        root = lo;
+                    }
                 }
             }
         }
