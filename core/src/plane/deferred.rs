@@ -573,8 +573,13 @@ impl DeferredRecognizer {
 
     /// Whether a few far-apart points of this set and of `other`'s are already not one
     /// digital plane together: then neither is the union of the two sets (a subset of a
-    /// digital plane is one). `false` decides nothing.
+    /// digital plane is one). `false` decides nothing. Only tried where the alternative,
+    /// [`Self::extend_many_unlikely`], would reduce many pending points; on a small set
+    /// the probe would cost more than the answer.
     pub fn refuses_union_quickly(&mut self, other: &mut DeferredRecognizer) -> CoreResult<bool> {
+        if self.pending.len() < REDUCE_MIN {
+            return Ok(false);
+        }
         let theirs = other.extreme_accepted().to_vec();
         self.probe_refuses(&theirs)
     }
