@@ -869,7 +869,6 @@ impl<'a> State<'a> {
                     let mut buffers = pool.take();
                     let region = input.grow_recorded(labels, s, spec.new_tag(), &mut buffers);
                     pool.give(buffers);
-                    spec.in_flight.push(s);
                     spec.arrived(s, region);
                 } else {
                     let (s, region) = wait_for(&receiver);
