@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import io
+import os
+import subprocess
+import sys
 from fractions import Fraction
 
 import numpy as np
@@ -83,3 +87,43 @@ def test_digital_planes_bound_their_inner_voxels() -> None:
         a, b, c, mu = segmentation.digital[label]
         values = voxels[segmentation.labels == label] @ np.array([a, b, c]) + mu
         assert values.min() >= 0 and values.max() < segmentation.bounds[label]
+
+
+def test_one_thread_segments_as_all_cores() -> None:
+    """`RAYON_NUM_THREADS=1` (the README's way to keep facetize to one core) gives the
+    labels of the parallel first growth, on two turned boxes whose faces meet at generic
+    angles, some of them shallow, and a ball, whose many small regions meet (there
+    speculative regions are dropped and grown again)."""
+    code = """
+import sys
+import numpy as np
+from facetize import VoxelGrid, segment_planes, surfels
+
+def turned(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+centres = np.stack(np.meshgrid(*[np.arange(72) + 0.5] * 3, indexing="ij"), -1) - 36
+inside = np.zeros(centres.shape[:3], bool)
+for axis, angle, half, shift in [
+    ((1, 2, 3), 0.6, (26, 17, 11), (0, 0, 0)),
+    ((3, -1, 2), 0.45, (14, 20, 9), (6, 4, 9)),
+]:
+    local = (centres - np.asarray(shift)) @ turned(axis, angle)
+    inside |= (np.abs(local) <= np.asarray(half)).all(-1)
+inside |= (np.linalg.norm(centres - np.array([-14, -10, -12]), axis=-1) <= 15)
+grid = VoxelGrid(np.zeros(3), 1.0, inside)
+np.save(sys.stdout.buffer, segment_planes(surfels(grid)).labels)
+"""
+
+    def labels(threads: str) -> np.ndarray:
+        env = dict(os.environ, RAYON_NUM_THREADS=threads)
+        run = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, check=True
+        )
+        return np.load(io.BytesIO(run.stdout))
+
+    one, two = labels("1"), labels("2")
+    assert len(np.unique(one)) >= 12
+    np.testing.assert_array_equal(one, two)
