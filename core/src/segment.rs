@@ -17,7 +17,7 @@
 //!    preimage only shrinks, it would be rejected again). On more than one thread the
 //!    first growth grows faces in parallel: later seeds of other normals are grown
 //!    speculatively and labelled in seed order if what they took is still free, so the
-//!    result is the sequential one (see `State::grow_speculative`).
+//!    result is the sequential one (see `grow_speculative`).
 //! 2. **Reassignment** (`REASSIGN_PASSES` times, each followed by steps 3 and 4). Every
 //!    segment with at least `CORE_MIN` surfels at bel distance `> CORE_DIST` (else `> 1`)
 //!    from other segments is rebuilt from that core; the cores then compete, best first,
@@ -153,7 +153,7 @@ impl FreeLabels for [u32] {
 }
 
 /// Labels that another thread sets while a region grows (see
-/// [`State::grow_speculative`]: a label seen set stays set).
+/// [`grow_speculative`]: a label seen set stays set).
 impl FreeLabels for [AtomicU32] {
     fn is_free(&self, s: u32) -> bool {
         self[s as usize].load(Ordering::Relaxed) == NONE
@@ -194,7 +194,7 @@ impl GrowScratch {
     }
 }
 
-/// Growth buffers for the threads of [`State::grow_speculative`], made when first needed.
+/// Growth buffers for the threads of [`grow_speculative`], made when first needed.
 struct ScratchPool {
     surfels: usize,
     spare: Mutex<Vec<GrowScratch>>,
@@ -208,13 +208,20 @@ impl ScratchPool {
         }
     }
 
-    fn take(&self) -> GrowScratch {
+    /// [`GrowInput::grow`] with spare buffers (made when none is spare).
+    fn grow(
+        &self,
+        input: &GrowInput,
+        labels: &[AtomicU32],
+        seed: u32,
+        tag: u32,
+        record_popped: bool,
+    ) -> CoreResult<Region> {
         let spare = self.spare.lock().expect("scratch pool").pop();
-        spare.unwrap_or_else(|| GrowScratch::new(self.surfels))
-    }
-
-    fn give(&self, scratch: GrowScratch) {
+        let mut scratch = spare.unwrap_or_else(|| GrowScratch::new(self.surfels));
+        let region = input.grow(labels, seed, tag, &mut scratch, record_popped);
         self.spare.lock().expect("scratch pool").push(scratch);
+        region
     }
 }
 
@@ -231,30 +238,10 @@ struct GrowInput<'a> {
 
 impl GrowInput<'_> {
     /// Grow one region from `seed` over the free surfels of `labels` (only read), best
-    /// first (see the module documentation). `tag` must differ from every tag used
-    /// before with `scratch`.
+    /// first (see the module documentation); with `record_popped`, keep every surfel taken
+    /// from the frontier in `popped`. `tag` must differ from every tag used before with
+    /// `scratch`.
     fn grow<L: FreeLabels + ?Sized>(
-        &self,
-        labels: &L,
-        seed: u32,
-        tag: u32,
-        scratch: &mut GrowScratch,
-    ) -> CoreResult<Region> {
-        self.grow_region(labels, seed, tag, scratch, false)
-    }
-
-    /// [`Self::grow`], keeping every surfel taken from the frontier in `popped`.
-    fn grow_recorded<L: FreeLabels + ?Sized>(
-        &self,
-        labels: &L,
-        seed: u32,
-        tag: u32,
-        scratch: &mut GrowScratch,
-    ) -> CoreResult<Region> {
-        self.grow_region(labels, seed, tag, scratch, true)
-    }
-
-    fn grow_region<L: FreeLabels + ?Sized>(
         &self,
         labels: &L,
         seed: u32,
@@ -354,7 +341,7 @@ impl GrowInput<'_> {
     }
 }
 
-/// Book-keeping of [`State::grow_speculative`] on the labelling thread.
+/// Book-keeping of [`grow_speculative`] on the labelling thread.
 struct Speculation<'a> {
     order: &'a [u32],
     smooth: &'a [[f64; 3]],
@@ -492,6 +479,120 @@ impl FreeSeeds {
             k += 1;
         }
     }
+}
+
+/// The regions of the free seeds of `order`, grown one after another, each labelled
+/// with a new segment (appended to `recs`).
+fn grow_sequential(
+    input: &GrowInput,
+    order: &[u32],
+    labels: &mut [u32],
+    recs: &mut Vec<Option<DeferredRecognizer>>,
+) -> CoreResult<()> {
+    let mut scratch = GrowScratch::new(labels.len());
+    for (tag, &seed) in order.iter().enumerate() {
+        if labels[seed as usize] == NONE {
+            let region = input.grow(&*labels, seed, tag as u32, &mut scratch, false)?;
+            let r = recs.len() as u32;
+            for &t in &region.members {
+                labels[t as usize] = r;
+            }
+            recs.push(Some(region.rec));
+        }
+    }
+    Ok(())
+}
+
+/// [`grow_sequential`] with faces grown in parallel and labelled in seed order: the same
+/// segmentation as growing one region after another.
+///
+/// This thread labels the regions in seed order, growing the next seed itself when no
+/// other thread has it. The other threads grow later seeds whose smoothed normals differ
+/// from those of the seeds being grown (likely other faces), each against the labels as
+/// it finds them. Such a speculative region is exactly the region the sequential growth
+/// makes from its seed if none of the surfels it took from its frontier (accepted or
+/// refused) is labelled when the order reaches that seed: a surfel labelled meanwhile
+/// would not have been queued at all, and the frontier pops everything else in the same
+/// order (first in, first out among equal keys). If one is, the region is dropped and
+/// grown again.
+///
+/// Returns how many speculative regions were dropped.
+fn grow_speculative(
+    input: &GrowInput,
+    order: &[u32],
+    labels: &mut [u32],
+    recs: &mut Vec<Option<DeferredRecognizer>>,
+) -> CoreResult<usize> {
+    let n = labels.len();
+    let shared: Vec<AtomicU32> = labels.iter().map(|&l| AtomicU32::new(l)).collect();
+    let first_label = recs.len() as u32;
+    let helpers = rayon::current_num_threads() - 1;
+    let pool = ScratchPool::new(n);
+    let pool = &pool;
+    let (sender, receiver) = mpsc::channel::<(u32, CoreResult<Region>)>();
+    let mut spec = Speculation::new(n, order, input.smooth);
+    let mut grown: Vec<DeferredRecognizer> = Vec::new();
+    let mut dropped = 0usize;
+    let done = rayon::in_place_scope(|scope| -> CoreResult<()> {
+        let labels = &shared[..];
+        let is_free = |s: u32| labels.is_free(s);
+        let commit = |region: Region, grown: &mut Vec<DeferredRecognizer>| {
+            let r = first_label + grown.len() as u32;
+            for &t in &region.members {
+                labels[t as usize].store(r, Ordering::Relaxed);
+            }
+            grown.push(region.rec);
+        };
+        loop {
+            while let Ok((seed, region)) = receiver.try_recv() {
+                spec.arrived(seed, region);
+            }
+            let Some(seed) = spec.next_seed(is_free) else {
+                break;
+            };
+            if let Some(region) = spec.take_waiting(seed) {
+                if region.popped.iter().all(|&u| is_free(u)) {
+                    commit(region, &mut grown);
+                    continue;
+                }
+                dropped += 1;
+            }
+            let busy = spec.in_flight.contains(&seed);
+            while spec.in_flight.len() < helpers {
+                let Some(s) = spec.pick(seed, is_free) else {
+                    break;
+                };
+                spec.in_flight.push(s);
+                let sender = sender.clone();
+                let tag = spec.new_tag();
+                scope.spawn(move |_| {
+                    let region = pool.grow(input, labels, s, tag, true);
+                    // The receiver outlives the scope: sending cannot fail.
+                    let _ = sender.send((s, region));
+                });
+            }
+            if !busy {
+                commit(
+                    pool.grow(input, labels, seed, spec.new_tag(), false)?,
+                    &mut grown,
+                );
+            } else if let Some(s) = spec.pick(seed, is_free) {
+                // The next seed is being grown elsewhere: grow a later one meanwhile.
+                let region = pool.grow(input, labels, s, spec.new_tag(), true);
+                spec.arrived(s, region);
+            } else {
+                let (s, region) = wait_for(&receiver);
+                spec.arrived(s, region);
+            }
+        }
+        Ok(())
+    });
+    done?;
+    for (label, atomic) in labels.iter_mut().zip(shared) {
+        *label = atomic.into_inner();
+    }
+    recs.extend(grown.into_iter().map(Some));
+    Ok(dropped)
 }
 
 /// Integer normal of a core, its unit vector, and the estimated half-space `N . v <= c`.
@@ -743,145 +844,36 @@ impl<'a> State<'a> {
     }
 
     /// Step 1: seeded best-first region growth of the unlabelled surfels (see the module
-    /// documentation). New segments are appended, numbered in seed order.
-    fn grow(&mut self, flat_seeds: bool, limited: bool) -> CoreResult<()> {
+    /// documentation). New segments are appended, numbered in seed order. Returns how many
+    /// speculative regions were dropped (see [`grow_speculative`]; 0 when the regions
+    /// grow one after another).
+    fn grow(&mut self, flat_seeds: bool, limited: bool) -> CoreResult<usize> {
         let order = self.seed_order(if flat_seeds {
             SEED_FLATNESS
         } else {
             f64::NEG_INFINITY
         });
-        let stop = if limited {
-            bucket(GROW_AGREEMENT)
-        } else {
-            u32::MAX
-        };
-        // The first growth makes the faces, thousands of surfels each: worth growing in
-        // parallel. The later growths make many small regions along the edges.
-        if flat_seeds && rayon::current_num_threads() > 1 {
-            self.grow_speculative(&order, stop)?;
-        } else {
-            let input = GrowInput {
-                neighbours: &self.surfels.neighbours,
-                smooth: &self.smooth,
-                points: &self.points,
-                num: self.num,
-                den: self.den,
-                stop,
-            };
-            let mut scratch = GrowScratch::new(self.labels.len());
-            let mut regions = Vec::new();
-            for (tag, &seed) in order.iter().enumerate() {
-                if self.labels[seed as usize] == NONE {
-                    let region = input.grow(&self.labels[..], seed, tag as u32, &mut scratch)?;
-                    let r = (self.recs.len() + regions.len()) as u32;
-                    for &t in &region.members {
-                        self.labels[t as usize] = r;
-                    }
-                    regions.push(Some(region.rec));
-                }
-            }
-            self.recs.extend(regions);
-        }
-        self.rebuild_members();
-        Ok(())
-    }
-
-    /// The first growth with faces grown in parallel and labelled in seed order: the
-    /// same segmentation as growing one region after another.
-    ///
-    /// This thread labels the regions in seed order, growing the next seed itself when
-    /// no other thread has it. The other threads grow later seeds whose smoothed normals
-    /// differ from those of the seeds being grown (likely other faces), each against the
-    /// labels as it finds them. Such a speculative region is exactly the region the
-    /// sequential growth makes from its seed if none of the surfels it took from its
-    /// frontier (accepted or refused) is labelled when the order reaches that seed: a
-    /// surfel labelled meanwhile would not have been queued at all, and the frontier pops
-    /// everything else in the same order (first in, first out among equal keys). If one
-    /// is, the region is dropped and grown again.
-    ///
-    /// Returns how many speculative regions were dropped.
-    fn grow_speculative(&mut self, order: &[u32], stop: u32) -> CoreResult<usize> {
-        let n = self.labels.len();
         let input = GrowInput {
             neighbours: &self.surfels.neighbours,
             smooth: &self.smooth,
             points: &self.points,
             num: self.num,
             den: self.den,
-            stop,
+            stop: if limited {
+                bucket(GROW_AGREEMENT)
+            } else {
+                u32::MAX
+            },
         };
-        let labels: Vec<AtomicU32> = self.labels.iter().map(|&l| AtomicU32::new(l)).collect();
-        let first_label = self.recs.len() as u32;
-        let helpers = rayon::current_num_threads() - 1;
-        let pool = ScratchPool::new(n);
-        let pool = &pool;
-        let (sender, receiver) = mpsc::channel::<(u32, CoreResult<Region>)>();
-        let mut spec = Speculation::new(n, order, input.smooth);
-        let mut recs: Vec<DeferredRecognizer> = Vec::new();
-        let mut dropped = 0usize;
-        let grown = rayon::in_place_scope(|scope| -> CoreResult<()> {
-            let labels = &labels[..];
-            let is_free = |s: u32| labels[s as usize].load(Ordering::Relaxed) == NONE;
-            let commit = |region: Region, recs: &mut Vec<DeferredRecognizer>| {
-                let r = first_label + recs.len() as u32;
-                for &t in &region.members {
-                    labels[t as usize].store(r, Ordering::Relaxed);
-                }
-                recs.push(region.rec);
-            };
-            loop {
-                while let Ok((seed, region)) = receiver.try_recv() {
-                    spec.arrived(seed, region);
-                }
-                let Some(seed) = spec.next_seed(is_free) else {
-                    break;
-                };
-                if let Some(region) = spec.take_waiting(seed) {
-                    if region.popped.iter().all(|&u| is_free(u)) {
-                        commit(region, &mut recs);
-                        continue;
-                    }
-                    dropped += 1;
-                }
-                let busy = spec.in_flight.contains(&seed);
-                while spec.in_flight.len() < helpers {
-                    let Some(s) = spec.pick(seed, is_free) else {
-                        break;
-                    };
-                    spec.in_flight.push(s);
-                    let (input, sender) = (&input, sender.clone());
-                    let tag = spec.new_tag();
-                    scope.spawn(move |_| {
-                        let mut buffers = pool.take();
-                        let region = input.grow_recorded(labels, s, tag, &mut buffers);
-                        pool.give(buffers);
-                        // The receiver outlives the scope: sending cannot fail.
-                        let _ = sender.send((s, region));
-                    });
-                }
-                if !busy {
-                    let mut buffers = pool.take();
-                    let region = input.grow(labels, seed, spec.new_tag(), &mut buffers);
-                    pool.give(buffers);
-                    commit(region?, &mut recs);
-                } else if let Some(s) = spec.pick(seed, is_free) {
-                    // The next seed is being grown elsewhere: grow a later one meanwhile.
-                    let mut buffers = pool.take();
-                    let region = input.grow_recorded(labels, s, spec.new_tag(), &mut buffers);
-                    pool.give(buffers);
-                    spec.arrived(s, region);
-                } else {
-                    let (s, region) = wait_for(&receiver);
-                    spec.arrived(s, region);
-                }
-            }
-            Ok(())
-        });
-        grown?;
-        for (label, atomic) in self.labels.iter_mut().zip(labels) {
-            *label = atomic.into_inner();
-        }
-        self.recs.extend(recs.into_iter().map(Some));
+        // The first growth makes the faces, thousands of surfels each: worth growing in
+        // parallel. The later growths make many small regions along the edges.
+        let dropped = if flat_seeds && rayon::current_num_threads() > 1 {
+            grow_speculative(&input, &order, &mut self.labels, &mut self.recs)?
+        } else {
+            grow_sequential(&input, &order, &mut self.labels, &mut self.recs)?;
+            0
+        };
+        self.rebuild_members();
         Ok(dropped)
     }
 
@@ -2281,13 +2273,9 @@ mod tests {
         for (name, g) in fixture_cases() {
             let s = surfels(&g);
             let mut sequential = State::new(&s, 1, 1, &mut |_| {});
-            one.install(|| sequential.grow(true, true)).unwrap();
+            assert_eq!(one.install(|| sequential.grow(true, true)).unwrap(), 0);
             let mut speculative = State::new(&s, 1, 1, &mut |_| {});
-            let order = speculative.seed_order(SEED_FLATNESS);
-            let stop = bucket(GROW_AGREEMENT);
-            dropped += two
-                .install(|| speculative.grow_speculative(&order, stop))
-                .unwrap();
+            dropped += two.install(|| speculative.grow(true, true)).unwrap();
             assert_eq!(speculative.labels, sequential.labels, "{name}");
             assert_eq!(speculative.recs.len(), sequential.recs.len(), "{name}");
         }

@@ -124,9 +124,7 @@ fn reduced(voxels: &[[i64; 3]], dirs: u8) -> Option<Vec<([i64; 3], u8)>> {
     if !dense_slices(voxels, &mut hull_of) {
         sorted_slices(voxels, &mut hull_of);
     }
-    for d in (0..6u8).filter(|d| dirs >> d & 1 == 1) {
-        out.push((first, d));
-    }
+    with_directions(&mut out, Some(first), dirs);
     Some(out)
 }
 
@@ -289,10 +287,9 @@ fn with_directions(out: &mut Vec<([i64; 3], u8)>, first: Option<[i64; 3]>, dirs:
 /// subset of `points`.
 fn extreme_points(points: &[([i64; 3], u8)]) -> Vec<([i64; 3], u8)> {
     let mut out = extreme_voxels(points.len(), |i| points[i].0);
-    let dirs = points
-        .iter()
-        .filter(|p| p.1 != NO_DIRECTION)
-        .fold(0u8, |m, p| m | 1 << p.1);
+    // Directions out of range are left out (still a subset): the offer itself is then
+    // turned down with an error by the exact recogniser.
+    let dirs = mask_of(points).unwrap_or(0);
     with_directions(&mut out, points.first().map(|p| p.0), dirs);
     out
 }
