@@ -665,17 +665,26 @@ fn flatness(surfels: &Surfels, nrm: &[[f64; 3]]) -> Vec<f64> {
     let nb = &surfels.neighbours;
     let mut flat = vec![0.0; nb.len()];
     per_chunk(&mut flat, |s, out| {
-        // The 2-ring (4 + 16 surfels, with repeats) on the stack, sorted and deduplicated
-        // (the summation order).
-        let mut buf = [0u32; 20];
-        for (k, &a) in nb[s].iter().enumerate() {
-            buf[5 * k] = a;
-            buf[5 * k + 1..5 * k + 5].copy_from_slice(&nb[a as usize]);
+        // The 2-ring without `s` (with repeats) on the stack, sorted: the summation order.
+        let mut ring = [0u32; RING_MAX];
+        let mut len = 0;
+        for &a in &nb[s] {
+            for t in std::iter::once(a).chain(nb[a as usize]) {
+                ring[len] = t;
+                len += usize::from(t as usize != s);
+            }
         }
-        buf.sort_unstable();
+        // A surfel's four neighbours are distinct and each lists it once, so the ring
+        // holds 16 values, which a sorting network orders without the branches an
+        // insertion sort mispredicts (the general sort only guards a malformed graph).
+        if len == RING_NETWORK {
+            sort_network(&mut ring);
+        } else {
+            ring[..len].sort_unstable();
+        }
         let (mut sum, mut cnt, mut prev) = (0.0, 0usize, NONE);
-        for &t in buf.iter() {
-            if t != prev && t as usize != s {
+        for &t in &ring[..len] {
+            if t != prev {
                 sum += dot3(&nrm[s], &nrm[t as usize]);
                 cnt += 1;
             }
@@ -684,6 +693,40 @@ fn flatness(surfels: &Surfels, nrm: &[[f64; 3]]) -> Vec<f64> {
         *out = sum / cnt.max(1) as f64;
     });
     flat
+}
+
+/// Room for a 2-ring: four neighbours and their four neighbours each.
+const RING_MAX: usize = 20;
+
+/// Length of the 2-ring without the surfel itself on a surface, sorted by [`sort_network`].
+const RING_NETWORK: usize = 16;
+
+/// Sort the first [`RING_NETWORK`] values of `v`: Batcher's odd-even merge sort (63
+/// comparators, one row per merge stage), written out so that the values stay in
+/// registers.
+#[rustfmt::skip]
+fn sort_network(v: &mut [u32; RING_MAX]) {
+    macro_rules! network {
+        ($(($a:literal, $b:literal)),* $(,)?) => {
+            $(
+                let (x, y) = (v[$a], v[$b]);
+                v[$a] = x.min(y);
+                v[$b] = x.max(y);
+            )*
+        };
+    }
+    network!(
+        (0, 1), (2, 3), (4, 5), (6, 7), (8, 9), (10, 11), (12, 13), (14, 15),
+        (0, 2), (1, 3), (4, 6), (5, 7), (8, 10), (9, 11), (12, 14), (13, 15),
+        (1, 2), (5, 6), (9, 10), (13, 14),
+        (0, 4), (1, 5), (2, 6), (3, 7), (8, 12), (9, 13), (10, 14), (11, 15),
+        (2, 4), (3, 5), (10, 12), (11, 13),
+        (1, 2), (3, 4), (5, 6), (9, 10), (11, 12), (13, 14),
+        (0, 8), (1, 9), (2, 10), (3, 11), (4, 12), (5, 13), (6, 14), (7, 15),
+        (4, 8), (5, 9), (6, 10), (7, 11),
+        (2, 4), (3, 5), (6, 8), (7, 9), (10, 12), (11, 13),
+        (1, 2), (3, 4), (5, 6), (7, 8), (9, 10), (11, 12), (13, 14),
+    );
 }
 
 /// Buckets of the counting sort in [`order_by_flatness`] per unit of `1 - flatness`.
@@ -2085,6 +2128,61 @@ mod tests {
                 }
             })
         })
+    }
+
+    /// By the zero-one principle a comparator network that sorts every sequence of 0s and
+    /// 1s sorts every sequence.
+    #[test]
+    fn sort_network_sorts_every_zero_one_sequence() {
+        for bits in 0u32..1 << RING_NETWORK {
+            let mut v = [7u32; RING_MAX];
+            for (i, x) in v.iter_mut().take(RING_NETWORK).enumerate() {
+                *x = (bits >> i) & 1;
+            }
+            sort_network(&mut v);
+            assert!(v[..RING_NETWORK].is_sorted(), "{bits:#x}: {v:?}");
+            let ones = v[..RING_NETWORK].iter().sum::<u32>();
+            assert_eq!(ones, bits.count_ones(), "{bits:#x}: values lost");
+            assert!(
+                v[RING_NETWORK..].iter().all(|&x| x == 7),
+                "beyond the network"
+            );
+        }
+    }
+
+    /// Flatness equals its definition summed over the 2-ring as a set in increasing index,
+    /// bit for bit, on one-voxel walls, cubes touching at an edge, noise and a bracket.
+    #[test]
+    fn flatness_sums_the_two_ring_in_index_order() {
+        let thin = grid_where([12, 12, 12], |i, j, k| {
+            (i == 5 && (1..11).contains(&j) && (1..11).contains(&k))
+                || ((1..4).contains(&i) && (1..4).contains(&j) && (1..4).contains(&k))
+                || ((4..7).contains(&i) && (4..7).contains(&j) && (1..4).contains(&k))
+        });
+        // Noise: about every other voxel set (a fixed hash of the position).
+        let noise = grid_where([10, 10, 10], |i, j, k| {
+            let h = ((i * 73_856_093) ^ (j * 19_349_663) ^ (k * 83_492_791)) as u64;
+            let h = h.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            (1..9).contains(&i) && (1..9).contains(&j) && (1..9).contains(&k) && h >> 63 == 1
+        });
+        for g in [thin, noise, bracket(48)] {
+            let s = surfels(&g);
+            let nrm = smoothed_normals(&s);
+            let got = flatness(&s, &nrm);
+            for (i, &f) in got.iter().enumerate() {
+                let mut ring = BTreeSet::new();
+                for &a in &s.neighbours[i] {
+                    ring.insert(a);
+                    ring.extend(s.neighbours[a as usize]);
+                }
+                ring.remove(&(i as u32));
+                let sum = ring
+                    .iter()
+                    .fold(0.0, |acc, &t| acc + dot3(&nrm[i], &nrm[t as usize]));
+                let want = sum / ring.len().max(1) as f64;
+                assert_eq!(f.to_bits(), want.to_bits(), "surfel {i}: {f} != {want}");
+            }
+        }
     }
 
     fn fixture_cases() -> Vec<(String, VoxelGrid)> {
