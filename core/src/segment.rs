@@ -1009,9 +1009,12 @@ impl<'a> State<'a> {
                 cores.push((g, core));
             }
         }
-        // The cores' recognisers and planes are independent: build them in parallel.
+        // The cores' recognisers and planes are independent: build them in parallel,
+        // largest first (a face's core takes up to half of the time alone).
+        cores.sort_by_key(|(g, core)| (std::cmp::Reverse(core.len()), *g));
         let built: Vec<CoreResult<(DeferredRecognizer, CorePlane)>> = cores
             .par_iter()
+            .with_max_len(1)
             .map(|(g, core)| self.core_plane(*g, core))
             .collect();
         for ((g, core), b) in cores.iter().zip(built) {
@@ -1064,7 +1067,9 @@ impl<'a> State<'a> {
         };
         for s in 0..n as u32 {
             let g = new_labels[s as usize];
-            if g == NONE {
+            // A core surfel farther than `CORE_DIST` from its segment's border has only
+            // core neighbours (theirs is at least `CORE_DIST`): nothing to offer.
+            if g == NONE || dist[s as usize] == u32::MAX {
                 continue;
             }
             for &t in &nb[s as usize] {
@@ -1636,7 +1641,7 @@ impl<'a> State<'a> {
                 .copied()
                 .unwrap_or(NONE)
         };
-        live.sort_by_key(|&g| (std::cmp::Reverse(self.members[g as usize].len()), first(g)));
+        live.sort_by_cached_key(|&g| (std::cmp::Reverse(self.members[g as usize].len()), first(g)));
         let mut relabel = vec![NONE; self.recs.len()];
         for (new, &g) in live.iter().enumerate() {
             relabel[g as usize] = new as u32;
@@ -1700,16 +1705,25 @@ impl<'a> State<'a> {
         // offset = -round(mean of normal . (2 voxel + 1 + d)), rounding half up, over
         // the members (the core for thick planes, see above).
         let placed = if self.num > self.den { fitted } else { members };
-        let mut sum: i128 = 0;
+        // The centres summed per axis first (in `i128`: any count of any coordinates),
+        // then `normal . sum`, the same integer as the sum of `normal . centre`.
+        let mut centres = [0i128; 3];
         for &s in placed {
             let (p, d) = self.points[s as usize];
             let e = DIRECTIONS[d as usize];
             for a in 0..3 {
-                let x = 2 * p[a] as i128 + 1 + e[a] as i128;
-                sum = sum
-                    .checked_add((normal[a] as i128).checked_mul(x).ok_or(OVERFLOW)?)
-                    .ok_or(OVERFLOW)?;
+                centres[a] += 2 * p[a] as i128 + 1 + e[a] as i128;
             }
+        }
+        let mut sum: i128 = 0;
+        for a in 0..3 {
+            sum = sum
+                .checked_add(
+                    (normal[a] as i128)
+                        .checked_mul(centres[a])
+                        .ok_or(OVERFLOW)?,
+                )
+                .ok_or(OVERFLOW)?;
         }
         let cnt = placed.len() as i128;
         let mean = (2 * sum + cnt).div_euclid(2 * cnt);
