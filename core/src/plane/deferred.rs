@@ -18,7 +18,10 @@
 //! dominant axis where `N` is non-zero do not move). So the exact recogniser would accept
 //! too. Such points are only *pending*: they reach the exact recogniser in one batch
 //! ([`DeferredRecognizer::flush`]) when an offer does not fit `N`, or when the preimage
-//! itself is needed. Every answer is the exact recogniser's, so a segmentation using this
+//! itself is needed. An offer that does not fit while many points are pending is first put
+//! to the exact recogniser of the flushed points alone (without storing it): if those
+//! refuse it, so would all (a subset of a digital plane is one), and the pending points
+//! stay pending (along a face's boundary, where most offers that do not fit are refused). Every answer is the exact recogniser's, so a segmentation using this
 //! one is the same.
 //!
 //! The held normal is the exact recogniser's simplest normal (for the faces of CAD parts the
@@ -88,6 +91,11 @@ static WITNESSES: std::sync::LazyLock<Vec<[i64; 3]>> = std::sync::LazyLock::new(
     });
     out
 });
+
+/// An offer the held normal does not fit is first put to the exact recogniser of the
+/// flushed points alone when at least this many points are pending (see
+/// [`DeferredRecognizer::extend_many`]).
+const PROBE_PENDING: usize = 32;
 
 /// The simplest normal of at least this many pending points comes from [`reduced`] ones.
 const REDUCE_MIN: usize = 256;
@@ -500,6 +508,15 @@ impl DeferredRecognizer {
             self.pending.extend_from_slice(points);
             self.pending_dirs |= mask_of(points).expect("checked by `fitting`");
             return Ok(true);
+        }
+        // Before handing many pending points over: if the flushed ones and the offer are
+        // already not one digital plane, neither is the union with the pending ones (a
+        // subset of a digital plane is one), and a face's pending boundary stays pending.
+        if self.pending.len() >= PROBE_PENDING
+            && !self.rec.is_empty()
+            && !self.rec.accepts(points)?
+        {
+            return Ok(false);
         }
         self.flush()?;
         if !self.commit(points)? {
@@ -1195,6 +1212,46 @@ mod tests {
             fresh.clone().exact().unwrap().simplest_normal(),
             Some([1, 0, 0])
         );
+    }
+
+    /// An offer the flushed points already refuse is refused without handing the
+    /// pending ones to the exact recogniser, as the exact recogniser of all would.
+    #[test]
+    fn a_refused_offer_leaves_the_pending_points_pending() {
+        let mut deferred = DeferredRecognizer::new(1, 1);
+        let face = |ys: std::ops::Range<i64>| -> Vec<([i64; 3], u8)> {
+            ys.flat_map(|y| (0..20).map(move |z| ([3, y, z], 0)))
+                .collect()
+        };
+        assert!(deferred.extend_many(&face(0..20)).unwrap());
+        // A rim surfel of each side cannot tilt both ways: refused, after the flush.
+        assert!(deferred.extend_many(&[([3, 19, 5], 2)]).unwrap());
+        assert!(!deferred.extend_many(&[([3, 0, 5], 3)]).unwrap());
+        assert_eq!((deferred.flushed_len, deferred.pending.len()), (401, 0));
+        assert!(deferred.extend_many(&face(20..30)).unwrap());
+        assert_eq!(deferred.pending.len(), 200);
+        // Two voxels of one column two apart: the flushed face alone refuses.
+        let off = ([5, 10, 10], 0);
+        assert!(!deferred.extend_many(&[off]).unwrap());
+        assert_eq!((deferred.flushed_len, deferred.pending.len()), (401, 200));
+        let mut all = SurfelPlaneRecognizer::new(1, 1);
+        assert!(all.extend_many(&face(0..30)).unwrap());
+        assert!(all.extend_many(&[([3, 19, 5], 2)]).unwrap());
+        assert!(!all.is_extendable(off.0, off.1).unwrap());
+        // An offer the flushed points accept but the pending ones do not still goes to
+        // the exact recogniser of all (the pending points flushed first).
+        let beyond = ([2, 25, 10], 0);
+        let mut flushed = deferred.rec.clone();
+        assert!(
+            flushed.extend_many(&[beyond]).unwrap(),
+            "the flushed points accept"
+        );
+        assert!(
+            !all.is_extendable(beyond.0, beyond.1).unwrap(),
+            "all of them refuse"
+        );
+        assert!(!deferred.extend_many(&[beyond]).unwrap());
+        assert_eq!((deferred.flushed_len, deferred.pending.len()), (601, 0));
     }
 
     #[test]

@@ -604,6 +604,24 @@ impl SurfelPlaneRecognizer {
         Ok(alive != 0)
     }
 
+    /// Whether `extend_many(points)` would succeed; never mutates.
+    pub fn accepts(&self, points: &[([i64; 3], u8)]) -> CoreResult<bool> {
+        if points.is_empty() {
+            return Ok(true);
+        }
+        let mask = dir_mask(points)?;
+        let mut extra = EXTRA.take();
+        extra.clear();
+        extra.extend(points.iter().map(|p| p.0));
+        let alive = self.column_dead(&extra).and_then(|col_dead| {
+            let cols = (extra.len() >= MANY).then(|| columns_of(&extra));
+            CANDIDATE
+                .with_borrow_mut(|out| self.attempt(&extra, cols.as_ref(), mask, col_dead, out))
+        });
+        EXTRA.set(extra);
+        Ok(alive? != 0)
+    }
+
     /// Add all `points` if the union stays a digital plane, else nothing (all or nothing).
     pub fn extend_many(&mut self, points: &[([i64; 3], u8)]) -> CoreResult<bool> {
         if points.is_empty() {
@@ -1859,6 +1877,42 @@ mod tests {
             hulls.check_invariants().unwrap();
             assert_eq!(hulls.simplest_normal(), blocks.simplest_normal());
         }
+    }
+
+    /// `accepts` answers as `extend_many` on a copy would, on offers of a plane's own
+    /// points, moved ones and small batches, and leaves the recogniser as it was.
+    #[test]
+    fn accepts_answers_as_extend_many_and_changes_nothing() {
+        let mut rng = Rng(31);
+        let (mut yes, mut no) = (0, 0);
+        for _ in 0..60 {
+            let (_, pts) = random_plane(&mut rng, 6);
+            let split = pts.len() / 2;
+            let mut rec = SurfelPlaneRecognizer::new(1, 1);
+            assert!(rec.extend_many(&pts[..split]).unwrap());
+            for _ in 0..10 {
+                let k = rng.range(1, 4) as usize;
+                let mut offer: Vec<([i64; 3], u8)> = (0..k)
+                    .map(|_| pts[rng.range(split as i64, pts.len() as i64 - 1) as usize])
+                    .collect();
+                if rng.range(0, 1) == 0 {
+                    offer[0].0[rng.range(0, 2) as usize] += rng.range(-2, 2);
+                }
+                let before = (rec.len(), rec.voxels().to_vec(), rec.simplest_normal());
+                let want = rec.clone().extend_many(&offer).unwrap();
+                assert_eq!(rec.accepts(&offer).unwrap(), want, "{offer:?}");
+                assert_eq!(
+                    (rec.len(), rec.voxels().to_vec(), rec.simplest_normal()),
+                    before
+                );
+                if want {
+                    yes += 1
+                } else {
+                    no += 1
+                }
+            }
+        }
+        assert!(yes > 50 && no > 50, "{yes} accepted, {no} refused");
     }
 
     #[test]
