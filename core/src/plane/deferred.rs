@@ -248,8 +248,11 @@ const EXTREME_FORMS: [[i64; 3]; 13] = [
 ];
 
 /// At most this many voxels are scanned for extremes (evenly spaced): any subset of a set
-/// serves [`DeferredRecognizer::extend_many_unlikely`]'s refusal, only less often.
-const EXTREME_SCAN: usize = 4096;
+/// serves [`DeferredRecognizer::extend_many_unlikely`]'s refusal, only less often
+/// (callgrind, one thread, `segment_planes`: 4 096 / 1 024 / 256 cost the STEP-to-STEP
+/// part 705 / 683 / 677 M instructions, the bracket 312 / 302 / 298 M, the sphere 906 M
+/// each).
+const EXTREME_SCAN: usize = 1024;
 
 /// For each of [`EXTREME_FORMS`], a voxel of `voxel(0..len)` (of an even sample of at
 /// most [`EXTREME_SCAN`]) where it is least and one where it is greatest, without
