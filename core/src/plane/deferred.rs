@@ -27,7 +27,11 @@
 //! The held normal is the exact recogniser's simplest normal (for the faces of CAD parts the
 //! face's own normal once a few points are in), chosen again after an exact extension once
 //! the exact set has grown by a fraction since the last choice (each choice scans the
-//! stored voxels once; the fraction keeps those scans linear in all). A set of a few
+//! stored voxels once; the fraction keeps those scans linear in all). In between, an exact
+//! extension keeps a held normal when a quick one is found: the centre of the new
+//! preimage rounded to a multiple of the last one's dominant component
+//! ([`SurfelPlaneRecognizer::quick_witness`]); without it, every offer up to the next
+//! choice would go to the exact recogniser. A set of a few
 //! points without a held normal (a new segment, before that fraction is reached) first
 //! looks for one among the small normals with components in `-2..=2`
 //! ([`DeferredRecognizer::small_witness`]): the small segments at a face's edges then
@@ -529,7 +533,14 @@ impl DeferredRecognizer {
         if self.flushed_len >= self.held_at + (self.held_at / REHOLD_FRACTION).max(REHOLD_MIN) {
             self.hold();
         } else {
-            self.held = None;
+            let hint = self
+                .held
+                .map(|h| h.normal.iter().map(|c| c.abs()).max().unwrap_or(0));
+            self.held = hint
+                .and_then(|q| self.rec.quick_witness(q))
+                .and_then(|n| Held::empty(n, self.num, self.den))
+                .and_then(|h| h.with(self.rec.voxels().iter(), self.rec.directions()))
+                .filter(|h| h.lo <= h.hi);
         }
         Ok(true)
     }
@@ -1214,6 +1225,40 @@ mod tests {
         assert_eq!(
             fresh.clone().exact().unwrap().simplest_normal(),
             Some([1, 0, 0])
+        );
+    }
+
+    /// A quick witness holds every point of the set (the held normal's own test) and is a
+    /// normal of one of its digital planes (the exact recogniser's).
+    #[test]
+    fn quick_witnesses_hold_the_set() {
+        let mut rng = Rng(17);
+        let (mut found, mut tried) = (0, 0);
+        for _ in 0..150 {
+            let pts = plane_piece(&mut rng, 12, 1, 1);
+            let mut rec = SurfelPlaneRecognizer::new(1, 1);
+            if pts.is_empty() || !rec.extend_many(&pts).unwrap() {
+                continue;
+            }
+            let mask = mask_of(&pts).unwrap();
+            for hint in 1..=40 {
+                tried += 1;
+                let Some(n) = rec.quick_witness(hint) else {
+                    continue;
+                };
+                found += 1;
+                let held =
+                    Held::empty(n, 1, 1).and_then(|h| h.with(pts.iter().map(|p| &p.0), mask));
+                assert!(held.is_some(), "{n:?} does not hold the set (hint {hint})");
+                assert!(
+                    rec.digital_plane_of(n).is_some(),
+                    "{n:?} is no normal of the set"
+                );
+            }
+        }
+        assert!(
+            found > tried / 10 && found < tried,
+            "{found} witnesses in {tried} tries"
         );
     }
 

@@ -64,6 +64,11 @@ pub const SIMPLEST_NORMAL_MAX_DENOMINATOR: i64 = 1 << 20;
 /// Largest dominant component tried by [`SurfelPlaneRecognizer::normal_near`].
 pub const NEAR_NORMAL_MAX_DENOMINATOR: i64 = 1 << 14;
 
+/// Multiples of the hint [`SurfelPlaneRecognizer::quick_witness`] tries (callgrind, one
+/// thread, `segment_planes` on the STEP-to-STEP part: 2, 4, 8, 16 or 32 multiples cost 683,
+/// 664, 640, 640 and 640 M instructions).
+pub const QUICK_WITNESS_MULTIPLES: i64 = 8;
+
 /// A direction value that adds no orientation constraint: with it the recogniser decides
 /// plain point sets (both signs of every axis stay feasible).
 pub const NO_DIRECTION: u8 = 6;
@@ -1318,6 +1323,47 @@ impl SurfelPlaneRecognizer {
             }
         }
         Ok(None)
+    }
+
+    /// A normal strictly inside the preimage, found without a search: the centre of a
+    /// feasible orientation's polygon rounded to multiples of `1 / q` (and its eight
+    /// neighbours) for `q = k hint`, `k = 1..=`[`QUICK_WITNESS_MULTIPLES`]. `None` when
+    /// none of those is inside.
+    pub fn quick_witness(&self, hint: i64) -> Option<[i64; 3]> {
+        for (o, pre) in self.pre.iter().enumerate() {
+            let Some(pre) = pre.as_ref() else { continue };
+            let count = pre.verts.len() as f64;
+            let centre = pre.verts.iter().fold([0.0; 2], |c, v| {
+                let d = v.d as f64;
+                [c[0] + v.a as f64 / d / count, c[1] + v.b as f64 / d / count]
+            });
+            for q in (1..=QUICK_WITNESS_MULTIPLES).map(|k| k * hint) {
+                if !(1..=NEAR_NORMAL_MAX_DENOMINATOR).contains(&q) {
+                    continue;
+                }
+                let qf = q as f64;
+                let (m0, n0) = (
+                    (centre[0] * qf).round() as i64,
+                    (centre[1] * qf).round() as i64,
+                );
+                for (dm, dn) in [
+                    (0, 0),
+                    (-1, 0),
+                    (1, 0),
+                    (0, -1),
+                    (0, 1),
+                    (-1, -1),
+                    (-1, 1),
+                    (1, -1),
+                    (1, 1),
+                ] {
+                    if strictly_inside(pre, m0 + dm, n0 + dn, q).ok()? {
+                        return Some(Frame::of(o).normal(m0 + dm, n0 + dn, q));
+                    }
+                }
+            }
+        }
+        None
     }
 
     /// An integer outward normal, gcd-reduced, strictly inside the preimage and within
