@@ -602,43 +602,23 @@ impl SurfelPlaneRecognizer {
 
     /// Whether `extend(voxel, dir)` would succeed; never mutates.
     pub fn is_extendable(&self, voxel: [i64; 3], dir: u8) -> CoreResult<bool> {
-        let mask = dir_mask(&[(voxel, dir)])?;
-        let col_dead = self.column_dead(&[voxel])?;
-        let alive =
-            CANDIDATE.with_borrow_mut(|out| self.attempt(&[voxel], None, mask, col_dead, out))?;
-        Ok(alive != 0)
+        self.accepts(&[(voxel, dir)])
     }
 
     /// Whether `extend_many(points)` would succeed; never mutates.
     pub fn accepts(&self, points: &[([i64; 3], u8)]) -> CoreResult<bool> {
-        if points.is_empty() {
-            return Ok(true);
-        }
-        let mask = dir_mask(points)?;
-        let mut extra = EXTRA.take();
-        extra.clear();
-        extra.extend(points.iter().map(|p| p.0));
-        let alive = self.column_dead(&extra).and_then(|col_dead| {
-            let cols = (extra.len() >= MANY).then(|| columns_of(&extra));
-            CANDIDATE
-                .with_borrow_mut(|out| self.attempt(&extra, cols.as_ref(), mask, col_dead, out))
-        });
-        EXTRA.set(extra);
-        Ok(alive? != 0)
+        with_voxels(points, |extra, mask| {
+            let col_dead = self.column_dead(extra)?;
+            let cols = (extra.len() >= MANY).then(|| columns_of(extra));
+            let alive = CANDIDATE
+                .with_borrow_mut(|out| self.attempt(extra, cols.as_ref(), mask, col_dead, out))?;
+            Ok(alive != 0)
+        })
     }
 
     /// Add all `points` if the union stays a digital plane, else nothing (all or nothing).
     pub fn extend_many(&mut self, points: &[([i64; 3], u8)]) -> CoreResult<bool> {
-        if points.is_empty() {
-            return Ok(true);
-        }
-        let mask = dir_mask(points)?;
-        let mut extra = EXTRA.take();
-        extra.clear();
-        extra.extend(points.iter().map(|p| p.0));
-        let added = self.extend_voxels(&extra, mask);
-        EXTRA.set(extra);
-        added
+        with_voxels(points, |extra, mask| self.extend_voxels(extra, mask))
     }
 
     /// [`Self::extend_many`] on the voxels `extra` with the direction mask `mask`.
@@ -1588,6 +1568,24 @@ fn grow_box(b: &mut [[i64; 3]; 2], p: &[i64; 3]) {
         b[0][a] = b[0][a].min(p[a]);
         b[1][a] = b[1][a].max(p[a]);
     }
+}
+
+/// `answer(voxels, mask)` on the voxels of `points` (in a reused thread-local buffer) and
+/// their direction mask; `true` for no points (the empty set changes nothing).
+fn with_voxels(
+    points: &[([i64; 3], u8)],
+    answer: impl FnOnce(&[[i64; 3]], u8) -> CoreResult<bool>,
+) -> CoreResult<bool> {
+    if points.is_empty() {
+        return Ok(true);
+    }
+    let mask = dir_mask(points)?;
+    let mut extra = EXTRA.take();
+    extra.clear();
+    extra.extend(points.iter().map(|p| p.0));
+    let out = answer(&extra, mask);
+    EXTRA.set(extra);
+    out
 }
 
 fn dir_mask(points: &[([i64; 3], u8)]) -> CoreResult<u8> {
