@@ -21,8 +21,9 @@
 //! itself is needed. An offer that does not fit while many points are pending is first put
 //! to the exact recogniser of the flushed points alone (without storing it): if those
 //! refuse it, so would all (a subset of a digital plane is one), and the pending points
-//! stay pending (along a face's boundary, where most offers that do not fit are refused). Every answer is the exact recogniser's, so a segmentation using this
-//! one is the same.
+//! stay pending (along a face's boundary, where most offers that do not fit are
+//! refused). Every answer is the exact recogniser's, so a segmentation using this one is
+//! the same.
 //!
 //! The held normal is the exact recogniser's simplest normal (for the faces of CAD parts the
 //! face's own normal once a few points are in), chosen again after an exact extension once
@@ -31,11 +32,10 @@
 //! extension keeps a held normal when a quick one is found: the centre of the new
 //! preimage rounded to a multiple of the last one's dominant component
 //! ([`SurfelPlaneRecognizer::quick_witness`]); without it, every offer up to the next
-//! choice would go to the exact recogniser. A set of a few
-//! points without a held normal (a new segment, before that fraction is reached) first
-//! looks for one among the small normals with components in `-2..=2`
-//! ([`DeferredRecognizer::small_witness`]): the small segments at a face's edges then
-//! often never reach the exact recogniser at all.
+//! choice would go to the exact recogniser. A set of a few points without a held normal
+//! (a new segment, before that fraction is reached) first looks for one among the small
+//! normals with components in `-2..=2` ([`DeferredRecognizer::small_witness`]): the small
+//! segments at a face's edges then often never reach the exact recogniser at all.
 //!
 //! The simplest normal itself is often answered without the preimage too: when exactly one
 //! of the 26 normals with components in `{-1, 0, 1}` holds the points strictly (both
@@ -538,9 +538,7 @@ impl DeferredRecognizer {
                 .map(|h| h.normal.iter().map(|c| c.abs()).max().unwrap_or(0));
             self.held = hint
                 .and_then(|q| self.rec.quick_witness(q))
-                .and_then(|n| Held::empty(n, self.num, self.den))
-                .and_then(|h| h.with(self.rec.voxels().iter(), self.rec.directions()))
-                .filter(|h| h.lo <= h.hi);
+                .and_then(|n| self.held_by(n));
         }
         Ok(true)
     }
@@ -820,14 +818,16 @@ impl DeferredRecognizer {
     fn hold(&mut self) {
         debug_assert!(self.pending.is_empty());
         self.held_at = self.flushed_len;
-        // `rec` holds every hull vertex of the flushed points (those of each part of a
-        // union include the union's), so the same extremes as all of them.
-        self.held = self
-            .rec
-            .simplest_normal()
-            .and_then(|n| Held::empty(n, self.num, self.den))
+        self.held = self.rec.simplest_normal().and_then(|n| self.held_by(n));
+    }
+
+    /// `normal` as the held normal of the exact points, when it holds them all. Needs no
+    /// pending points: `rec` holds every hull vertex of the flushed points (those of each
+    /// part of a union include the union's), so the same extremes as all of them.
+    fn held_by(&self, normal: [i64; 3]) -> Option<Held> {
+        Held::empty(normal, self.num, self.den)
             .and_then(|h| h.with(self.rec.voxels().iter(), self.rec.directions()))
-            .filter(|h| h.lo <= h.hi);
+            .filter(|h| h.lo <= h.hi)
     }
 }
 
