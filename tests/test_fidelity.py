@@ -105,6 +105,43 @@ def poked_boxes() -> cq.Workplane:
     return turned_boxes(boxes, (7.424, 86.786, 76.516))
 
 
+def terraced_boxes() -> cq.Workplane:
+    """Three turned boxes where a small face 10 degrees off an axis meets the big face
+    beside it at 16 degrees: each voxel layer there is a flat terrace across their edge,
+    which seeded segments whose cores kept both faces' parts (36 faces for 33 and a
+    corner 1.87 pitches out before such cores were opened). (Boxes 14 of
+    `benchmarks/random_parts.py`.)
+    """
+    boxes = [
+        ((37.499, 25.803, 26.654), (28.532, 35.361, 31.888), (-1.649, 0.229, 4.922)),
+        ((19.054, 37.787, 20.119), (15.634, 6.997, 16.861), (-4.11, -0.473, -1.558)),
+        ((26.688, 33.513, 33.921), (12.576, 39.901, 38.423), (1.972, 6.1, 5.9)),
+    ]
+    return turned_boxes(boxes, (71.017, 23.983, 57.847))
+
+
+def sharp_cornered_boxes() -> cq.Workplane:
+    """Two turned boxes, a corner of three large faces standing 1.3 voxels beyond every
+    surfel centre with an unset voxel centre between its faces: a chamfer cut it 1.78
+    pitches deep before steep corners near the voxels were left alone. (Boxes 46 of
+    `benchmarks/random_parts.py`.)
+    """
+    # Full precision: rounded to 3 decimals the grid falls so that no chamfer is proposed.
+    boxes = [
+        (
+            (48.617050989059535, 34.343518962428696, 30.959678587729407),
+            (37.80052920852847, 22.395780547516967, 35.66957014661581),
+            (-6.7114607370338835, 4.433116444588821, 0.0875103018437855),
+        ),
+        (
+            (33.65293743503252, 21.339032144613075, 36.38278182742753),
+            (10.32472993763259, 29.40348593152685, 36.62321478235307),
+            (-0.09885693934084827, -5.491373761927921, -1.2130629475283747),
+        ),
+    ]
+    return turned_boxes(boxes, (58.24206152989477, 16.34729691314512, 85.67844980472788))
+
+
 def narrow_topped_wall() -> cq.Workplane:
     """A plate with a hole and a wall whose two top edges are chamfered, leaving a top
     face under 3 pitches wide: its large neighbours take its edge surfels and cut the
@@ -127,6 +164,8 @@ PARTS = {
     "cornered boxes": cornered_boxes,
     "poked boxes": poked_boxes,
     "ledged boxes": ledged_boxes,
+    "terraced boxes": terraced_boxes,
+    "sharp-cornered boxes": sharp_cornered_boxes,
     "slotted block": slotted_block,
     "wedge and post": wedge_and_post,
     "cross": cross,

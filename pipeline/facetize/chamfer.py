@@ -16,7 +16,10 @@ where one of them is unset, and more than `(t + 1) / 2` voxels beyond the chamfe
 spread of a digital plane's surfel centres about it: on a noisy scan of a star prism
 the eroded tips hold unset centres closer than that). Concave vertices (standing into
 the voxels) are the mirror case: a chamfer fills the corner in where a voxel centre
-beyond it, outside the faces, is set.
+beyond it, outside the faces, is set. A vertex whose faces all meet at steep angles (a
+box's corner: `CORNER_ANGLE`) and stands out less than `CORNER_GAP` gets no chamfer
+either way: the digitisation alone moves it out by up to 1.3 voxels, while the far
+vertices of curved surfaces are where planes meet at shallow angles.
 """
 
 from __future__ import annotations
@@ -33,6 +36,19 @@ from .types import DIRECTIONS, FacetModel, Segmentation, integer_plane, principa
 #: beyond 1.5 pitch were 1.44-2.1 voxels out; at 1 voxel a resampled CT volume's corners,
 #: rounded by the interpolation, got chamfers across a box's sharp corners (1.02-1.06).
 CHAMFER_GAP = 0.75
+
+#: A vertex all of whose faces turn by more than `CORNER_ANGLE` (degrees) from one
+#: another and that is within `CORNER_GAP` (voxels beyond t / 2) of a surfel centre is a
+#: sharp corner of the part, which stands out of the voxels by the digitisation alone
+#: (a box's corner by up to 1.3 voxels, 0.8 beyond t / 2), and gets no chamfer: its faces
+#: meet so steeply that each face's half-voxel error moves it by less than a voxel. The
+#: vertices of curved surfaces that need one are where planes meet at shallow angles
+#: (5-33 degrees between the closest two in `benchmarks/curved.py`); on boxes 46 of
+#: `benchmarks/random_parts.py` a chamfer across a box's corner (90 degrees) cut it 1.78
+#: pitches deep. A steep vertex farther out (a cube around a sphere's voxels) is not the
+#: digitisation's doing and is chamfered.
+CORNER_ANGLE = 45.0
+CORNER_GAP = 1.25
 
 #: Radius (voxels) around the vertex's nearest surfel centre of the surfels a chamfer's
 #: plane is fitted to.
@@ -105,6 +121,7 @@ def chamfer_planes(
     grid = surfels.grid
     if nearest is None and len(model.vertices):
         nearest = nearest_surfels(surfels, model.vertices)
+    gaps = vertex_gaps(model, segmentation, nearest)
     far = far_vertices(model, segmentation, CHAMFER_GAP, nearest)
     rows, regions = [], []
     if len(far) == 0:
@@ -122,7 +139,7 @@ def chamfer_planes(
             continue  # one chamfer per patch of surfels
         planes = model.planes[fans.faces(v)]
         kind = _vertex_kind(model.vertices[fans.neighbours(v)], planes, grid.pitch)
-        if kind == 0:
+        if kind == 0 or (gaps[v] <= CORNER_GAP and _is_steep(planes[:, :3])):
             continue
         around = found[starts[n] : starts[n + 1]]
         normal, point = principal_plane(centres[around], DIRECTIONS[surfels.direction[around]])
@@ -188,6 +205,13 @@ def _vertex_kind(neighbours: np.ndarray, planes: np.ndarray, pitch: float) -> in
     if np.all(heights >= -slack):
         return -1
     return 0
+
+
+def _is_steep(normals: np.ndarray) -> bool:
+    """Whether every two of a vertex's face `normals` turn by more than `CORNER_ANGLE`."""
+    unit = normals / np.linalg.norm(normals, axis=1)[:, None]
+    cosines = (unit @ unit.T)[np.triu_indices(len(unit), 1)]
+    return bool(np.all(cosines < np.cos(np.radians(CORNER_ANGLE))))
 
 
 def _mislabelled_beyond(
