@@ -610,8 +610,35 @@ fn exits_half_space(plane: &CorePlane, &(p, d): &([i64; 3], u8)) -> bool {
     let (nn, _, c) = *plane;
     let e = DIRECTIONS[d as usize];
     let nd = (0..3).map(|a| nn[a] * e[a]).sum::<i64>() as f64;
+    leaves(&nn, nd, c, &p)
+}
+
+/// [`exits_half_space`] with the normal's component `nd` along the surfel's direction.
+fn leaves(nn: &[i64; 3], nd: f64, c: f64, p: &[i64; 3]) -> bool {
+    if nd <= 0.0 {
+        return false;
+    }
     let f = (0..3).map(|a| nn[a] as f64 * p[a] as f64).sum::<f64>();
-    nd > 0.0 && f <= c && f + nd > c
+    f <= c && f + nd > c
+}
+
+/// [`exits_half_space`] for many surfels: the plane with its normal's component along
+/// each direction.
+struct ExitTest {
+    normal: [i64; 3],
+    along: [f64; 6],
+    c: f64,
+}
+
+impl ExitTest {
+    fn of(&(normal, _, c): &CorePlane) -> Self {
+        let along = DIRECTIONS.map(|e| (0..3).map(|a| normal[a] * e[a]).sum::<i64>() as f64);
+        Self { normal, along, c }
+    }
+
+    fn exits(&self, (p, d): &([i64; 3], u8)) -> bool {
+        leaves(&self.normal, self.along[*d as usize], self.c, p)
+    }
 }
 
 fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
@@ -972,6 +999,7 @@ impl<'a> State<'a> {
     fn open_terraces(
         &self,
         cores: &[(usize, Vec<u32>)],
+        dist: &[u32],
         planes: &mut [Option<CorePlane>],
         core_rec: &mut [Option<DeferredRecognizer>],
         new_labels: &mut [u32],
@@ -981,29 +1009,22 @@ impl<'a> State<'a> {
             core_len[*g] = core.len();
         }
         let rank = |g: usize| (core_len[g], std::cmp::Reverse(g));
+        let adjacent = self.adjacent_segments(dist);
         let mut banned: Option<Vec<u32>> = None;
         for (g, core) in cores {
             let g = *g;
-            let larger: Vec<&CorePlane> = self
-                .neighbours_of(g as u32)
-                .into_iter()
-                .filter(|&h| h != NONE && rank(h as usize) > rank(g))
-                .filter_map(|h| planes[h as usize].as_ref())
-                .collect();
-            if larger.is_empty() {
-                continue;
-            }
-            let kept: Vec<u32> = core
+            let larger: Vec<ExitTest> = adjacent[g]
                 .iter()
-                .copied()
-                .filter(|&s| {
-                    let point = &self.points[s as usize];
-                    !larger.iter().any(|plane| exits_half_space(plane, point))
-                })
+                .filter(|&&h| rank(h as usize) > rank(g))
+                .filter_map(|&h| planes[h as usize].as_ref().map(ExitTest::of))
                 .collect();
-            if (core.len() - kept.len()) * OPEN_DEN < core.len() * OPEN_NUM {
+            let exits = |s: u32| larger.iter().any(|t| t.exits(&self.points[s as usize]));
+            // Opened when at most `kept_max` surfels stay: stop counting past it.
+            let kept_max = core.len() * (OPEN_DEN - OPEN_NUM) / OPEN_DEN;
+            if larger.is_empty() || core.iter().filter(|&&s| !exits(s)).nth(kept_max).is_some() {
                 continue;
             }
+            let kept: Vec<u32> = core.iter().copied().filter(|&s| !exits(s)).collect();
             let taken_from = banned.get_or_insert_with(|| vec![NONE; new_labels.len()]);
             for &s in core {
                 new_labels[s as usize] = NONE;
@@ -1026,6 +1047,26 @@ impl<'a> State<'a> {
             }
         }
         Ok(banned)
+    }
+
+    /// Per segment the other segments (not `NONE`) next to it, read from the surfels on
+    /// the segments' boundaries (`dist` 0: [`Self::boundary_distance`]).
+    fn adjacent_segments(&self, dist: &[u32]) -> Vec<Vec<u32>> {
+        let nb = &self.surfels.neighbours;
+        let mut adjacent: Vec<Vec<u32>> = vec![Vec::new(); self.recs.len()];
+        for s in (0..dist.len()).filter(|&s| dist[s] == 0) {
+            let g = self.labels[s];
+            if g == NONE {
+                continue;
+            }
+            for &t in &nb[s] {
+                let h = self.labels[t as usize];
+                if h != g && h != NONE && !adjacent[g as usize].contains(&h) {
+                    adjacent[g as usize].push(h);
+                }
+            }
+        }
+        adjacent
     }
 
     /// Bel distance of each surfel to the nearest surfel of another segment (0 on a
@@ -1113,7 +1154,8 @@ impl<'a> State<'a> {
         }
         // The segment each surfel of an opened core was taken from, which it is not
         // offered back to (`None`: no core was opened).
-        let banned = self.open_terraces(&cores, &mut planes, &mut core_rec, &mut new_labels)?;
+        let banned =
+            self.open_terraces(&cores, &dist, &mut planes, &mut core_rec, &mut new_labels)?;
         let is_banned = |t: u32, g: u32| banned.as_ref().is_some_and(|b| b[t as usize] == g);
         let points = &self.points;
         let nrm = &self.smooth;
