@@ -264,14 +264,23 @@ def build_facets(
     roots = supported_groups(segmentation, group)
     genus = voxel_genus(segmentation.surfels) if keep_topology else None
 
-    def build_with(
-        planes: Segmentation, grouping: np.ndarray, kept: np.ndarray, extra: tuple | None = None
-    ) -> FacetModel:
-        return _facets_of(planes, grouping, kept, grid, shift, boxes, max_cells, genus, extra)
-
-    model = build_with(segmentation, group, roots)
+    model = _facets_of(segmentation, group, roots, grid, shift, boxes, max_cells, genus)
     if not spike_repair:
         return model
+    # A repair is refused where its planes need the voxels' box to enclose the solid and
+    # the first build's did not (`build_closed`): the box's faces are the fallback for
+    # thick planes swallowing a thin side, not for a repair's changed regions (on the
+    # lobster, a repair's regions left an inside cell open and its box faces joined the
+    # limbs into one solid).
+    closed_by_box = bool((model.segments == -1).any())
+
+    def build_with(
+        planes: Segmentation, grouping: np.ndarray, kept: np.ndarray, extra: tuple | None = None
+    ) -> FacetModel | None:
+        return _facets_of(
+            planes, grouping, kept, grid, shift, boxes, max_cells, genus, extra, closed_by_box
+        )
+
     # Where shared planes or left-out specks meet at a spike far from the surface, give
     # the segments around it their own planes back and build again.
     far = _far_vertices(model, segmentation)
@@ -279,13 +288,13 @@ def build_facets(
         group_again, keep = _ungrouped_near(segmentation, group, model, far)
         roots_again = supported_groups(segmentation, group_again, keep)
         again = build_with(segmentation, group_again, roots_again)
-        if len(_far_vertices(again, segmentation)) < len(far):
+        if again is not None and len(_far_vertices(again, segmentation)) < len(far):
             model, group, roots = again, group_again, roots_again
 
-    def build_grouped(grouping: np.ndarray, kept: np.ndarray) -> FacetModel:
+    def build_grouped(grouping: np.ndarray, kept: np.ndarray) -> FacetModel | None:
         return build_with(segmentation, grouping, kept)
 
-    def build(kept: np.ndarray, extra: tuple | None = None) -> FacetModel:
+    def build(kept: np.ndarray, extra: tuple | None = None) -> FacetModel | None:
         return build_with(segmentation, group, kept, extra)
 
     model, roots = _without_sags(segmentation, group, roots, (boxes, shift), model, build)
@@ -322,7 +331,7 @@ def _with_specks_near_sags(
     group: np.ndarray,
     roots: np.ndarray,
     model: FacetModel,
-    build: Callable[[np.ndarray], FacetModel],
+    build: Callable[[np.ndarray], FacetModel | None],
 ) -> tuple[FacetModel, np.ndarray]:
     """Give the specks near faces that sag into the voxels their planes; build again.
 
@@ -344,6 +353,8 @@ def _with_specks_near_sags(
         return model, roots
     kept = np.union1d(roots, specks)
     again = build(kept)
+    if again is None:
+        return model, roots
     sags_again = len(_sagging_points(again, segmentation, depth=SPECK_SAG_DEPTH)[0])
     if not _repair_kept(again, sags_again, model, len(points), segmentation):
         return model, roots
@@ -439,7 +450,7 @@ def _covering_surfels(
     group: np.ndarray,
     roots: np.ndarray,
     model: FacetModel,
-    build: Callable[[np.ndarray, np.ndarray], FacetModel],
+    build: Callable[[np.ndarray, np.ndarray], FacetModel | None],
 ) -> tuple[FacetModel, np.ndarray, np.ndarray]:
     """Give the segments near uncovered surfels their own planes; build again.
 
@@ -464,6 +475,8 @@ def _covering_surfels(
     )
     kept = supported_groups(segmentation, split, near)
     again = build(split, kept)
+    if again is None:
+        return model, group, roots
     left = len(_uncovered_surfels(again, segmentation, split))
     if not _repair_kept(again, left, model, len(uncovered), segmentation):
         return model, group, roots
@@ -475,7 +488,7 @@ def _with_joined_pieces(
     group: np.ndarray,
     roots: np.ndarray,
     model: FacetModel,
-    build: Callable[[Segmentation, np.ndarray, np.ndarray], FacetModel],
+    build: Callable[[Segmentation, np.ndarray, np.ndarray], FacetModel | None],
 ) -> tuple[FacetModel, np.ndarray, np.ndarray, Segmentation]:
     """Join the small pieces of a narrow face under one refitted plane; build again.
 
@@ -491,7 +504,11 @@ def _with_joined_pieces(
         return model, group, roots, segmentation
     kept = np.unique(joined[roots])
     again = build(refitted, joined, kept)
-    if len(again) >= len(model) or _shells_and_genus(again) != _shells_and_genus(model):
+    if (
+        again is None
+        or len(again) >= len(model)
+        or _shells_and_genus(again) != _shells_and_genus(model)
+    ):
         return model, group, roots, segmentation
     worse = (
         len(_sagging_points(again, refitted)[0]) > len(_sagging_points(model, segmentation)[0])
@@ -662,7 +679,7 @@ def _without_sags(
     roots: np.ndarray,
     regions: tuple[np.ndarray | None, np.ndarray],
     model: FacetModel,
-    build: Callable[[np.ndarray], FacetModel],
+    build: Callable[[np.ndarray], FacetModel | None],
 ) -> tuple[FacetModel, np.ndarray]:
     """Drop the planes of faces that sag into the voxels beyond their regions; build again.
 
@@ -694,6 +711,8 @@ def _without_sags(
         if len(kept) in (0, len(roots)):
             break
         again = build(kept)
+        if again is None:
+            break
         sagging_again = sagging_faces(again)
         if not _repair_kept(again, len(sagging_again), model, len(sagging), segmentation):
             break
@@ -844,7 +863,7 @@ def _with_extra_planes(
     segmentation: Segmentation,
     shift: np.ndarray,
     model: FacetModel,
-    build: Callable[[tuple[np.ndarray, np.ndarray]], FacetModel],
+    build: Callable[[tuple[np.ndarray, np.ndarray]], FacetModel | None],
 ) -> tuple[FacetModel, _Standing]:
     """Cut far vertices off by chamfers and give lost cavities their boxes' planes.
 
@@ -866,6 +885,8 @@ def _with_extra_planes(
     if len(chamfers[0]) + len(boxes[0]) == 0:
         return model, standing
     again = build((np.vstack([chamfers[0], boxes[0]]), np.vstack([chamfers[1], boxes[1]])))
+    if again is None:
+        return model, standing
     standing_again = _Standing.of(again, segmentation)
     if standing.improved_by(standing_again):
         return again, standing_again
@@ -956,13 +977,15 @@ def _facets_of(
     max_cells: int | None,
     genus: int | None = None,
     extra: tuple[np.ndarray, np.ndarray] | None = None,
-) -> FacetModel:
+    close_with_box: bool = True,
+) -> FacetModel | None:
     """Build the model of the planes of the groups `roots` in the padded `grid`.
 
     With `genus`, the core flips cells while that brings the result's genus closer to it.
     `extra` adds planes off the segments (rows in the segmentation's doubled coordinates
     and their regions in the padded grid's, as `chamfer_planes` gives them; their faces on
-    segment `EXTRA_PLANE`); it needs `boxes`.
+    segment `EXTRA_PLANE`); it needs `boxes`. Where the planes do not enclose the solid,
+    ``None`` unless `close_with_box` (`build_closed`).
     """
     rows = regularise_planes(segmentation, group, roots)
     regions = None if boxes is None else group_regions(boxes, group, roots)
@@ -971,7 +994,10 @@ def _facets_of(
         regions = np.vstack([regions, extra[1]])
     rows[:, 3] -= 2 * rows[:, :3] @ shift  # X = X' - 2 shift in the padded grid
     box = segmentation.surfels.voxel.astype(np.int64) + shift
-    built, rows, boxed = build_closed(grid, rows, box, regions, max_cells, genus)
+    closed = build_closed(grid, rows, box, regions, max_cells, genus, close_with_box)
+    if closed is None:
+        return None
+    built, rows, boxed = closed
     if boxed:
         # Thick planes can swallow the sides of a part thinner than they are: it is
         # closed with the planes of the voxels' box (each a face only where a side is
@@ -1006,7 +1032,8 @@ def build_closed(
     regions: np.ndarray | None = None,
     max_cells: int | None = None,
     genus: int | None = None,
-) -> tuple[tuple, np.ndarray, bool]:
+    close_with_box: bool = True,
+) -> tuple[tuple, np.ndarray, bool] | None:
     """Run the core's facet stage; where the planes leave an inside cell open, close it.
 
     Parameters
@@ -1020,6 +1047,9 @@ def build_closed(
         inner voxels of their surfels).
     regions, max_cells, genus
         As `_core.build_facets` takes them.
+    close_with_box : bool
+        Whether to close with the voxels' box what the planes leave open; if not, such
+        planes give ``None``.
 
     Returns
     -------
@@ -1031,6 +1061,8 @@ def build_closed(
         its region the whole grid).
     boxed : bool
         Whether the box's planes were added.
+        ``None`` instead of the three where the planes leave an inside cell open and not
+        `close_with_box`.
     """
     try:
         built = _core.build_facets(
@@ -1040,6 +1072,8 @@ def build_closed(
     except InputError as err:
         if "do not enclose" not in str(err):
             raise
+        if not close_with_box:
+            return None
     box_rows = voxel_box_rows(voxels)
     rows = np.vstack([rows, box_rows])
     if regions is not None:
