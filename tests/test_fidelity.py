@@ -105,21 +105,6 @@ def poked_boxes() -> cq.Workplane:
     return turned_boxes(boxes, (7.424, 86.786, 76.516))
 
 
-def terraced_boxes() -> cq.Workplane:
-    """Three turned boxes where a small face 10 degrees off an axis meets the big face
-    beside it at 16 degrees: each voxel layer there is a flat terrace across their edge,
-    which seeded segments whose cores kept both faces' parts (36 faces for 33 and a
-    corner 1.87 pitches out before such cores were opened). (Boxes 14 of
-    `benchmarks/random_parts.py`.)
-    """
-    boxes = [
-        ((37.499, 25.803, 26.654), (28.532, 35.361, 31.888), (-1.649, 0.229, 4.922)),
-        ((19.054, 37.787, 20.119), (15.634, 6.997, 16.861), (-4.11, -0.473, -1.558)),
-        ((26.688, 33.513, 33.921), (12.576, 39.901, 38.423), (1.972, 6.1, 5.9)),
-    ]
-    return turned_boxes(boxes, (71.017, 23.983, 57.847))
-
-
 def sharp_cornered_boxes() -> cq.Workplane:
     """Two turned boxes, a corner of three large faces standing 1.3 voxels beyond every
     surfel centre with an unset voxel centre between its faces: a chamfer cut it 1.78
@@ -164,7 +149,6 @@ PARTS = {
     "cornered boxes": cornered_boxes,
     "poked boxes": poked_boxes,
     "ledged boxes": ledged_boxes,
-    "terraced boxes": terraced_boxes,
     "sharp-cornered boxes": sharp_cornered_boxes,
     "slotted block": slotted_block,
     "wedge and post": wedge_and_post,

@@ -123,12 +123,6 @@ const MAX_BATCH: usize = 1024;
 /// every other segment (`> 1` when that leaves too few); a segment needs at least
 /// `CORE_MIN` core surfels to compete.
 const CORE_DIST: u32 = 2;
-/// A core is opened when at least `OPEN_NUM / OPEN_DEN` of it exits a larger adjacent
-/// core's half-space (`State::open_terraces`): the terrace of boxes 14 in
-/// `benchmarks/random_parts.py` has 230 of 280; with any share (one surfel) the sphere at
-/// 192 in `benchmarks/curved.py` went from 1.29 to 2.0 pitches.
-const OPEN_NUM: usize = 1;
-const OPEN_DEN: usize = 2;
 const CORE_MIN: usize = 8;
 
 /// A segment keeps the simplest normal of its preimage when it is within this angle
@@ -604,43 +598,6 @@ fn grow_speculative(
 /// Integer normal of a core, its unit vector, and the estimated half-space `N . v <= c`.
 type CorePlane = ([i64; 3], [f64; 3], f64);
 
-/// Whether surfel `(p, d)` exits `plane`'s half-space: its inner voxel `p` is inside
-/// (`N . p <= c`) and its outer voxel `p + e_d` outside.
-fn exits_half_space(plane: &CorePlane, &(p, d): &([i64; 3], u8)) -> bool {
-    let (nn, _, c) = *plane;
-    let e = DIRECTIONS[d as usize];
-    let nd = (0..3).map(|a| nn[a] * e[a]).sum::<i64>() as f64;
-    leaves(&nn, nd, c, &p)
-}
-
-/// [`exits_half_space`] with the normal's component `nd` along the surfel's direction.
-fn leaves(nn: &[i64; 3], nd: f64, c: f64, p: &[i64; 3]) -> bool {
-    if nd <= 0.0 {
-        return false;
-    }
-    let f = (0..3).map(|a| nn[a] as f64 * p[a] as f64).sum::<f64>();
-    f <= c && f + nd > c
-}
-
-/// [`exits_half_space`] for many surfels: the plane with its normal's component along
-/// each direction.
-struct ExitTest {
-    normal: [i64; 3],
-    along: [f64; 6],
-    c: f64,
-}
-
-impl ExitTest {
-    fn of(&(normal, _, c): &CorePlane) -> Self {
-        let along = DIRECTIONS.map(|e| (0..3).map(|a| normal[a] * e[a]).sum::<i64>() as f64);
-        Self { normal, along, c }
-    }
-
-    fn exits(&self, (p, d): &([i64; 3], u8)) -> bool {
-        leaves(&self.normal, self.along[*d as usize], self.c, p)
-    }
-}
-
 fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
@@ -985,90 +942,6 @@ impl<'a> State<'a> {
         Ok((rec, (nn, nf.map(|c| c / len), top + 0.5)))
     }
 
-    /// Open the cores that are mostly terraces: a core most of whose surfels exit the
-    /// half-space of an adjacent segment with a larger core (`cores` are largest first)
-    /// keeps only the others, and the rest compete like any surfel, though never for
-    /// the segment they were taken from. A voxel layer running across the edge between
-    /// two faces near an axis is one naive plane, flat enough to seed a segment early;
-    /// its core would keep the larger face's part of the layer, and the faces' unions
-    /// would be refused. A face whose core only grazes its neighbour's half-space keeps
-    /// its core. A core left under `CORE_MIN` surfels stops competing. The planes stay
-    /// those of the full cores (the larger cores' tests read them), `None` for segments
-    /// left without a core. Returns, per surfel, the segment an opened core took it
-    /// from (`NONE` elsewhere), or `None` when no core was opened.
-    fn open_terraces(
-        &self,
-        cores: &[(usize, Vec<u32>)],
-        dist: &[u32],
-        planes: &mut [Option<CorePlane>],
-        core_rec: &mut [Option<DeferredRecognizer>],
-        new_labels: &mut [u32],
-    ) -> CoreResult<Option<Vec<u32>>> {
-        let mut core_len = vec![0usize; planes.len()];
-        for (g, core) in cores {
-            core_len[*g] = core.len();
-        }
-        let rank = |g: usize| (core_len[g], std::cmp::Reverse(g));
-        let adjacent = self.adjacent_segments(dist);
-        let mut banned: Option<Vec<u32>> = None;
-        for (g, core) in cores {
-            let g = *g;
-            let larger: Vec<ExitTest> = adjacent[g]
-                .iter()
-                .filter(|&&h| rank(h as usize) > rank(g))
-                .filter_map(|&h| planes[h as usize].as_ref().map(ExitTest::of))
-                .collect();
-            let exits = |s: u32| larger.iter().any(|t| t.exits(&self.points[s as usize]));
-            // Opened when at most `kept_max` surfels stay: stop counting past it.
-            let kept_max = core.len() * (OPEN_DEN - OPEN_NUM) / OPEN_DEN;
-            if larger.is_empty() || core.iter().filter(|&&s| !exits(s)).nth(kept_max).is_some() {
-                continue;
-            }
-            let kept: Vec<u32> = core.iter().copied().filter(|&s| !exits(s)).collect();
-            let taken_from = banned.get_or_insert_with(|| vec![NONE; new_labels.len()]);
-            for &s in core {
-                new_labels[s as usize] = NONE;
-                taken_from[s as usize] = g as u32;
-            }
-            core_rec[g] = None;
-            if kept.len() >= CORE_MIN {
-                for &s in &kept {
-                    new_labels[s as usize] = g as u32;
-                    taken_from[s as usize] = NONE;
-                }
-                core_rec[g] = Some(self.core_plane(g, &kept)?.0);
-            }
-        }
-        if banned.is_some() {
-            for (plane, rec) in planes.iter_mut().zip(core_rec.iter()) {
-                if rec.is_none() {
-                    *plane = None;
-                }
-            }
-        }
-        Ok(banned)
-    }
-
-    /// Per segment the other segments (not `NONE`) next to it, read from the surfels on
-    /// the segments' boundaries (`dist` 0: [`Self::boundary_distance`]).
-    fn adjacent_segments(&self, dist: &[u32]) -> Vec<Vec<u32>> {
-        let nb = &self.surfels.neighbours;
-        let mut adjacent: Vec<Vec<u32>> = vec![Vec::new(); self.recs.len()];
-        for s in (0..dist.len()).filter(|&s| dist[s] == 0) {
-            let g = self.labels[s];
-            if g == NONE {
-                continue;
-            }
-            for &t in &nb[s] {
-                let h = self.labels[t as usize];
-                if h != g && h != NONE && !adjacent[g as usize].contains(&h) {
-                    adjacent[g as usize].push(h);
-                }
-            }
-        }
-        adjacent
-    }
-
     /// Bel distance of each surfel to the nearest surfel of another segment (0 on a
     /// segment's boundary) up to `CORE_DIST`, `u32::MAX` beyond (and for a segment that
     /// is the whole surface): the callers only compare it with `CORE_DIST` and less, so
@@ -1152,20 +1025,20 @@ impl<'a> State<'a> {
             }
             core_rec[*g] = Some(rec);
         }
-        // The segment each surfel of an opened core was taken from, which it is not
-        // offered back to (`None`: no core was opened).
-        let banned =
-            self.open_terraces(&cores, &dist, &mut planes, &mut core_rec, &mut new_labels)?;
-        let is_banned = |t: u32, g: u32| banned.as_ref().is_some_and(|b| b[t as usize] == g);
         let points = &self.points;
         let nrm = &self.smooth;
         // Offers keyed by (class, agreement bucket), smallest first, first in first out
         // among equal keys; an entry is (sequence, surfel, segment).
         type Entry = (u64, u32, u32);
         let key = |t: u32, g: u32| -> u32 {
-            let plane = planes[g as usize].as_ref().expect("competing segment");
-            let exits = exits_half_space(plane, &points[t as usize]);
-            u32::from(!exits) * AGREEMENT_KEYS as u32 + bucket(dot3(&nrm[t as usize], &plane.1))
+            let (nn, unit, c) = planes[g as usize].expect("competing segment");
+            let (p, d) = points[t as usize];
+            let e = DIRECTIONS[d as usize];
+            let nd = (0..3).map(|a| nn[a] * e[a]).sum::<i64>() as f64;
+            let f = (0..3).map(|a| nn[a] as f64 * p[a] as f64).sum::<f64>();
+            // Inner voxel inside (f <= c), outer voxel outside (f + nd > c).
+            let exits = nd > 0.0 && f <= c && f + nd > c;
+            u32::from(!exits) * AGREEMENT_KEYS as u32 + bucket(dot3(&nrm[t as usize], &unit))
         };
         let class = |key: u32| key / AGREEMENT_KEYS as u32;
         // Segments `t` was offered to: only by its (at most four) neighbours' segments.
@@ -1180,7 +1053,7 @@ impl<'a> State<'a> {
                      seq: &mut u64|
          -> Option<usize> {
             let slots = &mut offered[t as usize];
-            if slots.contains(&g) || is_banned(t, g) {
+            if slots.contains(&g) {
                 return None;
             }
             let free = slots
@@ -1195,9 +1068,8 @@ impl<'a> State<'a> {
         for s in 0..n as u32 {
             let g = new_labels[s as usize];
             // A core surfel farther than `CORE_DIST` from its segment's border has only
-            // core neighbours (theirs is at least `CORE_DIST`): nothing to offer, unless
-            // a neighbouring core was opened.
-            if g == NONE || (dist[s as usize] == u32::MAX && banned.is_none()) {
+            // core neighbours (theirs is at least `CORE_DIST`): nothing to offer.
+            if g == NONE || dist[s as usize] == u32::MAX {
                 continue;
             }
             for &t in &nb[s as usize] {
@@ -1312,7 +1184,7 @@ impl<'a> State<'a> {
                 continue;
             }
             let g = self.labels[s] as usize;
-            if g == NONE as usize || is_banned(s as u32, g as u32) {
+            if g == NONE as usize {
                 continue;
             }
             match core_rec[g].as_mut() {
@@ -2132,44 +2004,6 @@ mod tests {
         }
     }
 
-    /// A block whose top is two faces 12-25 degrees apart, each 9-13 degrees off the z
-    /// axis, meeting along a line through (44, 44): each voxel layer of the top is a
-    /// flat terrace across their edge, the surface's flattest surfels, so the first
-    /// growth seeds segments on them (as on boxes 14 of `benchmarks/random_parts.py`).
-    /// Each face must still come out as one segment: with the terraces' cores kept
-    /// (before `State::open_terraces`) every one of these had 11-42 segments.
-    #[test]
-    fn faces_near_an_axis_meeting_at_an_edge_are_not_cut_into_terraces() {
-        let size = 56i64;
-        for (a, b) in [
-            ([3, 4, 24], [-5, -3, 24]),
-            ([3, 2, 24], [5, -4, 24]),
-            ([-4, -1, 24], [5, -5, 24]),
-            ([-2, 2, 24], [7, -1, 24]),
-            ([-3, 3, 24], [-1, -4, 24]),
-            ([3, 2, 24], [5, -3, 24]),
-        ] {
-            // Face `a` through (28, 28, 40), face `b` through its point above (44, 44).
-            let ca = a[0] * 28 + a[1] * 28 + a[2] * 40;
-            let za = (ca - a[0] * 44 - a[1] * 44) / a[2];
-            let cb = b[0] * 44 + b[1] * 44 + b[2] * za;
-            let planes = [
-                ([1, 0, 0], size - 2),
-                ([-1, 0, 0], -1),
-                ([0, 1, 0], size - 2),
-                ([0, -1, 0], -1),
-                ([0, 0, -1], -1),
-                (a, ca),
-                (b, cb),
-            ];
-            let g = convex([size as usize + 1, size as usize + 1, 80], &planes);
-            let s = surfels(&g);
-            let seg = segment_planes(&s, 1, 1).unwrap();
-            check(&s, &seg);
-            check_faces(&s, &seg, &planes, 40);
-        }
-    }
-
     #[test]
     fn rotated_hex_prism_gives_eight_faces() {
         // A hexagonal prism (apothem 14, height 20) turned by 30 degrees about x and 20
@@ -2453,9 +2287,7 @@ mod tests {
     /// Digests of the segmentations of the fixture cases: the labels as computed by the
     /// original (unoptimised) implementation, which the optimisations must not change, and
     /// the planes of the least-squares fit (checked when it came in to leave every label
-    /// as it was). Session 21's opening of terrace cores (`State::open_terraces`) changed
-    /// the curved fixtures' labels (sphere12 1/1 130 -> 124 segments, the blobs by -7 to
-    /// +4) and none of the planar ones.
+    /// as it was).
     const REFERENCE_DIGESTS: &[(&str, u32, u32, u64)] = &[
         ("box", 1, 1, 0x7235c8f0bfacbc05),
         ("box", 2, 1, 0xd766a6dc10f96d05),
@@ -2472,30 +2304,30 @@ mod tests {
         ("hex", 1, 1, 0xc30854b13161aef2),
         ("hex", 2, 1, 0x868dad6c81237992),
         ("hex", 3, 2, 0x78bbe5f5dc6f889d),
-        ("sphere12", 1, 1, 0x56b02528f4a6bb98),
+        ("sphere12", 1, 1, 0xe1f081f19930754b),
         ("sphere12", 2, 1, 0x29f210f3da314e03),
         ("sphere12", 3, 2, 0xcc7419d66b98f628),
-        ("sphere30", 1, 1, 0x395fc78ea21b3d3a),
+        ("sphere30", 1, 1, 0x19416b2bb57354a1),
         ("sphere30", 2, 1, 0x5f264cf93427c312),
         ("sphere30", 3, 2, 0xc614b16f27ac3e15),
-        ("blob1", 1, 1, 0xa0b599fd81ced8fe),
-        ("blob1", 2, 1, 0x0a9b08a542c37d00),
-        ("blob1", 3, 2, 0x47b2c512e9b2b3af),
-        ("blob2", 1, 1, 0x59d9bbe4ef784c9a),
+        ("blob1", 1, 1, 0x65e3532f3f583b65),
+        ("blob1", 2, 1, 0x5d34132b8fbfde15),
+        ("blob1", 3, 2, 0x4174eeb728fee34d),
+        ("blob2", 1, 1, 0x837a1b87f436c331),
         ("blob2", 2, 1, 0x6c06fc85434e5b3e),
         ("blob2", 3, 2, 0x4d757e25d898c80b),
-        ("blob3", 1, 1, 0x4deea43604733fad),
+        ("blob3", 1, 1, 0x266a0dbbe5bdb785),
         ("blob3", 2, 1, 0xccf8a54bcea8a9e0),
         ("blob3", 3, 2, 0x96beff85d751fb51),
-        ("blob4", 1, 1, 0x3b84cda0c46586f9),
-        ("blob4", 2, 1, 0xb37711d86d9340c2),
+        ("blob4", 1, 1, 0xdf15b4f74e1cd47d),
+        ("blob4", 2, 1, 0xa8ba69e61e04c5c2),
         ("blob4", 3, 2, 0xc9ffbf2563e67046),
-        ("blob5", 1, 1, 0xe83bf402ad16ba0b),
-        ("blob5", 2, 1, 0x7f520894a5d75896),
+        ("blob5", 1, 1, 0x89279272f7800e0c),
+        ("blob5", 2, 1, 0xcd8dc35615967db6),
         ("blob5", 3, 2, 0xdb0de2b211a1621d),
-        ("blob6", 1, 1, 0x9bf444fe52d6ea20),
-        ("blob6", 2, 1, 0x02cead7d133016ec),
-        ("blob6", 3, 2, 0x35ed673429071995),
+        ("blob6", 1, 1, 0xf883dfc9db2f18ae),
+        ("blob6", 2, 1, 0x59104858dba7a0f3),
+        ("blob6", 3, 2, 0x8fd9b98cc7538bc3),
         ("bracket64", 1, 1, 0xc7e000638729fe71),
         ("bracket64", 2, 1, 0x8be0c844c5dd86fb),
         ("bracket64", 3, 2, 0x2d4accc1e47d5022),
