@@ -349,7 +349,7 @@ def test_bunny_scan_gives_one_valid_closed_solid() -> None:
 
 
 def test_lobster_scan_comes_out_valid_and_closed(tmp_path: Path) -> None:
-    # The lobster (8 798 segments after --largest) exceeded the 4 M cells of the facet
+    # The lobster (8 765 segments after --largest) exceeded the 4 M cells of the facet
     # stage before coplanar segments shared their planes; now it fits. Its thin legs came
     # apart into 13 solids until the facet stage joined back what its labels cut off: no
     # more solids than bodies of the voxels as the surface sees them, 18-connected
@@ -357,8 +357,8 @@ def test_lobster_scan_comes_out_valid_and_closed(tmp_path: Path) -> None:
     # are bodies too), one of them holding nearly all the volume. Two of the three limb
     # pieces come out joined to the body at their corner contact (README, Limits): bodies
     # of the voxels without a shell of their own, which the report's topology counts
-    # and warns of. No faces on the voxels' box: since session 21's terraces the
-    # far-vertex repair's planes leave an inside cell open, and that repair is refused.
+    # and warns of. No faces on the voxels' box: a repair whose planes would need them is
+    # refused (with session 21's terraces, the far-vertex repair's left a cell open).
     out = tmp_path / "lobster.step"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", FacetizeWarning)
