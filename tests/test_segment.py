@@ -127,3 +127,23 @@ np.save(sys.stdout.buffer, segment_planes(surfels(grid)).labels)
     one, two = labels("1"), labels("2")
     assert len(np.unique(one)) >= 12
     np.testing.assert_array_equal(one, two)
+
+
+def test_planes_leaving_a_side_open_are_closed_by_the_voxels_box_only_when_allowed() -> None:
+    # Five of a voxel cube's six side planes: the inside cell runs out through the missing
+    # side to the grid's box. The voxels' box closes it by default; the facet stage's
+    # repairs refuse it (`close_with_box=False`: None), and six planes need no box.
+    from facetize import facet
+
+    occupancy = np.zeros((12, 12, 12), dtype=bool)
+    occupancy[3:9, 3:9, 3:9] = True
+    grid = grid_of(occupancy)
+    voxels = np.argwhere(occupancy)
+    sides = facet.voxel_box_rows(voxels)
+    built, rows, boxed = facet.build_closed(grid, sides[:5], voxels)
+    assert boxed and np.array_equal(rows, np.vstack([sides[:5], sides]))
+    _, faces, face_row, _ = facet.core_faces(built, rows, grid)
+    assert len(faces) == 6 and sorted(face_row) == [0, 1, 2, 3, 4, 10]
+    assert facet.build_closed(grid, sides[:5], voxels, close_with_box=False) is None
+    closed = facet.build_closed(grid, sides, voxels, close_with_box=False)
+    assert closed is not None and not closed[2]
