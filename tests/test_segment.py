@@ -11,7 +11,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from facetize import InputError, VoxelGrid, build_facets, segment_planes, surfels
+from facetize import InputError, VoxelGrid, build_facets, facet, segment_planes, surfels
 from facetize.segment import parse_thickness
 
 
@@ -133,8 +133,6 @@ def test_planes_leaving_a_side_open_are_closed_by_the_voxels_box_only_when_allow
     # Five of a voxel cube's six side planes: the inside cell runs out through the missing
     # side to the grid's box. The voxels' box closes it by default; the facet stage's
     # repairs refuse it (`close_with_box=False`: None), and six planes need no box.
-    from facetize import facet
-
     occupancy = np.zeros((12, 12, 12), dtype=bool)
     occupancy[3:9, 3:9, 3:9] = True
     grid = grid_of(occupancy)

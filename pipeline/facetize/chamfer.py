@@ -83,7 +83,11 @@ def far_vertices(
 
     Ordered farthest first (ties by index); `nearest` as `vertex_gaps` takes it.
     """
-    gaps = vertex_gaps(model, segmentation, nearest)
+    return _farthest_first(vertex_gaps(model, segmentation, nearest), gap)
+
+
+def _farthest_first(gaps: np.ndarray, gap: float) -> np.ndarray:
+    """Return the indices of `gaps` above `gap`, largest first (ties by index)."""
     far = np.flatnonzero(gaps > gap)
     return far[np.argsort(-gaps[far], kind="stable")]
 
@@ -122,7 +126,7 @@ def chamfer_planes(
     if nearest is None and len(model.vertices):
         nearest = nearest_surfels(surfels, model.vertices)
     gaps = vertex_gaps(model, segmentation, nearest)
-    far = far_vertices(model, segmentation, CHAMFER_GAP, nearest)
+    far = _farthest_first(gaps, CHAMFER_GAP)
     rows, regions = [], []
     if len(far) == 0:
         return _rows(rows, regions)
