@@ -272,7 +272,7 @@ def build_facets(
     # thick planes swallowing a thin side, not for a repair's changed regions (on the
     # lobster, a repair's regions left an inside cell open and its box faces joined the
     # limbs into one solid).
-    closed_by_box = bool((model.segments == -1).any())
+    closed_by_box = bool((model.segments == BOX_PLANE).any())
 
     def build_with(
         planes: Segmentation, grouping: np.ndarray, kept: np.ndarray, extra: tuple | None = None
@@ -739,6 +739,9 @@ def _repair_kept(
 #: The segment of the faces on a chamfer's or a lost cavity's plane (off the segments).
 EXTRA_PLANE = -2
 
+#: The segment of the faces on a plane of the voxels' box (`build_closed`).
+BOX_PLANE = -1
+
 #: Voxels beyond a lost cavity's box within which the box's planes cut.
 CAVITY_REACH = 2
 
@@ -1012,13 +1015,13 @@ def _facets_of(
         )
     xyz, faces, face_plane, planes = core_faces(built, rows, grid)
     # The segment of each face: the first of its plane's group, `EXTRA_PLANE` on an extra
-    # plane (a chamfer or a cavity's), -1 on a plane of the voxels' box.
+    # plane (a chamfer or a cavity's), `BOX_PLANE` on a plane of the voxels' box.
     extras = 0 if extra is None else len(extra[0])
     segment_of_row = np.concatenate(
         [
             roots,
             np.full(extras, EXTRA_PLANE),
-            np.full(len(rows) - len(roots) - extras, -1),
+            np.full(len(rows) - len(roots) - extras, BOX_PLANE),
         ]
     )
     model = FacetModel(xyz, faces, planes, segment_of_row[face_plane])

@@ -15,7 +15,7 @@ import numpy as np
 
 from ._version import __version__
 from .errors import FacetizeError, FacetizeWarning, InputError, named
-from .facet import EXTRA_PLANE, build_facets
+from .facet import BOX_PLANE, EXTRA_PLANE, build_facets
 from .progress import StageProgress
 from .segment import ThicknessLike, parse_thickness, segment_planes
 from .shells import topology
@@ -405,7 +405,7 @@ def _report(
         "segments": len(segmentation),
         "faces_in": faces_in,
         "faces": len(facets),
-        "box_faces": int((facets.segments == -1).sum()),
+        "box_faces": int((facets.segments == BOX_PLANE).sum()),
         "extra_faces": int((facets.segments == EXTRA_PLANE).sum()),
         "volume_in": float(volume_in),
         "volume_out": volume_out,
